@@ -1,0 +1,36 @@
+# legnav_jax: `make test` and `make train ROBOT=spot` set everything up themselves.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+ROBOT ?= spot
+SIM ?= kinematic
+NOISE ?= none
+STEPS ?=
+CONTROLLER ?= raibert
+TRAIN_ARGS ?=
+
+.PHONY: venv test lint train eval bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $@
+
+venv: $(VENV)/.installed
+
+lint: venv
+	$(VENV)/bin/ruff check legnav_jax tests
+
+test: venv lint
+	$(PY) -m pytest -q
+
+train: venv
+	$(PY) -m legnav_jax.train --robot $(ROBOT) --sim $(SIM) --noise $(NOISE) \
+		--controller $(CONTROLLER) $(if $(STEPS),--total-steps $(STEPS),) $(TRAIN_ARGS)
+
+bench: venv
+	$(PY) -m legnav_jax.bench kinematic
+
+clean:
+	rm -rf $(VENV) build *.egg-info

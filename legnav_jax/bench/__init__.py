@@ -1,0 +1,1 @@
+"""Benchmarks: ``python -m legnav_jax.bench {kinematic,ppo,dynamic,mpc}``."""
