@@ -1,0 +1,150 @@
+"""The kinematic backend of *Rethinking Sim2Real*: the body moves by the command.
+
+One control step (1 s by default) integrates the achieved body twist exactly over SE(2)
+(constant (vx, vy, wz) over the step: the closed-form arc, which Euler integration
+``pose += R(yaw) v dt`` approaches with small steps), checks the robot's footprint at
+``substeps`` poses along the arc against the scene's boxes, and on contact applies a
+collision response: by default it reverts to the previous pose and counts a collision
+(no sliding), as the paper's Habitat setup does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from legnav_jax.envs.types import Motion
+from legnav_jax.noise import PRESETS, ActuationModel
+from legnav_jax.robots import Footprint
+from legnav_jax.scenes.geometry import swept_overlaps
+
+
+@struct.dataclass
+class KinematicState:
+    """Backend state of one robot.
+
+    Attributes:
+      pose: [3] body (x, y, yaw); m, m, rad.
+      boxes: [N, 4] the scene's boxes, m.
+      actuation: the actuation model's state.
+    """
+
+    pose: jax.Array
+    boxes: jax.Array
+    actuation: object
+
+
+def _sinc(x: jax.Array) -> jax.Array:
+    """sin(x) / x, smooth at 0."""
+    return jnp.sinc(x / jnp.pi)
+
+
+def integrate_twist(pose: jax.Array, twist: jax.Array, t: jax.Array) -> jax.Array:
+    """Pose after moving with constant body twist for time ``t``.
+
+    Args:
+      pose: [3] start (x, y, yaw); m, m, rad.
+      twist: [3] body-frame (vx, vy, wz); m/s, m/s, rad/s.
+      t: [...] durations, s.
+
+    Returns:
+      [..., 3] poses; yaw is wrapped to [-pi, pi).
+    """
+    vx, vy, wz = twist[0], twist[1], twist[2]
+    a = wz * t
+    s = t * _sinc(a)  # sin(a) / wz
+    c = t * 0.5 * a * _sinc(0.5 * a) ** 2  # (1 - cos a) / wz
+    dx_b = vx * s - vy * c
+    dy_b = vx * c + vy * s
+    cy, sy = jnp.cos(pose[2]), jnp.sin(pose[2])
+    yaw = jnp.mod(pose[2] + a + jnp.pi, 2 * jnp.pi) - jnp.pi
+    return jnp.stack([pose[0] + cy * dx_b - sy * dy_b, pose[1] + sy * dx_b + cy * dy_b, yaw], -1)
+
+
+CollisionResponse = Callable[[jax.Array, jax.Array, jax.Array, Footprint, jax.Array], jax.Array]
+"""(boxes [N, 4], pose [3], twist [3], footprint, fractions [K]) -> pose after a collision."""
+
+
+def revert(boxes, pose, twist, footprint, times):
+    """On contact the robot stays where it was (the paper's setting)."""
+    del boxes, twist, footprint, times
+    return pose
+
+
+def slide(boxes, pose, twist, footprint, times):
+    """On contact the robot keeps the world-x or the world-y part of the motion if either is free.
+
+    Habitat's navmesh ``try_step`` slides along walls in the same spirit; the yaw change
+    is kept when it is free of contact too, otherwise dropped.
+    """
+    end = integrate_twist(pose, twist, times[-1])
+    candidates = jnp.stack(
+        [
+            jnp.stack([end[0], pose[1], end[2]]),
+            jnp.stack([pose[0], end[1], end[2]]),
+            jnp.stack([end[0], pose[1], pose[2]]),
+            jnp.stack([pose[0], end[1], pose[2]]),
+        ]
+    )
+    frac = (times / times[-1])[:, None]
+
+    def free(target):
+        path = pose + frac * jnp.concatenate([target[:2] - pose[:2], target[2:] - pose[2:]])
+        return ~swept_overlaps(boxes, path, footprint)
+
+    ok = jax.vmap(free)(candidates)
+    first = jnp.argmax(ok)
+    return jnp.where(jnp.any(ok), candidates[first], pose)
+
+
+COLLISION_RESPONSES: dict[str, CollisionResponse] = {"revert": revert, "slide": slide}
+
+
+@dataclasses.dataclass(frozen=True)
+class KinematicBackend:
+    """Kinematic motion backend (implements :class:`legnav_jax.envs.types.MotionBackend`).
+
+    Attributes:
+      footprint: the robot's rectangle used for collision.
+      actuation: actuation model applied once per control step to the command.
+      control_dt: duration of one control step, s (the paper's policy runs at 1 Hz).
+      substeps: poses along the step at which the footprint is checked; at 0.5 m/s and
+        8 substeps the body advances at most 6.25 cm between checks, less than any wall.
+      response: what happens on contact (:func:`revert` or :func:`slide`).
+    """
+
+    footprint: Footprint
+    actuation: ActuationModel = PRESETS["none"]
+    control_dt: float = 1.0
+    substeps: int = 8
+    response: CollisionResponse = revert
+
+    def init(self, params, key, boxes, pose) -> KinematicState:
+        del params, key
+        return KinematicState(
+            pose=jnp.asarray(pose, jnp.float32),
+            boxes=jnp.asarray(boxes, jnp.float32),
+            actuation=self.actuation.init(),
+        )
+
+    def pose(self, bstate: KinematicState) -> jax.Array:
+        return bstate.pose
+
+    def move(self, params, bstate: KinematicState, v_cmd, key):
+        del params
+        actuation, twist = self.actuation.apply(bstate.actuation, v_cmd, key)
+        invalid = ~jnp.all(jnp.isfinite(twist))
+        twist = jnp.where(invalid, 0.0, twist)
+        times = self.control_dt * (jnp.arange(1, self.substeps + 1) / self.substeps)
+        path = jax.vmap(integrate_twist, (None, None, 0))(bstate.pose, twist, times)
+        collided = swept_overlaps(bstate.boxes, path, self.footprint)
+        after_contact = self.response(bstate.boxes, bstate.pose, twist, self.footprint, times)
+        pose = jnp.where(collided, after_contact, path[-1])
+        motion = Motion(
+            pose=pose, collided=collided, fell=jnp.zeros((), bool), invalid=invalid
+        )
+        return bstate.replace(pose=pose, actuation=actuation), motion
