@@ -1,0 +1,811 @@
+"""Recurrent PPO with GAE, written as pure functions; one jitted function per iteration.
+
+One training iteration is :func:`train_iteration`: a ``lax.scan`` rollout over a batch
+of auto-resetting environments, GAE, then ``num_epochs`` epochs of ``num_minibatches``
+sequence minibatches (``lax.scan`` inside ``lax.scan``). It is a pure function of
+``(config, env, env_params, state, key)``, so a whole run is ``vmap``-able over seeds,
+and :func:`make_train_step` jits it once, data parallel over a device mesh.
+
+Data parallelism (``shard_map``): every device holds a slice of the environments,
+rolls them out, and computes gradients on its slice of each minibatch; gradients,
+advantage statistics, observation statistics and metrics are averaged with
+``pmean`` / ``psum`` over the mesh axis. Minibatches are built so that their content does
+not depend on the device count: the environments are cut into blocks of
+``num_minibatches`` consecutive environments, and each epoch a random permutation per
+block (drawn from the block's global index) deals one environment of every block to
+every minibatch. One device and D devices therefore see the same minibatches and compute
+the same update (up to float summation order), at the same global batch.
+
+Truncation and termination are kept apart: a step that ends by the time limit is
+bootstrapped from V(final_obs) computed with the recurrent state before the reset,
+never from the new episode's first observation; a terminal step is not bootstrapped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from legnav_jax.agents import networks, normalize
+from legnav_jax.envs.types import Env, State
+from legnav_jax.envs.wrappers import AutoReset, VmapEnv
+
+AXIS = "batch"
+"""Name of the mesh axis the environments are split over."""
+
+_EPISODE_KEYS = {"episode_return": "return", "episode_length": "length"}
+"""Episode metric fields logged under a shorter name (``episode/return``...)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters (Rethinking Sim2Real appendix 5.1 where it gives them).
+
+    Attributes:
+      num_envs: parallel environments (global, over all devices).
+      rollout_length: steps per environment per iteration (paper: 128 frames).
+      gamma: discount factor (paper: 0.99).
+      gae_lambda: GAE lambda (paper: 0.95).
+      learning_rate: Adam learning rate, initial value when adaptive (paper: 2.5e-4).
+      num_epochs: passes over each rollout.
+      num_minibatches: sequence minibatches per epoch (split by environment).
+      clip_eps: PPO ratio clip epsilon.
+      clip_value: clip the value update around the rollout's value estimate by clip_eps.
+      value_coef: weight of the value loss.
+      entropy_coef: weight of the entropy bonus.
+      max_grad_norm: global gradient-norm clip.
+      adam_eps: Adam epsilon.
+      normalize_advantages: standardise advantages per minibatch.
+      normalize_fields: observation fields with running mean/var normalisation (the
+        depth image, already in [0, 1], is left alone).
+      obs_clip: normalised fields are clipped to [-obs_clip, obs_clip].
+      desired_kl: target KL of the adaptive learning rate (legged_gym: 0.01); None keeps
+        the learning rate fixed.
+      lr_min: lower bound of the adaptive learning rate.
+      lr_max: upper bound of the adaptive learning rate.
+      network: actor-critic sizes.
+    """
+
+    num_envs: int = 64
+    rollout_length: int = 128
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    learning_rate: float = 2.5e-4
+    num_epochs: int = 4
+    num_minibatches: int = 2
+    clip_eps: float = 0.2
+    clip_value: bool = True
+    value_coef: float = 0.5
+    entropy_coef: float = 0.01
+    max_grad_norm: float = 0.5
+    adam_eps: float = 1e-5
+    normalize_advantages: bool = True
+    normalize_fields: tuple[str, ...] = ("goal", "prev_action")
+    obs_clip: float = 5.0
+    desired_kl: float | None = None
+    lr_min: float = 1e-5
+    lr_max: float = 1e-2
+    network: networks.NetworkConfig = networks.NetworkConfig()
+
+    def __post_init__(self):
+        if self.num_envs < 1 or self.rollout_length < 1:
+            raise ValueError(
+                f"PPOConfig needs num_envs >= 1 and rollout_length >= 1, got {self.num_envs} "
+                f"and {self.rollout_length}"
+            )
+        if self.num_envs % self.num_minibatches:
+            raise ValueError(
+                f"PPOConfig num_envs ({self.num_envs}) must be a multiple of num_minibatches "
+                f"({self.num_minibatches}): minibatches split the rollout by environment"
+            )
+        if self.desired_kl is not None and self.desired_kl <= 0:
+            raise ValueError(f"PPOConfig desired_kl must be > 0 or None, got {self.desired_kl}")
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Environment steps per training iteration (all devices)."""
+        return self.num_envs * self.rollout_length
+
+    @property
+    def envs_per_minibatch(self) -> int:
+        """Environments (whole sequences) in one minibatch, all devices."""
+        return self.num_envs // self.num_minibatches
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a training run carries from one iteration to the next.
+
+    Attributes:
+      params: network parameters (replicated).
+      opt_state: optimiser state (replicated).
+      obs_stats: running observation statistics (replicated).
+      lr: [] float32 current learning rate.
+      env_state: batched env State, leading axis [B] (sharded).
+      core: recurrent state [L, B, core_size] at the start of the next rollout (sharded).
+      start: [B] bool, the next observation is an episode's first (sharded).
+      iteration: [] int32 completed training iterations.
+    """
+
+    params: Any
+    opt_state: Any
+    obs_stats: normalize.RunningStats
+    lr: jax.Array
+    env_state: State
+    core: networks.CoreState
+    start: jax.Array
+    iteration: jax.Array
+
+
+@struct.dataclass
+class Transition:
+    """One rollout step of a batch of environments; arrays [B, ...] (stacked: [T, B, ...]).
+
+    Attributes:
+      obs: raw observation the action was taken on.
+      start: [B] bool, ``obs`` is the first of an episode.
+      action: [B, A] raw Gaussian sample (the env receives it clipped to [-1, 1]).
+      log_prob: [B] log-probability of ``action`` under the rollout policy.
+      mean: [B, A] rollout policy mean (for the KL of the adaptive learning rate).
+      log_std: [B, A] rollout policy log std.
+      value: [B] V(obs).
+      reward: [B] reward of the step.
+      done: [B] bool, the episode ended at this step.
+      truncated: [B] bool, it ended by the time limit.
+      bootstrap_value: [B] V(final_obs) with the recurrent state before any reset.
+      metrics: env metrics pytree after the step ([B] leaves; the finished episode's when done).
+    """
+
+    obs: Any
+    start: jax.Array
+    action: jax.Array
+    log_prob: jax.Array
+    mean: jax.Array
+    log_std: jax.Array
+    value: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    truncated: jax.Array
+    bootstrap_value: jax.Array
+    metrics: Any
+
+
+@struct.dataclass
+class RolloutCarry:
+    """Carry of the rollout scan: env state, recurrent state, episode-start flags [B]."""
+
+    env_state: State
+    core: networks.CoreState
+    start: jax.Array
+
+
+@struct.dataclass
+class Minibatch:
+    """Sequences of n environments over T steps, the unit of one gradient step.
+
+    Attributes:
+      obs: raw observations [T, n, ...].
+      start: [T, n] episode-start flags.
+      action: [T, n, A].
+      log_prob: [T, n] rollout log-probabilities.
+      mean: [T, n, A] rollout policy means.
+      log_std: [T, n, A] rollout policy log stds.
+      value: [T, n] rollout values.
+      advantage: [T, n] GAE advantages.
+      target: [T, n] value targets (advantage + value).
+      core: recurrent state [L, n, core_size] at the start of the sequences.
+    """
+
+    obs: Any
+    start: jax.Array
+    action: jax.Array
+    log_prob: jax.Array
+    mean: jax.Array
+    log_std: jax.Array
+    value: jax.Array
+    advantage: jax.Array
+    target: jax.Array
+    core: networks.CoreState
+
+
+@struct.dataclass
+class LossInfo:
+    """Scalar diagnostics of one minibatch step."""
+
+    policy: jax.Array
+    value: jax.Array
+    entropy: jax.Array
+    approx_kl: jax.Array
+    kl: jax.Array
+    clipfrac: jax.Array
+
+
+@struct.dataclass
+class UpdateCarry:
+    """Carry of the epoch and minibatch scans."""
+
+    params: Any
+    opt_state: Any
+    lr: jax.Array
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _pmean(x: Any, axis_name: str | None) -> Any:
+    return x if axis_name is None else jax.lax.pmean(x, axis_name)
+
+
+def _psum(x: Any, axis_name: str | None) -> Any:
+    return x if axis_name is None else jax.lax.psum(x, axis_name)
+
+
+def _axis_index(axis_name: str | None) -> jax.Array:
+    return jnp.int32(0) if axis_name is None else jax.lax.axis_index(axis_name)
+
+
+def make_model(config: PPOConfig, action_size: int) -> networks.ActorCritic:
+    """The actor-critic module for ``config``."""
+    return networks.ActorCritic(config.network, action_size)
+
+
+def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
+    """Global-norm clipping then Adam scaling; the learning rate is applied separately.
+
+    Keeping the learning rate out of the optax chain lets the adaptive-KL rule change it
+    from the train state without rebuilding the optimiser.
+    """
+    return optax.chain(
+        optax.clip_by_global_norm(config.max_grad_norm), optax.scale_by_adam(eps=config.adam_eps)
+    )
+
+
+def batched_env(env: Env) -> VmapEnv:
+    """The batch of auto-resetting environments PPO rolls out."""
+    return VmapEnv(AutoReset(env))
+
+
+# ----------------------------------------------------------------------------- GAE, losses
+
+
+def gae(
+    reward: jax.Array,
+    value: jax.Array,
+    last_value: jax.Array,
+    done: jax.Array,
+    truncated: jax.Array,
+    bootstrap_value: jax.Array,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[jax.Array, jax.Array]:
+    """Generalised advantage estimation with terminations and truncations kept apart.
+
+    Step t's next-state value is 0 when it terminated, ``bootstrap_value[t]`` (V of the
+    final observation) when it was truncated, and ``value[t + 1]`` otherwise
+    (``last_value`` after the last step). The recursion stops at every episode end.
+
+    Args:
+      reward: [T, B] rewards.
+      value: [T, B] V(obs_t).
+      last_value: [B] V(obs_T), the observation after the last step.
+      done: [T, B] bool, the episode ended at step t.
+      truncated: [T, B] bool, it ended by the time limit (implies done).
+      bootstrap_value: [T, B] V(final_obs_t).
+      gamma: discount.
+      gae_lambda: GAE lambda.
+
+    Returns:
+      (advantage, target): [T, B] each; target = advantage + value.
+    """
+    next_value = jnp.concatenate([value[1:], last_value[None]], axis=0)
+    terminated = done & ~truncated
+    next_value = jnp.where(truncated, bootstrap_value, next_value)
+    next_value = jnp.where(terminated, 0.0, next_value)
+    delta = reward + gamma * next_value - value
+    continues = 1.0 - done.astype(jnp.float32)
+
+    def backward(carry: jax.Array, step: tuple[jax.Array, jax.Array]):
+        delta_t, continues_t = step
+        advantage = delta_t + gamma * gae_lambda * continues_t * carry
+        return advantage, advantage
+
+    _, advantage = jax.lax.scan(
+        backward, jnp.zeros_like(last_value), (delta, continues), reverse=True
+    )
+    return advantage, advantage + value
+
+
+def surrogate_loss(ratio: jax.Array, advantage: jax.Array, clip_eps: float) -> jax.Array:
+    """PPO clipped surrogate, to be minimised: mean of -min(r A, clip(r, 1 -+ eps) A)."""
+    clipped = jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps)
+    return -jnp.mean(jnp.minimum(ratio * advantage, clipped * advantage))
+
+
+def value_loss(
+    value: jax.Array, old_value: jax.Array, target: jax.Array, clip_eps: float | None
+) -> jax.Array:
+    """0.5 * mean squared error to ``target``; clipped around ``old_value`` when clip_eps."""
+    loss = jnp.square(value - target)
+    if clip_eps is not None:
+        clipped = old_value + jnp.clip(value - old_value, -clip_eps, clip_eps)
+        loss = jnp.maximum(loss, jnp.square(clipped - target))
+    return 0.5 * jnp.mean(loss)
+
+
+def gaussian_kl(
+    old_mean: jax.Array, old_log_std: jax.Array, mean: jax.Array, log_std: jax.Array
+) -> jax.Array:
+    """KL(old || new) of diagonal Gaussians, summed over the last axis."""
+    return jnp.sum(
+        log_std
+        - old_log_std
+        + (jnp.exp(2 * old_log_std) + jnp.square(old_mean - mean)) / (2 * jnp.exp(2 * log_std))
+        - 0.5,
+        axis=-1,
+    )
+
+
+def sequence_forward(
+    model: networks.ActorCritic, params: Any, core: networks.CoreState, obs: Any, start: Any
+) -> networks.PolicyOutput:
+    """Runs the recurrent policy over sequences, resetting on episode starts.
+
+    Args:
+      model: the actor-critic.
+      params: its parameters.
+      core: recurrent state [L, n, F] before the first step.
+      obs: observations [T, n, ...] (already normalised).
+      start: [T, n] bool episode-start flags.
+
+    Returns:
+      PolicyOutput with mean [T, n, A], log_std [T, A], value [T, n].
+    """
+
+    def step(carry: networks.CoreState, inputs: tuple[Any, jax.Array]):
+        obs_t, start_t = inputs
+        carry, out = model.apply(params, carry, obs_t, start_t)
+        return carry, out
+
+    _, out = jax.lax.scan(step, core, (obs, start))
+    return out
+
+
+def ppo_loss(
+    params: Any,
+    config: PPOConfig,
+    model: networks.ActorCritic,
+    obs_stats: normalize.RunningStats,
+    batch: Minibatch,
+    axis_name: str | None,
+) -> tuple[jax.Array, LossInfo]:
+    """Total PPO loss of one sequence minibatch and its diagnostics (local means)."""
+    obs = normalize.normalize(obs_stats, batch.obs, config.obs_clip)
+    out = sequence_forward(model, params, batch.core, obs, batch.start)
+    log_std = out.log_std[0]
+    log_prob = networks.gaussian_log_prob(out.mean, log_std, batch.action)
+    log_ratio = log_prob - batch.log_prob
+    ratio = jnp.exp(log_ratio)
+
+    advantage = batch.advantage
+    if config.normalize_advantages:
+        mean = _pmean(jnp.mean(advantage), axis_name)
+        var = _pmean(jnp.mean(jnp.square(advantage - mean)), axis_name)
+        advantage = (advantage - mean) / (jnp.sqrt(var) + 1e-8)
+
+    policy = surrogate_loss(ratio, advantage, config.clip_eps)
+    clip = config.clip_eps if config.clip_value else None
+    v_loss = value_loss(out.value, batch.value, batch.target, clip)
+    entropy = networks.gaussian_entropy(log_std)
+    total = policy + config.value_coef * v_loss - config.entropy_coef * entropy
+
+    info = LossInfo(
+        policy=policy,
+        value=v_loss,
+        entropy=entropy,
+        approx_kl=jnp.mean((ratio - 1.0) - log_ratio),
+        kl=jnp.mean(
+            gaussian_kl(
+                batch.mean,
+                batch.log_std,
+                out.mean,
+                log_std,
+            )
+        ),
+        clipfrac=jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(jnp.float32)),
+    )
+    return total, info
+
+
+# ----------------------------------------------------------------------------- rollout
+
+
+def env_keys(key: jax.Array, num_local: int, axis_name: str | None) -> jax.Array:
+    """[num_local] per-environment keys from one key, by global environment index.
+
+    Folding in the global index (not splitting per device) makes every environment's
+    randomness independent of how many devices the batch is split over.
+    """
+    first = _axis_index(axis_name) * num_local
+    ids = first + jnp.arange(num_local, dtype=jnp.int32)
+    return jax.vmap(jax.random.fold_in, in_axes=(None, 0))(key, ids)
+
+
+def rollout_step(
+    config: PPOConfig,
+    env: VmapEnv,
+    model: networks.ActorCritic,
+    env_params: Any,
+    params: Any,
+    obs_stats: normalize.RunningStats,
+    axis_name: str | None,
+    carry: RolloutCarry,
+    key: jax.Array,
+) -> tuple[RolloutCarry, Transition]:
+    """Acts once in every environment of the (local) batch."""
+    state = carry.env_state
+    num_local = carry.start.shape[0]
+    obs = normalize.normalize(obs_stats, state.obs, config.obs_clip)
+    core, out = model.apply(params, carry.core, obs, carry.start)
+    noise = jax.vmap(lambda k: jax.random.normal(k, out.log_std.shape, jnp.float32))(
+        env_keys(key, num_local, axis_name)
+    )
+    action = out.mean + jnp.exp(out.log_std) * noise
+    log_prob = networks.gaussian_log_prob(out.mean, out.log_std, action)
+    next_state = env.step(env_params, state, jnp.clip(action, -1.0, 1.0))
+    final_obs = normalize.normalize(obs_stats, next_state.final_obs, config.obs_clip)
+    _, final_out = model.apply(params, core, final_obs, jnp.zeros_like(carry.start))
+    transition = Transition(
+        obs=state.obs,
+        start=carry.start,
+        action=action,
+        log_prob=log_prob,
+        mean=out.mean,
+        log_std=jnp.broadcast_to(out.log_std, action.shape),
+        value=out.value,
+        reward=next_state.reward,
+        done=next_state.done,
+        truncated=next_state.truncated,
+        bootstrap_value=final_out.value,
+        metrics=next_state.metrics,
+    )
+    return RolloutCarry(env_state=next_state, core=core, start=next_state.done), transition
+
+
+def rollout(
+    config: PPOConfig,
+    env: VmapEnv,
+    model: networks.ActorCritic,
+    env_params: Any,
+    params: Any,
+    obs_stats: normalize.RunningStats,
+    carry: RolloutCarry,
+    key: jax.Array,
+    axis_name: str | None = None,
+) -> tuple[RolloutCarry, Transition, jax.Array]:
+    """Rolls the batch out for ``config.rollout_length`` steps.
+
+    Returns:
+      (carry, transitions, last_value): the carry after the last step, the stacked
+      transitions [T, B, ...], and V(obs_T) [B].
+    """
+    step = functools.partial(
+        rollout_step, config, env, model, env_params, params, obs_stats, axis_name
+    )
+    keys = jax.random.split(key, config.rollout_length)
+    carry, transitions = jax.lax.scan(step, carry, keys)
+    obs = normalize.normalize(obs_stats, carry.env_state.obs, config.obs_clip)
+    _, out = model.apply(params, carry.core, obs, carry.start)
+    return carry, transitions, out.value
+
+
+def episode_metrics(
+    metrics: Any, done: jax.Array, axis_name: str | None = None
+) -> dict[str, jax.Array]:
+    """Means of the episode metrics over the episodes that ended in the rollout.
+
+    Args:
+      metrics: env metrics pytree with [T, B] leaves (the finished episode's on done).
+      done: [T, B] bool.
+      axis_name: device axis to sum over, or None.
+
+    Returns:
+      ``episode/<field>`` means (0 when no episode ended) and ``episode/count``.
+    """
+    weight = done.astype(jnp.float32)
+    count = _psum(jnp.sum(weight), axis_name)
+    result = {"episode/count": count}
+    for field in dataclasses.fields(metrics):
+        values = getattr(metrics, field.name).astype(jnp.float32)
+        total = _psum(jnp.sum(values * weight), axis_name)
+        name = _EPISODE_KEYS.get(field.name, field.name)
+        result[f"episode/{name}"] = total / jnp.maximum(count, 1.0)
+    return result
+
+
+# ----------------------------------------------------------------------------- update
+
+
+def minibatch_indices(
+    key: jax.Array, num_local: int, num_minibatches: int, axis_name: str | None
+) -> jax.Array:
+    """Local environment indices of every minibatch, [K, num_local / K].
+
+    The local environments are cut into blocks of K consecutive ones; each block deals
+    its environments to the K minibatches in a random order drawn from the block's
+    global index, so the minibatches do not depend on the number of devices.
+    """
+    num_blocks = num_local // num_minibatches
+    first = _axis_index(axis_name) * num_blocks
+    blocks = first + jnp.arange(num_blocks, dtype=jnp.int32)
+    perms = jax.vmap(
+        lambda b: jax.random.permutation(jax.random.fold_in(key, b), num_minibatches)
+    )(blocks)
+    local = jnp.arange(num_blocks, dtype=jnp.int32)[:, None] * num_minibatches + perms
+    return local.T
+
+
+def make_minibatches(
+    transitions: Transition,
+    advantage: jax.Array,
+    target: jax.Array,
+    core: networks.CoreState,
+    indices: jax.Array,
+) -> Minibatch:
+    """Gathers sequence minibatches: leaves [K, T, n, ...] (core [K, L, n, F])."""
+
+    def by_env(x: jax.Array) -> jax.Array:
+        return jnp.swapaxes(x[:, indices], 0, 1)
+
+    return Minibatch(
+        obs=jax.tree_util.tree_map(by_env, transitions.obs),
+        start=by_env(transitions.start),
+        action=by_env(transitions.action),
+        log_prob=by_env(transitions.log_prob),
+        mean=by_env(transitions.mean),
+        log_std=by_env(transitions.log_std),
+        value=by_env(transitions.value),
+        advantage=by_env(advantage),
+        target=by_env(target),
+        core=jax.tree_util.tree_map(by_env, core),
+    )
+
+
+def adapt_learning_rate(config: PPOConfig, lr: jax.Array, kl: jax.Array) -> jax.Array:
+    """legged_gym's adaptive rule: /1.5 above 2 x desired KL, x1.5 below half of it."""
+    if config.desired_kl is None:
+        return lr
+    lr = jnp.where(kl > 2.0 * config.desired_kl, lr / 1.5, lr)
+    lr = jnp.where((kl < 0.5 * config.desired_kl) & (kl > 0.0), lr * 1.5, lr)
+    return jnp.clip(lr, config.lr_min, config.lr_max)
+
+
+def update_minibatch(
+    config: PPOConfig,
+    model: networks.ActorCritic,
+    obs_stats: normalize.RunningStats,
+    axis_name: str | None,
+    carry: UpdateCarry,
+    batch: Minibatch,
+) -> tuple[UpdateCarry, LossInfo]:
+    """One gradient step on one sequence minibatch (gradients averaged over devices)."""
+    grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
+    (_, info), grads = grad_fn(carry.params, config, model, obs_stats, batch, axis_name)
+    grads = _pmean(grads, axis_name)
+    info = _pmean(info, axis_name)
+    lr = adapt_learning_rate(config, carry.lr, info.kl)
+    updates, opt_state = make_optimizer(config).update(grads, carry.opt_state, carry.params)
+    params = jax.tree_util.tree_map(lambda p, u: p - lr * u, carry.params, updates)
+    return UpdateCarry(params=params, opt_state=opt_state, lr=lr), info
+
+
+def update_epoch(
+    config: PPOConfig,
+    model: networks.ActorCritic,
+    obs_stats: normalize.RunningStats,
+    axis_name: str | None,
+    transitions: Transition,
+    advantage: jax.Array,
+    target: jax.Array,
+    core: networks.CoreState,
+    carry: UpdateCarry,
+    key: jax.Array,
+) -> tuple[UpdateCarry, LossInfo]:
+    """One pass over the rollout in ``num_minibatches`` sequence minibatches."""
+    indices = minibatch_indices(
+        key, transitions.start.shape[1], config.num_minibatches, axis_name
+    )
+    batches = make_minibatches(transitions, advantage, target, core, indices)
+    step = functools.partial(update_minibatch, config, model, obs_stats, axis_name)
+    return jax.lax.scan(step, carry, batches)
+
+
+def explained_variance(value: jax.Array, target: jax.Array, axis_name: str | None) -> jax.Array:
+    """1 - Var[target - value] / Var[target] over the whole (global) rollout."""
+
+    def variance(x: jax.Array) -> jax.Array:
+        mean = _pmean(jnp.mean(x), axis_name)
+        return _pmean(jnp.mean(jnp.square(x - mean)), axis_name)
+
+    var_target = variance(target)
+    return jnp.where(var_target > 0, 1.0 - variance(target - value) / var_target, 0.0)
+
+
+# ----------------------------------------------------------------------------- iteration
+
+
+def train_iteration(
+    config: PPOConfig,
+    env: Env,
+    env_params: Any,
+    state: TrainState,
+    key: jax.Array,
+    axis_name: str | None = None,
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """One PPO iteration: rollout, GAE, epochs of minibatch updates, normaliser update.
+
+    The rollout and the update both use the observation statistics held at the start
+    of the iteration (so the PPO ratio is exactly 1 before the first gradient step);
+    the statistics are then updated from the rollout's observations for the next one.
+
+    Args:
+      config: PPO configuration (static).
+      env: a single environment (static); it is auto-reset and batched here.
+      env_params: the environment's parameters pytree (shared by all environments).
+      state: the train state; env arrays hold this device's environments.
+      key: PRNG key of this iteration.
+      axis_name: the device axis inside ``shard_map``, or None on one device.
+
+    Returns:
+      (state, metrics): the next state and scalar metrics (identical on all devices).
+    """
+    model = make_model(config, env.action_size)
+    benv = batched_env(env)
+    k_rollout, k_update = jax.random.split(key)
+    carry = RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
+    carry, transitions, last_value = rollout(
+        config, benv, model, env_params, state.params, state.obs_stats, carry, k_rollout,
+        axis_name,
+    )
+    advantage, target = gae(
+        transitions.reward,
+        transitions.value,
+        last_value,
+        transitions.done,
+        transitions.truncated,
+        transitions.bootstrap_value,
+        config.gamma,
+        config.gae_lambda,
+    )
+    epoch = functools.partial(
+        update_epoch, config, model, state.obs_stats, axis_name, transitions, advantage,
+        target, state.core,
+    )
+    update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
+    update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs))
+    obs_stats = normalize.update_stats(state.obs_stats, transitions.obs, axis_name)
+
+    metrics = {
+        "loss/policy": jnp.mean(infos.policy),
+        "loss/value": jnp.mean(infos.value),
+        "loss/entropy": jnp.mean(infos.entropy),
+        "ppo/approx_kl": jnp.mean(infos.approx_kl),
+        "ppo/kl": jnp.mean(infos.kl),
+        "ppo/clipfrac": jnp.mean(infos.clipfrac),
+        "ppo/explained_variance": explained_variance(transitions.value, target, axis_name),
+        "ppo/lr": update.lr,
+        "rollout/reward": _pmean(jnp.mean(transitions.reward), axis_name),
+        **episode_metrics(transitions.metrics, transitions.done, axis_name),
+    }
+    new_state = TrainState(
+        params=update.params,
+        opt_state=update.opt_state,
+        obs_stats=obs_stats,
+        lr=update.lr,
+        env_state=carry.env_state,
+        core=carry.core,
+        start=carry.start,
+        iteration=state.iteration + 1,
+    )
+    return new_state, metrics
+
+
+def init_train_state(
+    config: PPOConfig, env: Env, env_params: Any, key: jax.Array
+) -> TrainState:
+    """A fresh train state: initial parameters, reset environments, zero core.
+
+    Pure and jittable (and vmappable over ``key`` to train several seeds at once).
+    """
+    model = make_model(config, env.action_size)
+    benv = batched_env(env)
+    k_params, k_env = jax.random.split(key)
+    env_state = benv.reset(env_params, jax.random.split(k_env, config.num_envs))
+    core = networks.initial_core(config.network, config.num_envs)
+    start = jnp.ones(config.num_envs, bool)
+    one_obs = jax.tree_util.tree_map(lambda x: x[:1], env_state.obs)
+    params = model.init(k_params, networks.initial_core(config.network, 1), one_obs, start[:1])
+    single_obs = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
+    return TrainState(
+        params=params,
+        opt_state=make_optimizer(config).init(params),
+        obs_stats=normalize.init_stats(single_obs, config.normalize_fields),
+        lr=jnp.float32(config.learning_rate),
+        env_state=env_state,
+        core=core,
+        start=start,
+        iteration=jnp.int32(0),
+    )
+
+
+# ----------------------------------------------------------------------------- sharding
+
+
+def state_specs(state: TrainState) -> TrainState:
+    """PartitionSpec prefix tree of a TrainState: env arrays split over AXIS."""
+    del state
+    return TrainState(
+        params=P(),
+        opt_state=P(),
+        obs_stats=P(),
+        lr=P(),
+        env_state=P(AXIS),
+        core=P(None, AXIS),
+        start=P(AXIS),
+        iteration=P(),
+    )
+
+
+def state_shardings(mesh: Mesh) -> TrainState:
+    """NamedSharding prefix tree of a TrainState on ``mesh``."""
+    return jax.tree_util.tree_map(
+        lambda spec: NamedSharding(mesh, spec),
+        state_specs(None),
+        is_leaf=lambda x: isinstance(x, P),
+    )
+
+
+def check_mesh(config: PPOConfig, mesh: Mesh) -> None:
+    """Raises ValueError when the environments do not split evenly over the mesh."""
+    devices = mesh.shape[AXIS]
+    per_device = config.num_envs // devices
+    if config.num_envs % devices or per_device % config.num_minibatches:
+        raise ValueError(
+            f"num_envs ({config.num_envs}) must be a multiple of devices x num_minibatches "
+            f"({devices} x {config.num_minibatches}); pick e.g. --num-envs "
+            f"{devices * config.num_minibatches * max(1, per_device // config.num_minibatches)}"
+        )
+
+
+def make_init(config: PPOConfig, env: Env, mesh: Mesh):
+    """Jitted ``(env_params, key) -> TrainState``, laid out on ``mesh``."""
+    check_mesh(config, mesh)
+    return jax.jit(
+        functools.partial(init_train_state, config, env), out_shardings=state_shardings(mesh)
+    )
+
+
+def make_train_step(config: PPOConfig, env: Env, mesh: Mesh):
+    """Jitted, data-parallel ``(env_params, state, key) -> (state, metrics)``.
+
+    The iteration runs under ``shard_map`` over ``mesh``'s AXIS: each device rolls out
+    its slice of the environments and gradients are averaged with ``pmean``. The state
+    is donated, so its buffers are reused for the next one.
+    """
+    check_mesh(config, mesh)
+    fn = functools.partial(train_iteration, config, env, axis_name=AXIS)
+    specs = state_specs(None)
+    sharded = jax.shard_map(
+        fn,
+        mesh=mesh,
+        in_specs=(P(), specs, P()),
+        out_specs=(specs, P()),
+    )
+    return jax.jit(sharded, donate_argnums=(1,))
