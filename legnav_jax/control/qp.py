@@ -19,14 +19,15 @@ point method with a ``while_loop`` costs the slowest member's iteration count fo
 
 Convergence criteria (OSQP's, on the unscaled problem, in the infinity norm)::
 
-    r_p = ||A x - z||          <= eps_abs + eps_rel max(||A x||, ||z||)
-    r_d = ||P x + q + A^T y||  <= eps_abs + eps_rel max(||P x||, ||A^T y||, ||q||)
+    r_p = max(||A x - z||, ||z - clip(z, l, u)||) <= eps_abs + eps_rel max(||A x||, ||z||)
+    r_d = ||P x + q + A^T y|| <= eps_abs + eps_rel max(||P x||, ||A^T y||, ||q||)
 
-where ``z`` is the projection of ``A x`` onto [l, u] tracked by ADMM and ``y`` the constraint
-multipliers. The solver does not stop early when they hold; it reports them in
-:class:`Solution` (``converged``, ``primal_residual``, ``dual_residual``). An infeasible or
-non-convex instance never converges: ``converged`` is False and the iterates stay finite
-(non-finite values are replaced by zeros), so a caller can fall back safely.
+where ``z`` is the projection of ``A x`` onto [l, u] tracked by ADMM (the second term of r_p
+only matters for crossed bounds, l > u) and ``y`` the constraint multipliers. The solver
+does not stop early when they hold; it reports them in :class:`Solution` (``converged``,
+``primal_residual``, ``dual_residual``). An infeasible or non-convex instance never
+converges: ``converged`` is False and the iterates stay finite (non-finite values are
+replaced by zeros), so a caller can fall back safely.
 """
 
 from __future__ import annotations
@@ -158,10 +159,11 @@ class Solution:
       x: [n] primal solution.
       z: [m] projected constraint values (feed back as a warm start).
       y: [m] constraint multipliers (feed back as a warm start).
-      primal_residual: scalar ||A x - z||_inf.
+      primal_residual: scalar max(||A x - z||_inf, bound violation of z).
       dual_residual: scalar ||P x + q + A^T y||_inf.
       converged: scalar bool, both residuals within the tolerances of :class:`ADMMConfig`.
-      finite: scalar bool, False if any iterate became non-finite (it was zeroed).
+      finite: scalar bool, False if any iterate became non-finite (the iterates were then
+        zeroed and ADMM went on from zero).
     """
 
     x: jax.Array
@@ -269,10 +271,12 @@ def _admm_step(sqp: _Scaled, factor, rho_vec: jax.Array, config: ADMMConfig,
     return _Iterate(x=x, z=z, y=y)
 
 
-def _residuals(p: jax.Array, q: jax.Array, ax: jax.Array, aty: jax.Array, it: _Iterate):
+def _residuals(p: jax.Array, q: jax.Array, lower: jax.Array, upper: jax.Array, ax: jax.Array,
+               aty: jax.Array, it: _Iterate):
     """Primal/dual residuals and their normalisers (infinity norms)."""
     px = p @ it.x
-    prim = jnp.max(jnp.abs(ax - it.z))
+    outside = jnp.maximum(jnp.maximum(lower - it.z, it.z - upper), 0.0)
+    prim = jnp.maximum(jnp.max(jnp.abs(ax - it.z)), jnp.max(outside))
     dual = jnp.max(jnp.abs(px + q + aty))
     prim_norm = jnp.maximum(jnp.max(jnp.abs(ax)), jnp.max(jnp.abs(it.z)))
     dual_norm = jnp.maximum(
@@ -282,7 +286,8 @@ def _residuals(p: jax.Array, q: jax.Array, ax: jax.Array, aty: jax.Array, it: _I
 
 
 def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate) -> jax.Array:
-    prim, dual, prim_norm, dual_norm = _residuals(sqp.P, sqp.q, sqp.ax(it.x), sqp.aty(it.y), it)
+    prim, dual, prim_norm, dual_norm = _residuals(sqp.P, sqp.q, sqp.l, sqp.u, sqp.ax(it.x),
+                                                  sqp.aty(it.y), it)
     ratio = (prim / (prim_norm + 1e-10)) / (dual / (dual_norm + 1e-10) + 1e-10)
     new = rho * jnp.sqrt(ratio)
     new = jnp.where(jnp.isfinite(new), new, rho)
@@ -326,10 +331,10 @@ def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution
     warm = WarmStart.zeros(n, m) if warm is None else warm
     sqp = _equilibrate(qp, config.ruiz_iterations)
     it = _Iterate(x=warm.x / sqp.d, z=sqp.e * warm.z, y=sqp.c * warm.y / sqp.e)
-    it, _ = _finite(it)
+    it, finite = _finite(it)
 
     def segment(carry, _):
-        it, rho = carry
+        it, rho, finite = carry
         rho_vec = _rho_vector(rho, sqp, config)
         factor = _factor(sqp, rho_vec, config)
 
@@ -337,13 +342,16 @@ def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution
             return _admm_step(sqp, factor, rho_vec, config, it), None
 
         it, _ = jax.lax.scan(body, it, None, length=config.iterations_per_rho)
-        it, _ = _finite(it)
-        return (it, _adapt_rho(rho, sqp, it)), None
+        it, ok = _finite(it)
+        return (it, _adapt_rho(rho, sqp, it), finite & ok), None
 
     rho0 = jnp.asarray(config.rho, qp.q.dtype)
-    (it, _), _ = jax.lax.scan(segment, (it, rho0), None, length=config.rho_updates + 1)
+    (it, _, finite), _ = jax.lax.scan(segment, (it, rho0, finite), None,
+                                      length=config.rho_updates + 1)
     it, ok = _finite(_Iterate(x=sqp.d * it.x, z=it.z / sqp.e, y=sqp.e * it.y / sqp.c))
-    prim, dual, prim_norm, dual_norm = _residuals(qp.P, qp.q, qp.A @ it.x, qp.A.T @ it.y, it)
+    ok = ok & finite
+    prim, dual, prim_norm, dual_norm = _residuals(qp.P, qp.q, qp.l, qp.u, qp.A @ it.x,
+                                                  qp.A.T @ it.y, it)
     converged = (
         ok
         & (prim <= config.eps_abs + config.eps_rel * prim_norm)
