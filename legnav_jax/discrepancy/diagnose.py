@@ -1,0 +1,230 @@
+"""Diagnosis: which effects of the vocabulary the measured data show, found blind.
+
+Forward selection per axis. Each round tests every effect not yet in an axis's model with
+a likelihood-ratio test against that model (chi-square reference, degrees of freedom from
+:data:`DOF`), controls the family-wise error over all effect x axis tests of the round
+with Holm's step-down procedure, and on each axis adds the significant effect with the
+largest ratio, but only if it also lowers the episode-wise cross-validated NLL of the
+training episodes (so an effect that fits noise cannot win). It stops when no axis
+gains an effect.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from legnav_jax.discrepancy.fit import DOF, EFFECTS, AxisData, fit_axis, nll
+from legnav_jax.discrepancy.log import Log
+from legnav_jax.discrepancy.model import AXES, AxisParams, ExtendedModel
+
+
+@dataclasses.dataclass(frozen=True)
+class DiagnosisConfig:
+    """How the diagnosis decides."""
+
+    alpha: float = 0.01
+    """Family-wise error rate of each round's tests (Holm-Bonferroni)."""
+    folds: int = 3
+    """Episode folds of the cross-validation that must confirm an effect."""
+    effects: tuple[str, ...] = EFFECTS
+    """Effects to test (default: the whole vocabulary)."""
+    max_rounds: int = 4
+    """Most effects added per axis."""
+
+    def __post_init__(self):
+        if not 0.0 < self.alpha < 1.0:
+            raise ValueError(f"alpha must be in (0, 1), got {self.alpha}")
+        if self.folds < 2:
+            raise ValueError(f"folds must be >= 2, got {self.folds}")
+        unknown = set(self.effects) - set(EFFECTS)
+        if unknown:
+            raise ValueError(f"unknown effects {sorted(unknown)}; known: {', '.join(EFFECTS)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Test:
+    """One likelihood-ratio test of an effect on an axis against the axis's current model."""
+
+    round: int
+    name: str
+    axis: str
+    statistic: float
+    df: int
+    p_value: float
+    p_holm: float
+    nll_gain_per_step: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Effect:
+    """An effect found: its fitted parameters and the evidence for it."""
+
+    name: str
+    axis: str
+    params: dict[str, float]
+    evidence: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Diagnosis:
+    """Result of :func:`diagnose`.
+
+    Attributes:
+      effects: effects found, most explanatory first.
+      model: the extended model fitted on the training episodes.
+      tests: every test run, by round.
+    """
+
+    effects: tuple[Effect, ...]
+    model: ExtendedModel
+    tests: tuple[Test, ...]
+
+
+def holm(p_values: np.ndarray) -> np.ndarray:
+    """Holm-Bonferroni adjusted p-values [m] for raw p-values [m]."""
+    p = np.asarray(p_values, np.float64)
+    order = np.argsort(p)
+    m = len(p)
+    adjusted = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    out = np.empty(m)
+    out[order] = np.minimum(adjusted, 1.0)
+    return out
+
+
+def effect_params(name: str, p: AxisParams, axis: int, dt: float) -> dict[str, float]:
+    """The fitted parameters that describe effect ``name`` on an axis, in report units."""
+    if name == "bias":
+        return {"offset": p.bias}
+    if name == "scale":
+        return {"gain": p.gain}
+    if name == "heteroscedastic":
+        return {"slope": p.slope, "std0": p.std0}
+    if name == "coupling":
+        return {AXES[b]: p.coupling[b] for b in range(3) if b != axis}
+    if name == "latency":
+        return {"steps": p.delay, "seconds": p.delay * dt}
+    if name == "lag":
+        tau = math.inf if p.alpha >= 1.0 else -dt / math.log(1.0 - p.alpha)
+        return {"alpha": p.alpha, "time_constant_s": tau}
+    if name == "deadband":
+        return {"threshold": p.deadband}
+    if name == "saturation":
+        return {"limit": p.saturation}
+    return {"dof": p.dof, "scale": p.std0}
+
+
+def folds_of(n: int, k: int, seed: int = 0) -> list[np.ndarray]:
+    """``k`` disjoint episode index sets covering 0..n-1, shuffled with ``seed``."""
+    return np.array_split(np.random.default_rng(seed).permutation(n), k)
+
+
+def cv_nll(log: Log, axis: int, start: AxisParams, effects: frozenset[str], folds: int) -> float:
+    """Cross-validated NLL of one axis: fit on k-1 episode folds, score the k-th, summed."""
+    total = 0.0
+    parts = folds_of(len(log.episodes), folds)
+    for i, held in enumerate(parts):
+        train = np.concatenate([f for j, f in enumerate(parts) if j != i])
+        fitted, _ = fit_axis(AxisData.of(log.subset(train), axis), start, effects)
+        total += nll(fitted, AxisData.of(log.subset(held), axis))
+    return total
+
+
+def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisConfig()
+             ) -> Diagnosis:
+    """Finds the effects in ``log`` (training episodes) relative to ``base``.
+
+    Args:
+      log: training episodes; at least ``config.folds`` of them.
+      base: the simulator's model; disabled effects keep its values.
+      config: significance level, folds, effects tested.
+
+    Returns:
+      The effects found (ordered by NLL gain per step), the fitted model, all tests.
+    """
+    if len(log.episodes) < config.folds:
+        raise ValueError(
+            f"diagnosis needs at least {config.folds} training episodes, got "
+            f"{len(log.episodes)}; log more episodes or lower folds"
+        )
+    data = [AxisData.of(log, a) for a in range(3)]
+    steps = log.steps
+    chosen: list[frozenset[str]] = [frozenset()] * 3
+    fits = [fit_axis(data[a], base.axes[a], chosen[a]) for a in range(3)]
+    cv = [math.nan] * 3
+    open_axes = [True] * 3
+    effects: list[Effect] = []
+    tests: list[Test] = []
+    for rnd in range(config.max_rounds):
+        candidates = []
+        for a in range(3):
+            if not open_axes[a]:
+                continue
+            for name in config.effects:
+                if name in chosen[a]:
+                    continue
+                alt = fit_axis(data[a], base.axes[a], chosen[a] | {name})
+                lr = max(2.0 * (fits[a][1] - alt[1]), 0.0)
+                candidates.append((a, name, lr, float(stats.chi2.sf(lr, DOF[name])), alt))
+        if not candidates:
+            break
+        adjusted = holm(np.array([c[3] for c in candidates]))
+        for (a, name, lr, p, _), p_adj in zip(candidates, adjusted, strict=True):
+            tests.append(Test(rnd, name, AXES[a], lr, DOF[name], p, float(p_adj),
+                              lr / 2.0 / steps))
+        added = False
+        for a in range(3):
+            mine = sorted(
+                (c + (p_adj,) for c, p_adj in zip(candidates, adjusted, strict=True)
+                 if c[0] == a and p_adj < config.alpha),
+                key=lambda c: -c[2],
+            )
+            accepted = False
+            for _, name, lr, p, alt, p_adj in mine:
+                if math.isnan(cv[a]):
+                    cv[a] = cv_nll(log, a, base.axes[a], chosen[a], config.folds)
+                cv_alt = cv_nll(log, a, base.axes[a], chosen[a] | {name}, config.folds)
+                if cv_alt >= cv[a]:
+                    continue
+                effects.append(Effect(name, AXES[a], {}, {
+                    "round": rnd, "statistic": lr, "df": DOF[name], "p_value": p,
+                    "p_holm": float(p_adj), "nll_gain_per_step": lr / 2.0 / steps,
+                    "cv_nll_gain_per_step": (cv[a] - cv_alt) / steps,
+                }))
+                chosen[a], fits[a], cv[a] = chosen[a] | {name}, alt, cv_alt
+                accepted = added = True
+                break
+            open_axes[a] = open_axes[a] and accepted
+        if not added:
+            break
+    axes = tuple(
+        fits[a][0] if chosen[a] else _effective_base(base.axes[a], data[a]) for a in range(3))
+    model = ExtendedModel.from_axes(axes, log.dt)
+    effects = [dataclasses.replace(e, params=effect_params(
+        e.name, axes[AXES.index(e.axis)], AXES.index(e.axis), log.dt)) for e in effects]
+    effects.sort(key=lambda e: -e.evidence["nll_gain_per_step"])
+    return Diagnosis(tuple(effects), model, tuple(tests))
+
+
+def _effective_base(p: AxisParams, d: AxisData) -> AxisParams:
+    """The base axis as declared, its noise scale fitted only where it declares none."""
+    if p.std0 > 0:
+        return p
+    fitted, _ = fit_axis(d, p, frozenset())
+    return fitted
+
+
+def effective_base(base: ExtendedModel, log: Log) -> ExtendedModel:
+    """``base`` with a fitted noise scale on axes that declare zero noise (e.g. ``none``)."""
+    return ExtendedModel.from_axes(
+        tuple(_effective_base(p, AxisData.of(log, a)) for a, p in enumerate(base.axes)), log.dt)

@@ -1,0 +1,229 @@
+"""Measured logs: the CSV format of DESIGN.md, read with checks, and written from arrays.
+
+One row per control step: ``episode, t, cmd_vx, cmd_vy, cmd_wz, vx, vy, wz`` (body-frame
+command over [t, t + dt) and the measured mean body velocity over the same interval; m/s
+and rad/s). Extra columns are ignored. Rows of one episode are consecutive and in time
+order. Error messages name CSV lines (the header is line 1).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("episode", "t", "cmd_vx", "cmd_vy", "cmd_wz", "vx", "vy", "wz")
+"""Required CSV columns, in the order :func:`write_log` writes them."""
+
+MIN_STEPS = 2
+"""Fewest rows an episode may have (its dt must be measurable)."""
+
+DT_RTOL = 1e-3
+"""Relative tolerance on dt within and across episodes."""
+
+MAX_YAW_RATE = 6.0
+"""rad/s; faster than any legged robot turns (Spot and A1 stay below about 3 rad/s), so
+larger |wz| or |cmd_wz| means the log is in deg/s."""
+
+DEG_RATIO_BAND = (30.0, 110.0)
+"""A least-squares wz / cmd_wz ratio inside this band (180 / pi = 57.3 at its centre)
+means one of the two columns is in deg/s and the other in rad/s."""
+
+_SHOWN = 5  # lines named in an error message
+
+
+def _lines(lines: np.ndarray) -> str:
+    shown = ", ".join(str(int(n)) for n in lines[:_SHOWN])
+    more = f" and {len(lines) - _SHOWN} more" if len(lines) > _SHOWN else ""
+    return f"line{'s' if len(lines) > 1 else ''} {shown}{more}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Log:
+    """A measured log as padded per-episode arrays (host NumPy data).
+
+    Attributes:
+      episodes: [E] episode ids as written in the CSV.
+      dt: control step, s.
+      cmd: [E, T, 3] commanded (vx, vy, wz); m/s, m/s, rad/s; zero past an episode's end.
+      vel: [E, T, 3] measured (vx, vy, wz); zero past an episode's end.
+      mask: [E, T] bool, True on real steps.
+      lines: [E, T] CSV line of each step (0 on padding).
+    """
+
+    episodes: tuple[str, ...]
+    dt: float
+    cmd: np.ndarray
+    vel: np.ndarray
+    mask: np.ndarray
+    lines: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return int(self.mask.sum())
+
+    def subset(self, index: np.ndarray) -> Log:
+        """The episodes at ``index`` ([K] ints)."""
+        index = np.asarray(index)
+        return Log(tuple(self.episodes[i] for i in index), self.dt, self.cmd[index],
+                   self.vel[index], self.mask[index], self.lines[index])
+
+
+def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
+    too_fast = (np.abs(cmd[:, 2]) > MAX_YAW_RATE) | (np.abs(vel[:, 2]) > MAX_YAW_RATE)
+    if too_fast.any():
+        raise ValueError(
+            f"|wz| or |cmd_wz| above {MAX_YAW_RATE} rad/s at {_lines(lines[too_fast])}: "
+            "angular velocities look like deg/s; convert both columns to rad/s "
+            "(multiply by pi / 180)"
+        )
+    turning = np.abs(cmd[:, 2]) > 1e-3
+    if turning.sum() >= 5:
+        c, w = cmd[turning, 2], vel[turning, 2]
+        ratio = float(c @ w / (c @ c))
+        lo, hi = DEG_RATIO_BAND
+        if lo <= abs(ratio) <= hi or lo <= abs(1.0 / ratio if ratio else math.inf) <= hi:
+            raise ValueError(
+                f"wz / cmd_wz is about {ratio:.3g} over {_lines(lines[turning])}: one of the "
+                "two columns is in deg/s and the other in rad/s (180 / pi = 57.3); convert "
+                "both to rad/s"
+            )
+
+
+def read_log(path: str | Path) -> Log:
+    """Reads and checks a measured log.
+
+    Raises:
+      ValueError: missing file or columns, non-numeric or NaN values, an episode with
+        fewer than MIN_STEPS rows or split over non-consecutive rows, non-increasing or
+        non-uniform t, dt differing between episodes, angular velocities in deg/s.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"log {path} does not exist")
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        header = [h.strip() for h in reader.fieldnames or []]
+        missing = [c for c in COLUMNS if c not in header]
+        if missing:
+            raise ValueError(
+                f"log {path} lacks columns {missing}; need {', '.join(COLUMNS)} "
+                f"(found {', '.join(header) or 'no header'})"
+            )
+        reader.fieldnames = header
+        ids, values, bad = [], [], []
+        for n, row in enumerate(reader, start=2):
+            ids.append((row["episode"] or "").strip())
+            try:
+                values.append([float(row[c]) for c in COLUMNS[1:]])
+            except (TypeError, ValueError):
+                values.append([math.nan] * (len(COLUMNS) - 1))
+            if not ids[-1] or not all(math.isfinite(v) for v in values[-1]):
+                bad.append(n)
+    if bad:
+        raise ValueError(
+            f"log {path}: empty, non-numeric or NaN/inf values at {_lines(np.array(bad))}; "
+            "every row needs a finite number in each of " + ", ".join(COLUMNS)
+        )
+    if not values:
+        raise ValueError(f"log {path} has no data rows")
+    data = np.asarray(values, np.float64)
+    all_lines = np.arange(2, len(values) + 2)
+    _check_units(data[:, 1:4], data[:, 4:7], all_lines)
+
+    order: list[str] = []
+    starts: dict[str, int] = {}
+    counts: dict[str, int] = {}
+    for i, e in enumerate(ids):
+        counts[e] = counts.get(e, 0) + 1
+        if e not in starts:
+            starts[e] = i
+            order.append(e)
+        elif ids[i - 1] != e:
+            raise ValueError(
+                f"log {path}: episode {e!r} continues at line {i + 2} after other episodes; "
+                "rows of one episode must be consecutive"
+            )
+    bounds = [(starts[e], starts[e] + counts[e]) for e in order]
+    short = [(e, a, b) for e, (a, b) in zip(order, bounds, strict=True) if b - a < MIN_STEPS]
+    if short:
+        e, a, b = short[0]
+        raise ValueError(
+            f"log {path}: episode {e!r} ({_lines(all_lines[a:b])}) has {b - a} row(s); each "
+            f"episode needs at least {MIN_STEPS} (and {len(short)} episode(s) are this short)"
+        )
+    dts = []
+    for e, (a, b) in zip(order, bounds, strict=True):
+        steps = np.diff(data[a:b, 0])
+        dt = float(np.median(steps))
+        off = np.abs(steps - dt) > DT_RTOL * abs(dt)
+        if dt <= 0 or off.any():
+            rows = all_lines[a + 1:b][off] if off.any() else all_lines[a:b]
+            raise ValueError(
+                f"log {path}: episode {e!r} has non-uniform or non-increasing t at "
+                f"{_lines(rows)} (median dt {dt:.4g} s); resample to one dt per control step"
+            )
+        dts.append(dt)
+    dt = float(np.median(dts))
+    odd = [e for e, d in zip(order, dts, strict=True) if abs(d - dt) > DT_RTOL * dt]
+    if odd:
+        raise ValueError(
+            f"log {path}: episodes {odd[:_SHOWN]} have a dt other than {dt:.4g} s; "
+            "all episodes need one control step"
+        )
+    horizon = max(b - a for a, b in bounds)
+    shape = (len(order), horizon)
+    cmd, vel = np.zeros(shape + (3,)), np.zeros(shape + (3,))
+    mask, lines = np.zeros(shape, bool), np.zeros(shape, np.int64)
+    for i, (a, b) in enumerate(bounds):
+        cmd[i, : b - a], vel[i, : b - a] = data[a:b, 1:4], data[a:b, 4:7]
+        mask[i, : b - a], lines[i, : b - a] = True, all_lines[a:b]
+    return Log(tuple(order), dt, cmd, vel, mask, lines)
+
+
+def write_log(
+    path: str | Path,
+    cmd: np.ndarray,
+    vel: np.ndarray,
+    dt: float,
+    mask: np.ndarray | None = None,
+    episodes: list[str] | None = None,
+) -> Path:
+    """Writes (command, achieved velocity) sequences as a measured-log CSV, atomically.
+
+    This is how any simulator's rollouts become a "measured" log for the analysis.
+
+    Args:
+      path: output .csv.
+      cmd: [B, T, 3] commanded (vx, vy, wz) per episode and step; m/s, m/s, rad/s.
+      vel: [B, T, 3] achieved mean body velocity over each step.
+      dt: control step, s.
+      mask: optional [B, T] bool, True on real steps (episodes may end early).
+      episodes: optional [B] episode ids (default 0..B-1).
+    """
+    cmd, vel = np.asarray(cmd, np.float64), np.asarray(vel, np.float64)
+    if cmd.ndim != 3 or cmd.shape[-1] != 3 or vel.shape != cmd.shape:
+        raise ValueError(f"cmd and vel must both be [B, T, 3]; got {cmd.shape}, {vel.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    mask = np.ones(cmd.shape[:2], bool) if mask is None else np.asarray(mask, bool)
+    episodes = [str(i) for i in range(len(cmd))] if episodes is None else list(episodes)
+    if mask.shape != cmd.shape[:2] or len(episodes) != len(cmd):
+        raise ValueError(f"mask must be {cmd.shape[:2]} and episodes {len(cmd)} long")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        for e, name in enumerate(episodes):
+            for t in np.flatnonzero(mask[e]):
+                w.writerow([name, f"{t * dt:.6g}", *(f"{x:.6g}" for x in cmd[e, t]),
+                            *(f"{x:.6g}" for x in vel[e, t])])
+    os.replace(tmp, path)
+    return path
