@@ -43,7 +43,8 @@ def main() -> None:
         ax.plot(*goal, "r*")
         for x0, y0, x1, y1 in lay.boxes:
             ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="k"))
-        ax.set_title(f"seed {seed}: {lay.num_boxes} boxes, {lay.extent[0]:.2f} x {lay.extent[1]:.2f} m")
+        width, depth = lay.extent
+        ax.set_title(f"seed {seed}: {lay.num_boxes} boxes, {width:.2f} x {depth:.2f} m")
         ax.set_xlim(0, size)
         ax.set_ylim(0, size)
         ax.set_aspect("equal")

@@ -123,12 +123,26 @@ def inflated_free(
     """
     if not np.isfinite(radius) or radius < 0:
         raise ValueError(f"inflation radius must be finite and >= 0 m, got {radius}")
+    boxes = _check_boxes(boxes)
+    rows, cols = shape
     x, y = cell_centres(resolution, shape)
     to_border = np.minimum(np.minimum(x, extent[0] - x), np.minimum(y, extent[1] - y))
-    clear = box_distance(boxes, x, y)
-    if radius == 0.0:
-        return (clear > 0.0) & (to_border > 0.0)
-    return (clear >= radius) & (to_border >= radius)
+    free = to_border > 0.0 if radius == 0.0 else to_border >= radius
+    # Only cells within ``radius`` of a box's bounding rectangle can be blocked by it, so
+    # each box is tested on that window alone.
+    for x0, y0, x1, y1 in boxes:
+        j0 = max(int(np.floor((x0 - radius) / resolution)) - 1, 0)
+        j1 = min(int(np.ceil((x1 + radius) / resolution)) + 1, cols)
+        i0 = max(int(np.floor((y0 - radius) / resolution)) - 1, 0)
+        i1 = min(int(np.ceil((y1 + radius) / resolution)) + 1, rows)
+        if j0 >= j1 or i0 >= i1:
+            continue
+        wx, wy = x[i0:i1, j0:j1], y[i0:i1, j0:j1]
+        gx = np.maximum(np.maximum(x0 - wx, wx - x1), 0.0)
+        gy = np.maximum(np.maximum(y0 - wy, wy - y1), 0.0)
+        dist = np.hypot(gx, gy)
+        free[i0:i1, j0:j1] &= dist > 0.0 if radius == 0.0 else dist >= radius
+    return free
 
 
 def point_to_cell(xy: np.ndarray, resolution: float = RESOLUTION) -> np.ndarray:

@@ -5,7 +5,7 @@ four outer walls, interior walls (``wall_thickness`` thick) that each leave one 
 optional corridors (a strip between two parallel walls, each with a doorway) and
 furniture boxes inside the rooms. The split tree with one doorway per wall connects every
 room; later walls keep clear of earlier doorways, and a furniture box is kept only when
-the free space, inflated by ``clearance_radius``, stays one connected region. Every
+the free space, inflated by each of ``clearance_radii``, stays one connected region. Every
 coordinate is snapped to ``snap`` m (the grid's cell size), so walls lie on cell borders.
 Generation is deterministic from the seed.
 """
@@ -40,8 +40,9 @@ class LayoutConfig:
       door_clearance: a later wall keeps at least this far from an earlier doorway.
       clutter_range: (fewest, most) furniture boxes tried per room.
       clutter_size_range: side length range of a furniture box.
-      clearance_radius: inflation radius of the connectivity check; at least the largest
-        robot's inscribed radius (Spot's 0.25 m).
+      clearance_radii: the free space inflated by each of these radii must be one
+        connected region: the robots' inscribed radii (A1 0.15, Aliengo 0.155, Spot
+        0.25 m) and a margin above the largest.
       max_wall_boxes: splitting stops before walls exceed this many boxes, leaving the
         rest of ``MAX_BOXES`` to furniture.
       snap: every coordinate is a multiple of this (the grid's cell size).
@@ -59,7 +60,7 @@ class LayoutConfig:
     door_clearance: float = 0.6
     clutter_range: tuple[int, int] = (0, 3)
     clutter_size_range: tuple[float, float] = (0.3, 1.0)
-    clearance_radius: float = 0.3
+    clearance_radii: tuple[float, ...] = (0.15, 0.155, 0.25, 0.3)
     max_wall_boxes: int = 30
     snap: float = grid.RESOLUTION
     max_attempts: int = 50
@@ -96,7 +97,8 @@ class Layout:
             raise ValueError(f"Layout boxes must have shape [n, 4], got {boxes.shape}")
         if boxes.shape[0] > MAX_BOXES:
             raise ValueError(f"Layout has {boxes.shape[0]} boxes; at most {MAX_BOXES} fit")
-        ex, ey = (float(v) for v in self.extent)
+        # float32 like the saved files, so a loaded layout equals the generated one.
+        ex, ey = (float(np.float32(v)) for v in self.extent)
         if not (0 < ex <= grid.MAX_EXTENT + 1e-6 and 0 < ey <= grid.MAX_EXTENT + 1e-6):
             raise ValueError(f"Layout extent {self.extent} must lie in (0, {grid.MAX_EXTENT}] m")
         object.__setattr__(self, "boxes", boxes)
@@ -241,10 +243,14 @@ class _Builder:
             self.split(child)
 
 
-def _connected(free: np.ndarray) -> bool:
-    """Whether the free cells form exactly one 4-connected region."""
-    _, count = ndimage.label(free)
-    return count == 1
+def _connected(clear: np.ndarray, to_border: np.ndarray, radii: tuple[float, ...]) -> bool:
+    """Whether, for every radius, the cells at least that far from every box and from
+    the border form exactly one 4-connected region."""
+    for r in radii:
+        _, count = ndimage.label((clear >= r) & (to_border >= r))
+        if count != 1:
+            return False
+    return True
 
 
 def _try_layout(rng: np.random.Generator, config: LayoutConfig, seed: int) -> Layout | None:
@@ -259,10 +265,10 @@ def _try_layout(rng: np.random.Generator, config: LayoutConfig, seed: int) -> La
     if walls.shape[0] > config.max_wall_boxes:
         return None
     x, y = grid.cell_centres()
-    r = config.clearance_radius
-    inside = np.minimum(np.minimum(x, ex - x), np.minimum(y, ey - y)) >= r
+    radii = config.clearance_radii
+    to_border = np.minimum(np.minimum(x, ex - x), np.minimum(y, ey - y))
     clear = grid.box_distance(walls, x, y)
-    if not _connected(inside & (clear >= r)):
+    if not _connected(clear, to_border, radii):
         return None
     boxes = [tuple(w) for w in walls]
     lo_s, hi_s = config.clutter_size_range
@@ -278,7 +284,7 @@ def _try_layout(rng: np.random.Generator, config: LayoutConfig, seed: int) -> La
             cx, cy = min(max(cx, room.x0), room.x1 - sx), min(max(cy, room.y0), room.y1 - sy)
             box = (cx, cy, cx + sx, cy + sy)
             new_clear = np.minimum(clear, grid.box_distance(np.asarray([box]), x, y))
-            if _connected(inside & (new_clear >= r)):
+            if _connected(new_clear, to_border, radii):
                 boxes.append(box)
                 clear = new_clear
     return Layout(np.asarray(boxes, np.float32), (ex, ey), seed)
@@ -292,8 +298,8 @@ def generate(seed: int, config: LayoutConfig = LayoutConfig()) -> Layout:
       config: generation settings.
 
     Returns:
-      A layout with at most MAX_BOXES boxes whose free space, inflated by
-      ``config.clearance_radius``, is one connected region.
+      A layout with at most MAX_BOXES boxes whose free space, inflated by each of
+      ``config.clearance_radii``, is one connected region.
 
     Raises:
       ValueError: a negative seed.
@@ -308,5 +314,5 @@ def generate(seed: int, config: LayoutConfig = LayoutConfig()) -> Layout:
             return layout
     raise RuntimeError(
         f"no connected layout for seed {seed} in {config.max_attempts} attempts; "
-        "raise max_attempts or lower clearance_radius / clutter"
+        "raise max_attempts or lower clearance_radii / clutter"
     )

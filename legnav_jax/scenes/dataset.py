@@ -1,0 +1,279 @@
+"""The shipped default scene set, split by scene into train / val / test.
+
+Layouts ship in ``legnav_jax/scenes/data/{train,val,test}.npz`` (built by
+``python -m legnav_jax.scenes.dataset build``); each split draws its seeds from its own
+range, so no scene is in two splits. Episodes and geodesic fields are generated per
+robot when a split is loaded (deterministic, fields cached on disk). Val mirrors the
+paper's HM3D + Gibson validation split (110 scenes x 10 episodes, one goal each); train
+shares each goal's field among many starts to keep device memory modest.
+
+``python -m legnav_jax.scenes.dataset bench`` times loading a split cold and warm and
+the device lookup; it writes JSON through ``legnav_jax.bench.common.write_result``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import tempfile
+import time
+import zlib
+from collections.abc import Sequence
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from legnav_jax import robots
+from legnav_jax.robots import Robot
+from legnav_jax.scenes import geodesic, grid, io, layout
+from legnav_jax.scenes.episodes import EpisodeConfig, sample_episodes
+from legnav_jax.scenes.layout import MAX_BOXES, Layout
+from legnav_jax.scenes.types import EpisodeSet, SceneBank
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+"""Folder of the shipped split files."""
+DEFAULT_EPISODES = EpisodeConfig()
+"""Episode filters of the default set (Habitat's PointNav generator)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SplitSpec:
+    """One split of the default set.
+
+    Attributes:
+      num_scenes: scenes shipped in the split.
+      first_seed: layout seeds are ``first_seed + k`` for scene ``k``.
+      goals_per_scene: goals (and geodesic fields) per scene at the default size.
+      episodes_per_goal: starts sampled per goal.
+    """
+
+    num_scenes: int
+    first_seed: int
+    goals_per_scene: int
+    episodes_per_goal: int
+
+    @property
+    def episodes_per_scene(self) -> int:
+        return self.goals_per_scene * self.episodes_per_goal
+
+
+SPLITS: dict[str, SplitSpec] = {
+    "train": SplitSpec(num_scenes=200, first_seed=0, goals_per_scene=4, episodes_per_goal=25),
+    "val": SplitSpec(num_scenes=110, first_seed=1_000_000, goals_per_scene=10, episodes_per_goal=1),
+    "test": SplitSpec(num_scenes=50, first_seed=2_000_000, goals_per_scene=10, episodes_per_goal=1),
+}
+
+
+def split_path(split: str) -> Path:
+    """The shipped file of ``split``."""
+    _spec(split)
+    return DATA_DIR / f"{split}.npz"
+
+
+def _spec(split: str) -> SplitSpec:
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; known splits: {', '.join(SPLITS)}")
+    return SPLITS[split]
+
+
+def build_bank(
+    layouts: Sequence[Layout],
+    robot: Robot,
+    episodes_per_scene: int,
+    seed: int,
+    *,
+    episodes_per_goal: int = 1,
+    config: EpisodeConfig = DEFAULT_EPISODES,
+) -> tuple[SceneBank, EpisodeSet]:
+    """Samples episodes for ``robot`` in ``layouts`` and stacks everything for the device.
+
+    Args:
+      layouts: the scenes (generated, loaded or hand-made).
+      robot: the robot whose footprint, inflation and limits shape the episodes.
+      episodes_per_scene: episodes in each scene.
+      seed: episode seed; scene ``k`` uses ``(seed, robot, layouts[k].seed, k)``.
+      episodes_per_goal: starts sharing one goal (and one geodesic field).
+      config: episode filters.
+
+    Returns:
+      (bank, episodes): ``bank.geodesic`` is [G, 256, 256] with
+      ``G = S * ceil(episodes_per_scene / episodes_per_goal)``; episodes are ordered scene
+      by scene, [S * episodes_per_scene].
+
+    Raises:
+      ValueError: no layouts or non-positive counts.
+    """
+    if not layouts:
+        raise ValueError("build_bank needs at least one layout")
+    if episodes_per_scene < 1 or episodes_per_goal < 1:
+        raise ValueError(
+            f"episodes_per_scene and episodes_per_goal must be >= 1, got "
+            f"{episodes_per_scene}, {episodes_per_goal}"
+        )
+    num_goals = math.ceil(episodes_per_scene / episodes_per_goal)
+    robot_id = zlib.crc32(robot.name.encode())
+    fields, field_scene, scene, field, start, goal, start_geo = [], [], [], [], [], [], []
+    offset = 0
+    for k, lay in enumerate(layouts):
+        eps = sample_episodes(
+            lay, robot, num_goals, episodes_per_goal, (seed, robot_id, lay.seed, k), config
+        )
+        keep = slice(0, episodes_per_scene)
+        fields.append(eps.fields)
+        field_scene.append(np.full(num_goals, k, np.int32))
+        scene.append(np.full(episodes_per_scene, k, np.int32))
+        field.append(offset + eps.goal_index[keep])
+        start.append(eps.start[keep])
+        goal.append(eps.goals[eps.goal_index[keep]])
+        start_geo.append(eps.start_geodesic[keep])
+        offset += num_goals
+    bank = SceneBank(
+        boxes=jnp.asarray(np.stack([lay.padded(MAX_BOXES) for lay in layouts])),
+        extent=jnp.asarray(np.asarray([lay.extent for lay in layouts], np.float32)),
+        geodesic=jnp.asarray(np.concatenate(fields)),
+        field_scene=jnp.asarray(np.concatenate(field_scene)),
+        resolution=grid.RESOLUTION,
+    )
+    episodes = EpisodeSet(
+        scene=jnp.asarray(np.concatenate(scene)),
+        field=jnp.asarray(np.concatenate(field).astype(np.int32)),
+        start=jnp.asarray(np.concatenate(start)),
+        goal=jnp.asarray(np.concatenate(goal)),
+        start_geodesic=jnp.asarray(np.concatenate(start_geo)),
+    )
+    return bank, episodes
+
+
+def load_split(
+    split: str,
+    robot: Robot,
+    *,
+    num_scenes: int | None = None,
+    episodes_per_scene: int | None = None,
+    seed: int = 0,
+) -> tuple[SceneBank, EpisodeSet]:
+    """Loads a shipped split with episodes for ``robot``.
+
+    Args:
+      split: ``"train"``, ``"val"`` or ``"test"``.
+      robot: the robot.
+      num_scenes: use only the first scenes (tiny CPU runs); all when None.
+      episodes_per_scene: override the split's default (val/test 10, train 100).
+      seed: episode seed.
+
+    Returns:
+      (bank, episodes) as :func:`build_bank`.
+
+    Raises:
+      ValueError: unknown split (the message lists the known ones), bad counts, or a
+        missing or corrupt split file.
+    """
+    spec = _spec(split)
+    layouts = io.load_scenes(split_path(split))
+    if num_scenes is not None:
+        if not 1 <= num_scenes <= len(layouts):
+            raise ValueError(
+                f"num_scenes must be in [1, {len(layouts)}] for split {split!r}, got {num_scenes}"
+            )
+        layouts = layouts[:num_scenes]
+    eps = spec.episodes_per_scene if episodes_per_scene is None else episodes_per_scene
+    return build_bank(
+        layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps)
+    )
+
+
+def generate_split(split: str, num_scenes: int | None = None) -> list[Layout]:
+    """The layouts of ``split`` generated from its seeds (what ``build`` ships)."""
+    spec = _spec(split)
+    count = spec.num_scenes if num_scenes is None else num_scenes
+    return [layout.generate(spec.first_seed + k) for k in range(count)]
+
+
+def build(out_dir: Path = DATA_DIR) -> list[Path]:
+    """Generates every split and writes ``<out_dir>/<split>.npz``."""
+    paths = []
+    for split in SPLITS:
+        path = io.save_scenes(out_dir / f"{split}.npz", generate_split(split))
+        print(f"{path}: {SPLITS[split].num_scenes} scenes, {path.stat().st_size / 1e3:.0f} kB")
+        paths.append(path)
+    return paths
+
+
+def bench(args: argparse.Namespace) -> None:
+    """Times a split's load cold and warm, per field, and the device lookup."""
+    from legnav_jax.bench.common import time_compiled, write_result
+
+    robot = robots.load(args.robot)
+    kwargs = dict(num_scenes=args.num_scenes, episodes_per_scene=args.episodes_per_scene)
+    previous = os.environ.get("LEGNAV_CACHE")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["LEGNAV_CACHE"] = cache
+        try:
+            t0 = time.perf_counter()
+            bank, episodes = load_split(args.split, robot, **kwargs)
+            jax.block_until_ready(bank.geodesic)
+            cold_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            bank, episodes = load_split(args.split, robot, **kwargs)
+            jax.block_until_ready(bank.geodesic)
+            warm_s = time.perf_counter() - t0
+        finally:
+            if previous is None:
+                os.environ.pop("LEGNAV_CACHE")
+            else:
+                os.environ["LEGNAV_CACHE"] = previous
+    lay = io.load_scenes(split_path(args.split))[0]
+    free = grid.inflated_free(lay.boxes, lay.extent, robot.footprint.inscribed_radius)
+    goals = np.asarray(episodes.goal[: args.fields_per_timing], np.float64)
+    t0 = time.perf_counter()
+    geodesic.distance_fields(free, goals, grid.RESOLUTION)
+    field_s = (time.perf_counter() - t0) / len(goals)
+
+    key = jax.random.PRNGKey(0)
+    idx = jax.random.randint(key, (args.lookup_batch,), 0, bank.num_fields)
+    xy = jax.random.uniform(key, (args.lookup_batch, 2), maxval=grid.MAX_EXTENT)
+    fn = jax.jit(jax.vmap(geodesic.lookup_bank, (None, 0, 0)))
+    compile_s, run_s = time_compiled(fn, bank, idx, xy)
+    payload = {
+        "split": args.split,
+        "robot": args.robot,
+        "num_scenes": bank.num_scenes,
+        "num_fields": bank.num_fields,
+        "num_episodes": episodes.num_episodes,
+        "load_cold_s": cold_s,
+        "load_warm_s": warm_s,
+        "field_s": field_s,
+        "geodesic_bytes": int(bank.geodesic.nbytes),
+        "lookup_batch": args.lookup_batch,
+        "lookup_compile_s": compile_s,
+        "lookups_per_s": args.lookup_batch / run_s,
+    }
+    print(payload)
+    print(f"wrote {write_result('scenes', payload)}")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m legnav_jax.scenes.dataset")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_build = sub.add_parser("build", help="generate and write the shipped split files")
+    p_build.add_argument("--out", type=Path, default=DATA_DIR)
+    p_bench = sub.add_parser("bench", help="time loading a split and the device lookup")
+    p_bench.add_argument("--split", default="val", choices=list(SPLITS))
+    p_bench.add_argument("--robot", default="spot")
+    p_bench.add_argument("--num-scenes", type=int, default=None)
+    p_bench.add_argument("--episodes-per-scene", type=int, default=None)
+    p_bench.add_argument("--fields-per-timing", type=int, default=10)
+    p_bench.add_argument("--lookup-batch", type=int, default=4096)
+    args = parser.parse_args(argv)
+    if args.command == "build":
+        build(args.out)
+    else:
+        bench(args)
+
+
+if __name__ == "__main__":
+    main()
