@@ -1,0 +1,42 @@
+"""Measured data -> what the simulator gets wrong, its cause, an extended model, the gain.
+
+Importing this package registers the ``extended_actuation`` kind with
+:func:`legnav_jax.noise.register_kind`, so ``noise.load("model.json")`` (or a report.json
+holding ``extended_model``) returns an :class:`ExtendedModel` the kinematic backend runs.
+"""
+
+from legnav_jax import noise
+from legnav_jax.discrepancy.analyze import Analysis, analyze, base_model, split, write_report
+from legnav_jax.discrepancy.diagnose import (
+    Diagnosis,
+    DiagnosisConfig,
+    Effect,
+    Test,
+    diagnose,
+    holm,
+)
+from legnav_jax.discrepancy.fit import DOF, EFFECTS, fit_axis
+from legnav_jax.discrepancy.gain import heldout, integrate, pose_error, scores
+from legnav_jax.discrepancy.log import COLUMNS, Log, read_log, write_log
+from legnav_jax.discrepancy.model import (
+    AXES,
+    KIND,
+    MAX_DELAY,
+    AxisParams,
+    ExtendedModel,
+    ExtendedState,
+    predict_mean,
+    predict_scale,
+    sample,
+)
+from legnav_jax.discrepancy.synth import CommandConfig, EffectSpec, commands, synth
+
+noise.register_kind(KIND, ExtendedModel.from_dict)
+
+__all__ = [
+    "AXES", "COLUMNS", "DOF", "EFFECTS", "KIND", "MAX_DELAY", "Analysis", "AxisParams",
+    "CommandConfig", "Diagnosis", "DiagnosisConfig", "Effect", "EffectSpec", "ExtendedModel",
+    "ExtendedState", "Log", "Test", "analyze", "base_model", "commands", "diagnose",
+    "fit_axis", "heldout", "holm", "integrate", "pose_error", "predict_mean", "predict_scale",
+    "read_log", "sample", "scores", "split", "synth", "write_log", "write_report",
+]

@@ -1,0 +1,89 @@
+"""Command line of the discrepancy analysis.
+
+    python -m legnav_jax.discrepancy analyze LOG.csv --out DIR
+        [--base none|coupled|decoupled|model.json]
+    python -m legnav_jax.discrepancy synth --effect NAME[:AXIS[:key=value,...]] ... --out LOG.csv
+        [--seed S --episodes N --steps T --base coupled]
+    python -m legnav_jax.discrepancy bench [--batch B --steps T --out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from legnav_jax.discrepancy.analyze import analyze, base_model, write_report
+from legnav_jax.discrepancy.diagnose import DiagnosisConfig
+from legnav_jax.discrepancy.log import read_log, write_log
+from legnav_jax.discrepancy.synth import EffectSpec, synth
+
+
+def _analyze(args: argparse.Namespace) -> None:
+    log = read_log(args.log)
+    base = base_model(args.base, log.dt)
+    result = analyze(log, base, DiagnosisConfig(alpha=args.alpha), seed=args.seed)
+    path = write_report(result, log, args.out, str(args.log), args.base)
+    found = ", ".join(f"{e.name}({e.axis})" for e in result.diagnosis.effects) or "none"
+    h = result.heldout
+    print(f"effects: {found}")
+    print(f"held-out NLL/step {h['base_nll']:.4f} -> {h['extended_nll']:.4f}, "
+          f"RMSE {h['base_rmse']:.4f} -> {h['extended_rmse']:.4f}")
+    print(f"wrote {path}")
+
+
+def _synth(args: argparse.Namespace) -> None:
+    effects = [EffectSpec.parse(e) for e in args.effect]
+    base = base_model(args.base, args.dt)
+    cmd, vel, _ = synth(base, effects, args.episodes, args.steps, args.seed)
+    print(f"wrote {write_log(args.out, cmd, vel, args.dt)}")
+
+
+def _bench(args: argparse.Namespace) -> None:
+    from legnav_jax.discrepancy.bench import run
+
+    run(args.batch, args.steps, args.out)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m legnav_jax.discrepancy", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    a = sub.add_parser("analyze", help="diagnose a measured log and fit an extended model")
+    a.add_argument("log", help="measured log (CSV: episode, t, cmd_vx, ..., wz)")
+    a.add_argument("--out", required=True, help="report folder")
+    a.add_argument("--base", default="coupled",
+                   help="simulator model: none, coupled, decoupled or a model .json")
+    a.add_argument("--alpha", type=float, default=DiagnosisConfig.alpha,
+                   help="family-wise error rate of the tests")
+    a.add_argument("--seed", type=int, default=0, help="seed of the episode split")
+    a.set_defaults(run=_analyze)
+    s = sub.add_parser("synth", help="write a synthetic log with hidden effects")
+    s.add_argument("--effect", action="append", default=[],
+                   help="NAME[:AXIS[:key=value,...]], repeatable; none = base noise only")
+    s.add_argument("--out", required=True, help="output CSV")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--episodes", type=int, default=30)
+    s.add_argument("--steps", type=int, default=60)
+    s.add_argument("--dt", type=float, default=1.0, help="control step, s")
+    s.add_argument("--base", default="coupled", help="base noise: none, coupled, decoupled")
+    s.set_defaults(run=_synth)
+    b = sub.add_parser("bench", help="time the extended model under jit + vmap + scan")
+    b.add_argument("--batch", type=int, default=1024)
+    b.add_argument("--steps", type=int, default=100)
+    b.add_argument("--out", default=None, help="result JSON (default experiments/results/)")
+    b.set_defaults(run=_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        args.run(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
