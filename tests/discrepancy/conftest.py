@@ -1,0 +1,30 @@
+"""Shared fixtures of the discrepancy tests: base model and small synthetic logs."""
+
+import numpy as np
+import pytest
+
+from legnav_jax.discrepancy import AXES, EffectSpec, Log, base_model, synth
+
+EPISODES, STEPS = 16, 50
+"""Size of the logs analysed blind: 800 steps at 1 Hz, 30 % held out."""
+
+
+def make_log(effects, seed, episodes=EPISODES, steps=STEPS, base="coupled"):
+    """A synthetic Log (and its hidden model) with ``effects`` (EffectSpecs)."""
+    cmd, vel, hidden = synth(base_model(base), list(effects), episodes, steps, seed)
+    mask = np.ones((episodes, steps), bool)
+    log = Log(tuple(str(i) for i in range(episodes)), 1.0, cmd, vel, mask,
+              np.zeros((episodes, steps), np.int64))
+    return log, hidden
+
+
+def random_effects(names, seed):
+    """EffectSpecs with random axes (distinct) and parameters, seeded."""
+    rng = np.random.default_rng(10_000 + seed)
+    axes = rng.permutation(len(AXES))
+    return [EffectSpec.random(n, int(a), rng) for n, a in zip(names, axes, strict=False)]
+
+
+@pytest.fixture(scope="session")
+def coupled():
+    return base_model("coupled")
