@@ -12,7 +12,8 @@ The goal is a continuous point: a source node connects to the free cells around 
 goal's cell with edges of their exact Euclidean length, so fields are close to Euclidean
 near the goal. Fields are cached on disk (see :func:`cached_distance_fields`).
 
-Device: :func:`lookup` evaluates a field at a continuous position.
+Device: :func:`lookup` evaluates a field at a continuous position (continuous, exact at
+cell centres).
 """
 
 from __future__ import annotations
@@ -249,29 +250,42 @@ def cached_distance_fields(
     return fields
 
 
+WINDOW_RAMP = 10.0
+"""Slope of the penalty on the outer ring of the lookup window (m per m past one cell)."""
+
+
 def _lookup(read, shape: tuple[int, int], resolution: float, xy: jax.Array) -> jax.Array:
-    """Shared body of the lookups; ``read(rows [3, 1], cols [1, 3])`` gives [3, 3] values."""
+    """Shared body of the lookups; ``read(rows [4, 1], cols [1, 4])`` gives [4, 4] values."""
     rows, cols = shape
     x = jnp.clip(xy[0], 0.0, cols * resolution)
     y = jnp.clip(xy[1], 0.0, rows * resolution)
-    i = jnp.clip(jnp.floor(y / resolution).astype(jnp.int32), 0, rows - 1)
-    j = jnp.clip(jnp.floor(x / resolution).astype(jnp.int32), 0, cols - 1)
-    offsets = jnp.arange(-1, 2, dtype=jnp.int32)
+    # The 2 x 2 cell centres around the point, and one ring of cells around those.
+    i = jnp.floor(y / resolution - 0.5).astype(jnp.int32)
+    j = jnp.floor(x / resolution - 0.5).astype(jnp.int32)
+    offsets = jnp.arange(-1, 3, dtype=jnp.int32)
     ii = jnp.clip(i + offsets, 0, rows - 1)
     jj = jnp.clip(j + offsets, 0, cols - 1)
-    cx = (jj.astype(jnp.float32) + 0.5) * resolution
-    cy = (ii.astype(jnp.float32) + 0.5) * resolution
-    gap = jnp.sqrt((x - cx[None, :]) ** 2 + (y - cy[:, None]) ** 2)
-    return jnp.min(read(ii[:, None], jj[None, :]) + gap)
+    dx = jnp.abs(x - (jj.astype(jnp.float32) + 0.5) * resolution)[None, :]
+    dy = jnp.abs(y - (ii.astype(jnp.float32) + 0.5) * resolution)[:, None]
+    gap = jnp.sqrt(dx**2 + dy**2)
+    # Cells more than one cell away on an axis pay a steep penalty that reaches
+    # WINDOW_RAMP * resolution where they leave the window, so the minimum never jumps.
+    ramp = WINDOW_RAMP * jnp.maximum(jnp.maximum(dx, dy) - resolution, 0.0)
+    return jnp.min(read(ii[:, None], jj[None, :]) + gap + ramp)
 
 
 def lookup(field: jax.Array, resolution: float, xy: jax.Array) -> jax.Array:
     """Geodesic distance at a continuous point (jittable, vmappable).
 
-    The minimum over the 3 x 3 cells ``c`` around the point of
-    ``field[c] + |xy - centre(c)|``: exact at free cell centres, continuous inside free
-    space and close to Euclidean near the goal. Points outside the grid are clamped to
-    its border.
+    The minimum over the cells ``c`` whose centres lie within one cell of the point on
+    both axes of ``field[c] + |xy - centre(c)|``; at a cell centre these are its 3 x 3
+    neighbours. A plain 3 x 3 window around the point's cell jumps by up to a few cm
+    where the window moves (a new cell enters whose value is lower); here the next ring
+    of cells enters with a penalty rising from 0 to ``WINDOW_RAMP * resolution``, so the
+    result is continuous in free space. It is exact at free cell centres (the field
+    satisfies the triangle inequality over neighbour moves) and equals the Euclidean
+    distance to within one cell diagonal near the goal. Points outside the grid are
+    clamped to its border.
 
     Args:
       field: [H, W] geodesic field, m.
@@ -279,15 +293,16 @@ def lookup(field: jax.Array, resolution: float, xy: jax.Array) -> jax.Array:
       xy: [2] position (x, y), m.
 
     Returns:
-      [] float32 distance, m; about ``UNREACHABLE`` when no neighbouring cell is reachable.
+      [] float32 distance, m; about ``UNREACHABLE`` or more when no cell near the point
+      is reachable.
     """
     return _lookup(lambda r, c: field[r, c], field.shape, resolution, xy)
 
 
 def lookup_bank(bank: SceneBank, field_index: jax.Array, xy: jax.Array) -> jax.Array:
-    """:func:`lookup` in field ``field_index`` ([] int) of ``bank``, reading only 9 cells.
+    """:func:`lookup` in field ``field_index`` ([] int) of ``bank``, reading only 16 cells.
 
-    Under ``vmap`` this gathers 9 values per point instead of copying a whole field.
+    Under ``vmap`` this gathers 16 values per point instead of copying a whole field.
     """
     return _lookup(
         lambda r, c: bank.geodesic[field_index, r, c],
