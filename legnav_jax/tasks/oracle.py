@@ -1,0 +1,72 @@
+"""A scripted oracle for PointNav that follows the geodesic distance field.
+
+It shows that episodes are solvable within the robots' limits, and is the scripted
+policy of the dynamic-backend tests. Each step it simulates a grid of candidate actions
+one step ahead with the noise-free kinematic model, discards those whose swept footprint
+hits a box, and picks the one that ends closest to the goal along the geodesic field,
+with a small bonus for facing down the field (so the long body turns into corridors
+before it enters them).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from legnav_jax.envs.kinematic import integrate_twist
+from legnav_jax.envs.types import State
+from legnav_jax.scenes import geodesic
+from legnav_jax.scenes.geometry import swept_overlaps
+from legnav_jax.tasks.pointnav import NavParams, PointNav
+
+_LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+CANDIDATES = np.array(list(itertools.product(_LEVELS, _LEVELS, _LEVELS)), np.float32)
+"""[125, 3] candidate actions in [-1, 1]^3."""
+
+_PROBE_ANGLES = np.linspace(-np.pi, np.pi, 32, endpoint=False, dtype=np.float32)
+
+
+def oracle_action(
+    env: PointNav, params: NavParams, state: State, heading_weight: float = 2.0,
+    substeps: int = 8,
+) -> jax.Array:
+    """The oracle's action [3] for one environment's state (jittable, vmappable).
+
+    Args:
+      env, params, state: the PointNav environment, its params and one env's state.
+      heading_weight: cost per unit of (1 - cos) between the heading and the field's
+        descent direction, m.
+      substeps: footprint checks along each candidate's arc.
+    """
+    sim = state.sim
+    scenes = params.scenes
+    field = scenes.geodesic[sim.field]
+    boxes = scenes.boxes[params.episodes.scene[sim.episode]]
+    pose = env.backend.pose(sim.backend)
+
+    def geo(xy):
+        return geodesic.lookup(field, scenes.resolution, xy)
+
+    turn_radius = env.robot.footprint.circumscribed_radius
+    # Direction of steepest descent of the field, probed at the radius the body needs to
+    # turn, so the robot faces down corridors and doorways before it enters them.
+    probes = pose[:2] + turn_radius * jnp.stack(
+        [jnp.cos(_PROBE_ANGLES), jnp.sin(_PROBE_ANGLES)], -1
+    )
+    descent = jnp.asarray(_PROBE_ANGLES)[jnp.argmin(jax.vmap(geo)(probes))]
+
+    limits = env.limits
+    times = env.config.control_dt * jnp.arange(1, substeps + 1) / substeps
+
+    def score(action):
+        path = jax.vmap(integrate_twist, (None, None, 0))(pose, action * limits, times)
+        end = path[-1]
+        hit = swept_overlaps(boxes, path, env.robot.footprint)
+        facing = 1.0 - jnp.cos(end[2] - descent)
+        return jnp.where(hit, jnp.inf, geo(end[:2]) + heading_weight * facing)
+
+    scores = jax.vmap(score)(jnp.asarray(CANDIDATES))
+    return jnp.asarray(CANDIDATES)[jnp.argmin(scores)]
