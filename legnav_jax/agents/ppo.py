@@ -808,4 +808,7 @@ def make_train_step(config: PPOConfig, env: Env, mesh: Mesh):
         in_specs=(P(), specs, P()),
         out_specs=(specs, P()),
     )
-    return jax.jit(sharded, donate_argnums=(1,))
+    # Explicit output shardings keep the state's layout fixed from one call to the next
+    # (on a one-device mesh the inferred ones would drop the axis and force a retrace).
+    out_shardings = (state_shardings(mesh), NamedSharding(mesh, P()))
+    return jax.jit(sharded, out_shardings=out_shardings, donate_argnums=(1,))
