@@ -96,4 +96,5 @@ def test_floor_rows_and_far_clip(render, spot):
     assert 0.3 < floor < 2.0
     np.testing.assert_allclose(img[bottom], _normalise(floor, cam), atol=1e-5)
     # Walls beyond max_depth (10 m) are clipped to 1 near the horizon's middle columns.
-    np.testing.assert_allclose(img[HEIGHT // 2 - 1, WIDTH // 2 - 2 : WIDTH // 2 + 2], 1.0, atol=1e-6)
+    horizon = img[HEIGHT // 2 - 1, WIDTH // 2 - 2 : WIDTH // 2 + 2]
+    np.testing.assert_allclose(horizon, 1.0, atol=1e-6)
