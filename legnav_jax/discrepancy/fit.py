@@ -5,7 +5,8 @@ the likelihood factorises and each axis is fitted alone. For fixed "shape" param
 (latency, lag, deadband, saturation) the mean is linear in gain, coupling and bias (the
 lag filter is linear), so those come from weighted least squares; the noise parameters
 (scale, heteroscedastic slope, Student-t dof) from a bounded quasi-Newton fit of the
-likelihood. Shapes are searched on grids (the likelihood is piecewise constant in a
+likelihood (SLSQP: in this scipy it is many times faster than L-BFGS-B on these 1-3
+parameter problems). Shapes are searched on grids (the likelihood is piecewise constant in a
 threshold) by coordinate descent, alternating with the linear and noise fits; Student-t
 noise enters the least squares through its EM weights.
 """
@@ -201,7 +202,7 @@ def fit_noise(p: AxisParams, d: AxisData, effects: frozenset[str]) -> AxisParams
         theta0.append(math.log(p.dof if math.isfinite(p.dof) else 5.0))
         bounds.append((math.log(0.5), math.log(MAX_DOF)))
     theta0 = [min(max(t, lo), hi) for t, (lo, hi) in zip(theta0, bounds, strict=True)]
-    res = optimize.minimize(objective, theta0, method="L-BFGS-B", bounds=bounds)
+    res = optimize.minimize(objective, theta0, method="SLSQP", bounds=bounds)
     std0, slope, dof = unpack(res.x)
     return dataclasses.replace(p, std0=std0, slope=slope, dof=dof)
 
