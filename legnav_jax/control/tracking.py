@@ -1,0 +1,270 @@
+"""Velocity-tracking statistics of a low-level controller in the MJX backend.
+
+``python -m legnav_jax.control.tracking --robot spot --controller raibert
+--num-commands 1000 --out experiments/results/`` holds random body-velocity commands within
+the robot's Table 1 limits for a few navigation steps each, in a batch on flat ground, and
+writes:
+
+- ``tracking_<robot>_<controller>.csv``: DESIGN.md's measured-data format, one row per 1 s
+  step: ``episode, t, cmd_vx, cmd_vy, cmd_wz, vx, vy, wz`` (body frame at the start of
+  the step; m/s, rad/s), the measured velocity being the step's mean (displacement over
+  the step in the start heading frame, divided by its duration);
+- ``tracking_<robot>_<controller>.json``: mean and std of the velocity error per axis,
+  binned by commanded planar speed, over the steps after the warm-up;
+- ``tracking_<robot>_<controller>.png``: the error against commanded speed per axis.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from legnav_jax import robots
+from legnav_jax.scenes.types import PAD_BOX
+
+AXES = ("vx", "vy", "wz")
+
+
+@struct.dataclass
+class Rollout:
+    """A batch of navigation-step rollouts.
+
+    Attributes:
+      poses: [B, S + 1, 3] (x, y, yaw) before the first and after every step.
+      fell: [B, S] bool, the step ended in (or passed through) a fall.
+      collided: [B, S] bool.
+      invalid: [B, S] bool.
+    """
+
+    poses: jax.Array
+    fell: jax.Array
+    collided: jax.Array
+    invalid: jax.Array
+
+
+def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) -> Rollout:
+    """Runs commands [B, S, 3] (m/s, m/s, rad/s) from standing at the origin; jittable.
+
+    Args:
+      backend: a MotionBackend (e.g. ``legnav_jax.envs.dynamic.make(robot)``).
+      params: its params, shared by the batch.
+      boxes: [N, 4] scene boxes, shared by the batch.
+      commands: [B, S, 3] velocity command of every step.
+
+    Returns:
+      The batch's Rollout.
+    """
+
+    def one(cmds: jax.Array) -> Rollout:
+        key = jax.random.key(0)
+        state = backend.init(params, key, boxes, jnp.zeros(3, jnp.float32))
+
+        def step(state, v):
+            state, motion = backend.move(params, state, v, key)
+            return state, motion
+
+        _, motion = jax.lax.scan(step, state, cmds)
+        poses = jnp.concatenate([jnp.zeros((1, 3), jnp.float32), motion.pose], 0)
+        return Rollout(poses, motion.fell, motion.collided, motion.invalid)
+
+    return jax.vmap(one)(commands)
+
+
+def body_velocity(poses: np.ndarray, dt: float) -> np.ndarray:
+    """Mean body-frame velocity of every step from poses [..., S + 1, 3]; [..., S, 3].
+
+    The displacement of a step is expressed in the heading at its start; the yaw change is
+    wrapped to (-pi, pi].
+    """
+    start, end = poses[..., :-1, :], poses[..., 1:, :]
+    d = end[..., :2] - start[..., :2]
+    c, s = np.cos(start[..., 2]), np.sin(start[..., 2])
+    forward = c * d[..., 0] + s * d[..., 1]
+    lateral = -s * d[..., 0] + c * d[..., 1]
+    dyaw = np.angle(np.exp(1j * (end[..., 2] - start[..., 2])))
+    return np.stack([forward, lateral, dyaw], -1) / dt
+
+
+def random_commands(
+    key: jax.Array, limits: tuple[float, float, float], batch: int, steps: int
+) -> jax.Array:
+    """[B, S, 3] commands uniform in [-limit, limit] per axis, held for the S steps."""
+    cmd = jax.random.uniform(key, (batch, 1, 3), minval=-1.0, maxval=1.0) * jnp.asarray(limits)
+    return jnp.broadcast_to(cmd, (batch, steps, 3)).astype(jnp.float32)
+
+
+def tracking_errors(commands: np.ndarray, velocity: np.ndarray, warmup: int) -> np.ndarray:
+    """[B * (S - warmup), 3] measured minus commanded velocity after ``warmup`` steps."""
+    return (velocity[:, warmup:] - commands[:, warmup:]).reshape(-1, 3)
+
+
+def summarise(
+    commands: np.ndarray, velocity: np.ndarray, warmup: int, num_bins: int, max_speed: float
+) -> dict[str, Any]:
+    """Mean and std of the error per axis, overall and binned by commanded planar speed."""
+    err = tracking_errors(commands, velocity, warmup)
+    speed = np.hypot(commands[:, warmup:, 0], commands[:, warmup:, 1]).reshape(-1)
+    edges = np.linspace(0.0, max_speed, num_bins + 1)
+    bins = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = (speed >= lo) & ((speed < hi) | (hi == edges[-1]))
+        bins.append(
+            {
+                "speed_lo": float(lo),
+                "speed_hi": float(hi),
+                "count": int(sel.sum()),
+                **{
+                    f"{a}_mean": float(err[sel, i].mean()) if sel.any() else None
+                    for i, a in enumerate(AXES)
+                },
+                **{
+                    f"{a}_std": float(err[sel, i].std()) if sel.any() else None
+                    for i, a in enumerate(AXES)
+                },
+            }
+        )
+    return {
+        "overall": {
+            **{f"{a}_mean": float(err[:, i].mean()) for i, a in enumerate(AXES)},
+            **{f"{a}_std": float(err[:, i].std()) for i, a in enumerate(AXES)},
+            **{f"{a}_mean_abs": float(np.abs(err[:, i]).mean()) for i, a in enumerate(AXES)},
+        },
+        "by_commanded_speed": bins,
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingConfig:
+    """Command-line settings of the tracking run.
+
+    Attributes:
+      robot: robot name.
+      controller: registered controller name.
+      num_commands: random commands (one episode each).
+      steps: navigation steps each command is held (one CSV row each).
+      warmup: first steps of an episode left out of the statistics.
+      batch: episodes simulated in parallel.
+      num_bins: commanded-speed bins of the JSON summary.
+      seed: PRNG seed of the commands.
+      out: output folder.
+    """
+
+    robot: str = "spot"
+    controller: str = "raibert"
+    num_commands: int = 1000
+    steps: int = 5
+    warmup: int = 2
+    batch: int = 100
+    num_bins: int = 5
+    seed: int = 0
+    out: str = "experiments/results"
+
+
+def _parse(argv: list[str] | None) -> TrackingConfig:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(TrackingConfig):
+        flag = "--" + f.name.replace("_", "-")
+        parser.add_argument(flag, type=type(f.default), default=f.default)
+    cfg = TrackingConfig(**vars(parser.parse_args(argv)))
+    if cfg.steps <= cfg.warmup:
+        raise ValueError(f"--steps ({cfg.steps}) must exceed --warmup ({cfg.warmup})")
+    if cfg.num_commands < 1 or cfg.batch < 1:
+        raise ValueError("--num-commands and --batch must be positive")
+    return cfg
+
+
+def _plot(
+    summary: dict[str, Any], limits: tuple[float, float, float], title: str, path: Path
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bins = summary["by_commanded_speed"]
+    mid = [0.5 * (b["speed_lo"] + b["speed_hi"]) for b in bins if b["count"]]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
+    for ax, axis, limit in zip(axes, AXES, limits, strict=True):
+        mean = [b[f"{axis}_mean"] for b in bins if b["count"]]
+        std = [b[f"{axis}_std"] for b in bins if b["count"]]
+        ax.errorbar(mid, mean, yerr=std, marker="o", capsize=3)
+        ax.axhline(0.0, color="k", lw=0.5)
+        for sign in (-1, 1):
+            ax.axhline(sign * 0.25 * limit, color="r", lw=0.5, ls="--")
+        ax.set_xlabel("commanded planar speed (m/s)")
+        ax.set_ylabel(f"{axis} error ({'rad/s' if axis == 'wz' else 'm/s'})")
+    axes[0].set_title(title, loc="left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    from legnav_jax.envs import dynamic
+
+    cfg = _parse(argv)
+    robot = robots.load(cfg.robot)
+    backend = dynamic.make(cfg.robot, cfg.controller)
+    params = backend.default_params()
+    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
+    run = jax.jit(lambda c: rollout(backend, params, boxes, c))
+    num_chunks = -(-cfg.num_commands // cfg.batch)
+    keys = jax.random.split(jax.random.key(cfg.seed), num_chunks)
+    cmds, poses, fell, invalid = [], [], [], []
+    t0 = time.perf_counter()
+    for key in keys:
+        c = random_commands(key, robot.velocity_limits, cfg.batch, cfg.steps)
+        r = jax.device_get(run(c))
+        cmds.append(np.asarray(c))
+        poses.append(r.poses)
+        fell.append(r.fell)
+        invalid.append(r.invalid)
+    wall_s = time.perf_counter() - t0
+    cmd = np.concatenate(cmds)[: cfg.num_commands]
+    pose = np.concatenate(poses)[: cfg.num_commands]
+    dt = backend.config.nav_dt
+    vel = body_velocity(pose, dt)
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"tracking_{cfg.robot}_{cfg.controller}"
+    with open(out / f"{stem}.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["episode", "t", "cmd_vx", "cmd_vy", "cmd_wz", "vx", "vy", "wz"])
+        for e in range(cmd.shape[0]):
+            for k in range(cfg.steps):
+                writer.writerow(
+                    [
+                        e,
+                        f"{k * dt:g}",
+                        *(f"{x:.5f}" for x in cmd[e, k]),
+                        *(f"{x:.5f}" for x in vel[e, k]),
+                    ]
+                )
+    limits = robot.velocity_limits
+    summary = summarise(cmd, vel, cfg.warmup, cfg.num_bins, float(np.hypot(limits[0], limits[1])))
+    payload = {
+        "config": dataclasses.asdict(cfg),
+        "velocity_limits": limits,
+        "fell_episodes": int(np.concatenate(fell)[: cfg.num_commands].any(-1).sum()),
+        "invalid_episodes": int(np.concatenate(invalid)[: cfg.num_commands].any(-1).sum()),
+        "wall_s": wall_s,
+        **summary,
+    }
+    (out / f"{stem}.json").write_text(json.dumps(payload, indent=2))
+    _plot(summary, limits, f"{cfg.robot} / {cfg.controller}: velocity error", out / f"{stem}.png")
+    print(json.dumps(payload["overall"], indent=2))
+
+
+if __name__ == "__main__":
+    main()
