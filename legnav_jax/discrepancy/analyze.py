@@ -22,7 +22,7 @@ from legnav_jax.discrepancy.diagnose import (
 )
 from legnav_jax.discrepancy.gain import heldout
 from legnav_jax.discrepancy.log import Log
-from legnav_jax.discrepancy.model import ExtendedModel
+from legnav_jax.discrepancy.model import AXES, ExtendedModel
 
 HELDOUT_FRACTION = 0.3
 """Share of episodes held out for the gain (the rest fit and select the model)."""
@@ -123,6 +123,10 @@ def report_dict(a: Analysis, source: str, base_spec: str) -> dict[str, Any]:
         "heldout_episodes": list(a.heldout_episodes),
         "effects": [e.to_dict() for e in a.diagnosis.effects],
         "heldout": a.heldout,
+        "noise_scale": {
+            axis: {"base": b.std0, "fitted": x.std0}
+            for axis, b, x in zip(AXES, a.base.axes, a.diagnosis.model.axes, strict=True)
+        },
         "tests": [t.to_dict() for t in a.diagnosis.tests],
         "base_model": a.base.to_dict(),
         "extended_model": a.diagnosis.model.to_dict(),
@@ -166,6 +170,11 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
         f"| heading error after {h['pose_window_s']:g} s (rad) | "
         f"{_fmt(h['base_yaw_error_rad'])} | {_fmt(h['extended_yaw_error_rad'])} |",
         "", f"{h['steps']} held-out steps, {h['pose_windows']} pose windows.", "",
+        "## Noise scale (base as declared, fitted on the training episodes)", "",
+        "| axis | base | fitted |", "|---|---|---|",
+        *(f"| {k} | {_fmt(v['base'])} | {_fmt(v['fitted'])} |"
+          for k, v in report["noise_scale"].items()),
+        "",
         "## First-round tests (every effect x axis against the base)", "",
         "| effect | axis | LR | df | p | p (Holm) |", "|---|---|---|---|---|---|",
     ]

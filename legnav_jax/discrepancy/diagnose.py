@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy import stats
@@ -63,6 +63,18 @@ class Test:
         return dataclasses.asdict(self)
 
 
+class _Candidate(NamedTuple):
+    """An effect tried on an axis in one round: its test and its fit."""
+
+    axis: int
+    name: str
+    lr: float
+    p_value: float
+    p_holm: float
+    params: AxisParams
+    nll: float
+
+
 @dataclasses.dataclass(frozen=True)
 class Effect:
     """An effect found: its fitted parameters and the evidence for it."""
@@ -82,7 +94,8 @@ class Diagnosis:
 
     Attributes:
       effects: effects found, most explanatory first.
-      model: the extended model fitted on the training episodes.
+      model: the extended model fitted on the training episodes (every axis's noise scale
+        is refitted, with or without effects).
       tests: every test run, by round.
     """
 
@@ -173,42 +186,42 @@ def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisC
             for name in config.effects:
                 if name in chosen[a]:
                     continue
-                alt = fit_axis(data[a], base.axes[a], chosen[a] | {name})
-                lr = max(2.0 * (fits[a][1] - alt[1]), 0.0)
-                candidates.append((a, name, lr, float(stats.chi2.sf(lr, DOF[name])), alt))
+                params, alt_nll = fit_axis(data[a], base.axes[a], chosen[a] | {name})
+                lr = max(2.0 * (fits[a][1] - alt_nll), 0.0)
+                candidates.append(_Candidate(a, name, lr, float(stats.chi2.sf(lr, DOF[name])),
+                                             0.0, params, alt_nll))
         if not candidates:
             break
-        adjusted = holm(np.array([c[3] for c in candidates]))
-        for (a, name, lr, p, _), p_adj in zip(candidates, adjusted, strict=True):
-            tests.append(Test(rnd, name, AXES[a], lr, DOF[name], p, float(p_adj),
-                              lr / 2.0 / steps))
+        adjusted = holm(np.array([c.p_value for c in candidates]))
+        candidates = [c._replace(p_holm=float(q)) for c, q in zip(candidates, adjusted,
+                                                                    strict=True)]
+        tests += [Test(rnd, c.name, AXES[c.axis], c.lr, DOF[c.name], c.p_value, c.p_holm,
+                       c.lr / 2.0 / steps) for c in candidates]
         added = False
         for a in range(3):
-            mine = sorted(
-                (c + (p_adj,) for c, p_adj in zip(candidates, adjusted, strict=True)
-                 if c[0] == a and p_adj < config.alpha),
-                key=lambda c: -c[2],
-            )
+            significant = sorted(
+                (c for c in candidates if c.axis == a and c.p_holm < config.alpha),
+                key=lambda c: -c.lr)
             accepted = False
-            for _, name, lr, p, alt, p_adj in mine:
+            for c in significant:
                 if math.isnan(cv[a]):
                     cv[a] = cv_nll(log, a, base.axes[a], chosen[a], config.folds)
-                cv_alt = cv_nll(log, a, base.axes[a], chosen[a] | {name}, config.folds)
+                cv_alt = cv_nll(log, a, base.axes[a], chosen[a] | {c.name}, config.folds)
                 if cv_alt >= cv[a]:
                     continue
-                effects.append(Effect(name, AXES[a], {}, {
-                    "round": rnd, "statistic": lr, "df": DOF[name], "p_value": p,
-                    "p_holm": float(p_adj), "nll_gain_per_step": lr / 2.0 / steps,
+                effects.append(Effect(c.name, AXES[a], {}, {
+                    "round": rnd, "statistic": c.lr, "df": DOF[c.name], "p_value": c.p_value,
+                    "p_holm": c.p_holm, "nll_gain_per_step": c.lr / 2.0 / steps,
                     "cv_nll_gain_per_step": (cv[a] - cv_alt) / steps,
                 }))
-                chosen[a], fits[a], cv[a] = chosen[a] | {name}, alt, cv_alt
+                chosen[a], fits[a], cv[a] = chosen[a] | {c.name}, (c.params, c.nll), cv_alt
                 accepted = added = True
                 break
             open_axes[a] = open_axes[a] and accepted
         if not added:
             break
-    axes = tuple(
-        fits[a][0] if chosen[a] else _effective_base(base.axes[a], data[a]) for a in range(3))
+    # Every axis keeps its fitted noise scale, with or without effects.
+    axes = tuple(f[0] for f in fits)
     model = ExtendedModel.from_axes(axes, log.dt)
     effects = [dataclasses.replace(e, params=effect_params(
         e.name, axes[AXES.index(e.axis)], AXES.index(e.axis), log.dt)) for e in effects]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import make_log, random_effects
 
-from legnav_jax.discrepancy import AXES, EFFECTS, analyze, holm
+from legnav_jax.discrepancy import AXES, EFFECTS, analyze, base_model, holm
 
 TOLERANCE = {
     "bias": ("offset", 0.015),
@@ -104,10 +104,21 @@ def test_null_data_claims_nothing_in_19_of_20_seeds(coupled):
         result = analyze(log, coupled)
         claims.append(len(result.diagnosis.effects))
         h = result.heldout
-        # Nothing found: the extended model is the base, so the scores are equal.
+        # Nothing found: the extended model is the base with its noise scale refitted.
         if not result.diagnosis.effects:
-            assert h["extended_nll"] == pytest.approx(h["base_nll"])
+            assert abs(h["extended_nll"] - h["base_nll"]) < 0.02
     assert sum(c > 0 for c in claims) <= 1, claims
+
+
+def test_wrong_noise_level_is_refitted_not_claimed_as_an_effect():
+    """Coupled-noise data against the decoupled base: no effect, but the extended model
+    carries the measured noise scale (Table 2: 0.054, 0.065 m/s, 2.599 deg/s)."""
+    log, _ = make_log([], seed=7)
+    result = analyze(log, base_model("decoupled"))
+    assert result.diagnosis.effects == ()
+    fitted = [p.std0 for p in result.diagnosis.model.axes]
+    np.testing.assert_allclose(fitted, [0.054, 0.065, math.radians(2.599)], rtol=0.1)
+    assert result.heldout["extended_nll"] < result.heldout["base_nll"]
 
 
 def test_effects_are_ordered_by_what_they_explain(coupled):
