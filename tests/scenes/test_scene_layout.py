@@ -7,7 +7,7 @@ import pytest
 from scipy import ndimage
 
 from legnav_jax import robots
-from legnav_jax.scenes import grid, layout
+from legnav_jax.scenes import dataset, grid, io, layout
 from legnav_jax.scenes.types import PAD_BOX
 
 
@@ -21,6 +21,15 @@ def test_free_space_connected_for_each_robot(generated_layouts, name):
         # The robot has room: most of the floor stays free.
         floor_cells = lay.extent[0] * lay.extent[1] / grid.RESOLUTION**2
         assert free.sum() > 0.3 * floor_cells
+
+
+def test_every_shipped_layout_connected_for_spot(spot):
+    radius = spot.footprint.inscribed_radius
+    for split in dataset.SPLITS:
+        for lay in io.load_scenes(dataset.split_path(split)):
+            assert lay.num_boxes <= layout.MAX_BOXES
+            _, count = ndimage.label(grid.inflated_free(lay.boxes, lay.extent, radius))
+            assert count == 1, f"{split} scene seed {lay.seed}: {count} free regions"
 
 
 def test_boxes_few_valid_and_inside(generated_layouts):
