@@ -17,7 +17,7 @@ from legnav_jax.discrepancy.diagnose import (
 )
 from legnav_jax.discrepancy.fit import DOF, EFFECTS, fit_axis
 from legnav_jax.discrepancy.gain import heldout, integrate, pose_error, scores
-from legnav_jax.discrepancy.log import COLUMNS, Log, read_log, write_log
+from legnav_jax.discrepancy.log import COLUMNS, Log, log_from_arrays, read_log, write_log
 from legnav_jax.discrepancy.model import (
     AXES,
     KIND,
@@ -37,6 +37,7 @@ __all__ = [
     "AXES", "COLUMNS", "DOF", "EFFECTS", "KIND", "MAX_DELAY", "Analysis", "AxisParams",
     "CommandConfig", "Diagnosis", "DiagnosisConfig", "Effect", "EffectSpec", "ExtendedModel",
     "ExtendedState", "Log", "Test", "analyze", "base_model", "commands", "diagnose",
-    "fit_axis", "heldout", "holm", "integrate", "pose_error", "predict_mean", "predict_scale",
-    "read_log", "sample", "scores", "split", "synth", "write_log", "write_report",
+    "fit_axis", "heldout", "holm", "integrate", "log_from_arrays", "pose_error",
+    "predict_mean", "predict_scale", "read_log", "sample", "scores", "split", "synth",
+    "write_log", "write_report",
 ]

@@ -186,6 +186,60 @@ def read_log(path: str | Path) -> Log:
     return Log(tuple(order), dt, cmd, vel, mask, lines)
 
 
+def log_from_arrays(
+    cmd: np.ndarray,
+    vel: np.ndarray,
+    dt: float,
+    mask: np.ndarray | None = None,
+    episodes: list[str] | None = None,
+) -> Log:
+    """A checked :class:`Log` from (command, achieved velocity) sequences, without a file.
+
+    This is how a simulator's rollouts become a "measured" log for the analysis.
+
+    Args:
+      cmd: [B, T, 3] commanded (vx, vy, wz) per episode and step; m/s, m/s, rad/s.
+      vel: [B, T, 3] achieved mean body velocity over each step.
+      dt: control step, s.
+      mask: optional [B, T] bool, True on real steps; each episode's steps must come first
+        (episodes may end early, not pause).
+      episodes: optional [B] episode ids (default "0".."B-1").
+
+    Raises:
+      ValueError: wrong shapes, dt <= 0, a gap in a mask, an episode shorter than
+        MIN_STEPS, non-finite values on real steps, angular velocities in deg/s.
+    """
+    cmd, vel = np.asarray(cmd, np.float64), np.asarray(vel, np.float64)
+    if cmd.ndim != 3 or cmd.shape[-1] != 3 or vel.shape != cmd.shape:
+        raise ValueError(f"cmd and vel must both be [B, T, 3]; got {cmd.shape}, {vel.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    mask = np.ones(cmd.shape[:2], bool) if mask is None else np.asarray(mask, bool)
+    episodes = [str(i) for i in range(len(cmd))] if episodes is None else list(map(str, episodes))
+    if mask.shape != cmd.shape[:2] or len(episodes) != len(cmd):
+        raise ValueError(f"mask must be {cmd.shape[:2]} and episodes {len(cmd)} long")
+    lengths = mask.sum(1)
+    prefix = np.arange(mask.shape[1])[None] < lengths[:, None]
+    gaps = np.flatnonzero((mask != prefix).any(1))
+    if gaps.size:
+        raise ValueError(f"episodes {gaps[:_SHOWN].tolist()} have gaps in their mask; real "
+                         "steps must come first")
+    short = np.flatnonzero(lengths < MIN_STEPS)
+    if short.size:
+        raise ValueError(f"episodes {short[:_SHOWN].tolist()} have fewer than {MIN_STEPS} steps")
+    bad = np.flatnonzero((~np.isfinite(cmd).all(-1) | ~np.isfinite(vel).all(-1))[mask])
+    if bad.size:
+        raise ValueError(f"non-finite commands or velocities at real steps {bad[:_SHOWN]} "
+                         "(flattened over episodes)")
+    flat = np.arange(1, mask.sum() + 1)
+    _check_units(cmd[mask], vel[mask], flat)
+    lines = np.zeros(mask.shape, np.int64)
+    lines[mask] = flat + 1  # the CSV line write_log gives the step
+    zero = ~mask[..., None]
+    return Log(tuple(episodes), float(dt), np.where(zero, 0.0, cmd), np.where(zero, 0.0, vel),
+               mask, lines)
+
+
 def write_log(
     path: str | Path,
     cmd: np.ndarray,
@@ -196,34 +250,18 @@ def write_log(
 ) -> Path:
     """Writes (command, achieved velocity) sequences as a measured-log CSV, atomically.
 
-    This is how any simulator's rollouts become a "measured" log for the analysis.
-
-    Args:
-      path: output .csv.
-      cmd: [B, T, 3] commanded (vx, vy, wz) per episode and step; m/s, m/s, rad/s.
-      vel: [B, T, 3] achieved mean body velocity over each step.
-      dt: control step, s.
-      mask: optional [B, T] bool, True on real steps (episodes may end early).
-      episodes: optional [B] episode ids (default 0..B-1).
+    Arguments and checks as :func:`log_from_arrays`; returns the path written.
     """
-    cmd, vel = np.asarray(cmd, np.float64), np.asarray(vel, np.float64)
-    if cmd.ndim != 3 or cmd.shape[-1] != 3 or vel.shape != cmd.shape:
-        raise ValueError(f"cmd and vel must both be [B, T, 3]; got {cmd.shape}, {vel.shape}")
-    if not dt > 0:
-        raise ValueError(f"dt must be > 0 s, got {dt}")
-    mask = np.ones(cmd.shape[:2], bool) if mask is None else np.asarray(mask, bool)
-    episodes = [str(i) for i in range(len(cmd))] if episodes is None else list(episodes)
-    if mask.shape != cmd.shape[:2] or len(episodes) != len(cmd):
-        raise ValueError(f"mask must be {cmd.shape[:2]} and episodes {len(cmd)} long")
+    log = log_from_arrays(cmd, vel, dt, mask, episodes)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     with os.fdopen(fd, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)
-        for e, name in enumerate(episodes):
-            for t in np.flatnonzero(mask[e]):
-                w.writerow([name, f"{t * dt:.6g}", *(f"{x:.6g}" for x in cmd[e, t]),
-                            *(f"{x:.6g}" for x in vel[e, t])])
+        for e, name in enumerate(log.episodes):
+            for t in np.flatnonzero(log.mask[e]):
+                w.writerow([name, f"{t * log.dt:.6g}", *(f"{x:.6g}" for x in log.cmd[e, t]),
+                            *(f"{x:.6g}" for x in log.vel[e, t])])
     os.replace(tmp, path)
     return path

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from legnav_jax.discrepancy import AXES, EffectSpec, Log, base_model, synth
+from legnav_jax.discrepancy import AXES, EffectSpec, base_model, log_from_arrays, synth
 
 EPISODES, STEPS = 16, 50
 """Size of the logs analysed blind: 800 steps at 1 Hz, 30 % held out."""
@@ -12,10 +12,7 @@ EPISODES, STEPS = 16, 50
 def make_log(effects, seed, episodes=EPISODES, steps=STEPS, base="coupled"):
     """A synthetic Log (and its hidden model) with ``effects`` (EffectSpecs)."""
     cmd, vel, hidden = synth(base_model(base), list(effects), episodes, steps, seed)
-    mask = np.ones((episodes, steps), bool)
-    log = Log(tuple(str(i) for i in range(episodes)), 1.0, cmd, vel, mask,
-              np.zeros((episodes, steps), np.int64))
-    return log, hidden
+    return log_from_arrays(cmd, vel, 1.0), hidden
 
 
 def random_effects(names, seed):

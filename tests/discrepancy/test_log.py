@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from legnav_jax.discrepancy import COLUMNS, read_log, write_log
+from legnav_jax.discrepancy import COLUMNS, log_from_arrays, read_log, write_log
 
 HEADER = ",".join(COLUMNS)
 
@@ -91,6 +91,22 @@ def test_degrees_per_second_by_ratio(tmp_path):
     rows = [f"a,{i},0.3,0,0.05,0.3,0,{0.05 * 57.3 * (1 + 0.02 * (-1) ** i)}" for i in range(8)]
     with pytest.raises(ValueError, match=r"about 57\..*deg/s"):
         read_log(write(tmp_path, rows))
+
+
+def test_log_from_arrays_checks_masks_and_values():
+    cmd = np.zeros((2, 4, 3))
+    mask = np.ones((2, 4), bool)
+    mask[1, 1] = False
+    with pytest.raises(ValueError, match=r"episodes \[1\] have gaps"):
+        log_from_arrays(cmd, cmd, 1.0, mask)
+    bad = cmd.copy()
+    bad[0, 2, 1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        log_from_arrays(cmd, bad, 1.0)
+    with pytest.raises(ValueError, match="fewer than 2 steps"):
+        log_from_arrays(cmd[:, :1], cmd[:, :1], 1.0)
+    log = log_from_arrays(cmd, cmd, 0.5, np.arange(4)[None] < np.array([[4], [2]]))
+    assert log.steps == 6 and log.dt == 0.5
 
 
 def test_missing_file_and_bad_arrays(tmp_path):
