@@ -8,6 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from legnav_jax import noise
 from legnav_jax.discrepancy import AxisParams, ExtendedModel, predict_mean, predict_scale
@@ -134,3 +136,27 @@ def test_kinematic_backend_runs_the_extended_model():
         poses.append(float(motion.pose[0]))
     # One step late at half gain: 0, then 0.2 m per 1 s step.
     np.testing.assert_allclose(poses, [0.0, 0.2, 0.4], atol=1e-5)
+
+
+finite = st.floats(-2.0, 2.0, allow_nan=False)
+axis_params = st.builds(
+    AxisParams,
+    delay=st.integers(0, 4),
+    deadband=st.floats(0.0, 1.0),
+    saturation=st.one_of(st.just(math.inf), st.floats(0.01, 2.0)),
+    gain=finite,
+    bias=finite,
+    alpha=st.floats(0.01, 1.0),
+    std0=st.floats(0.0, 1.0),
+    slope=st.floats(0.0, 1.0),
+    dof=st.one_of(st.just(math.inf), st.floats(0.5, 100.0)),
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(axes=st.tuples(axis_params, axis_params, axis_params), c=st.tuples(finite, finite))
+def test_any_model_survives_a_json_round_trip(axes, c):
+    axes = tuple(dataclasses.replace(p, coupling=tuple(
+        0.0 if b == a else c[b > a] for b in range(3))) for a, p in enumerate(axes))
+    model = ExtendedModel.from_axes(axes, 1.0)
+    assert ExtendedModel.from_dict(json.loads(json.dumps(model.to_dict()))) == model
