@@ -512,21 +512,23 @@ def episode_metrics(
     """Means of the episode metrics over the episodes that ended in the rollout.
 
     Args:
-      metrics: env metrics pytree with [T, B] leaves (the finished episode's on done).
+      metrics: env metrics pytree with [T, B] leaves (the finished episode's on done);
+        nested dataclasses (e.g. per-term reward sums) give nested names.
       done: [T, B] bool.
       axis_name: device axis to sum over, or None.
 
     Returns:
-      ``episode/<field>`` means (0 when no episode ended) and ``episode/count``.
+      ``episode/<field>[/<subfield>]`` means (0 when no episode ended) and
+      ``episode/count``.
     """
     weight = done.astype(jnp.float32)
     count = _psum(jnp.sum(weight), axis_name)
     result = {"episode/count": count}
-    for field in dataclasses.fields(metrics):
-        values = getattr(metrics, field.name).astype(jnp.float32)
-        total = _psum(jnp.sum(values * weight), axis_name)
-        name = _EPISODE_KEYS.get(field.name, field.name)
-        result[f"episode/{name}"] = total / jnp.maximum(count, 1.0)
+    for path, values in jax.tree_util.tree_flatten_with_path(metrics)[0]:
+        names = [getattr(k, "name", getattr(k, "key", str(k))) for k in path]
+        names[0] = _EPISODE_KEYS.get(names[0], names[0])
+        total = _psum(jnp.sum(values.astype(jnp.float32) * weight), axis_name)
+        result["episode/" + "/".join(map(str, names))] = total / jnp.maximum(count, 1.0)
     return result
 
 
@@ -807,6 +809,9 @@ def make_train_step(config: PPOConfig, env: Env, mesh: Mesh):
         mesh=mesh,
         in_specs=(P(), specs, P()),
         out_specs=(specs, P()),
+        # Envs may return constants (e.g. ``fell`` of the kinematic backend) in carried
+        # state; the varying-axis type check would reject them as scan carries.
+        check_vma=False,
     )
     # Explicit output shardings keep the state's layout fixed from one call to the next
     # (on a one-device mesh the inferred ones would drop the axis and force a retrace).

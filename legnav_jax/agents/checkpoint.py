@@ -1,0 +1,162 @@
+"""Checkpoints of a training run (orbax-checkpoint): train state plus run metadata.
+
+A run directory holds ``checkpoints/<iteration>/`` folders, each with the full
+:class:`~legnav_jax.agents.ppo.TrainState` (parameters, optimiser, observation
+statistics, environment and recurrent state) and a JSON item with the robot, the run's
+config and the iteration. Orbax writes each checkpoint into a temporary folder and
+renames it when complete, so a crash never leaves a half-written checkpoint that looks
+valid. The key of iteration i is derived from the run seed and i, so restoring the
+state is enough to continue exactly.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import orbax.checkpoint as ocp
+
+FORMAT_VERSION = 1
+"""Bumped when the checkpoint layout changes; older checkpoints are refused."""
+
+
+class Checkpointer:
+    """Saves and restores a run's checkpoints under ``run_dir / "checkpoints"``.
+
+    Args:
+      run_dir: the run directory.
+      max_to_keep: most recent checkpoints kept on disk.
+    """
+
+    def __init__(self, run_dir: str | Path, max_to_keep: int = 3):
+        self.directory = Path(run_dir).resolve() / "checkpoints"
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False
+        )
+        self._manager = ocp.CheckpointManager(
+            self.directory, options=options, item_names=("state", "meta")
+        )
+
+    def latest(self) -> int | None:
+        """Iteration of the newest complete checkpoint, or None."""
+        return self._manager.latest_step()
+
+    def save(self, iteration: int, state: Any, meta: dict[str, Any]) -> None:
+        """Writes the state and metadata of ``iteration`` (blocking until complete)."""
+        meta = {**meta, "format": FORMAT_VERSION, "iteration": int(iteration)}
+        self._manager.save(
+            int(iteration),
+            args=ocp.args.Composite(
+                state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)
+            ),
+            force=True,
+        )
+        self._manager.wait_until_finished()
+
+    def read_meta(self, iteration: int | None = None) -> dict[str, Any]:
+        """The metadata of a checkpoint (default the newest).
+
+        Raises:
+          ValueError: there is no checkpoint, or it is not one of ours.
+        """
+        iteration = self._require(iteration)
+        try:
+            restored = self._manager.restore(
+                iteration, args=ocp.args.Composite(meta=ocp.args.JsonRestore())
+            )
+        except (FileNotFoundError, ValueError, KeyError) as e:
+            raise ValueError(
+                f"{self.directory / str(iteration)} is not a legnav_jax checkpoint "
+                f"(no readable metadata: {e})"
+            ) from e
+        meta = dict(restored["meta"])
+        if meta.get("format") != FORMAT_VERSION:
+            raise ValueError(
+                f"checkpoint {self.directory / str(iteration)} has format "
+                f"{meta.get('format')!r}, this version reads format {FORMAT_VERSION}"
+            )
+        return meta
+
+    def restore(self, target: Any, iteration: int | None = None) -> tuple[Any, dict[str, Any]]:
+        """Restores a checkpoint into the structure, shapes and shardings of ``target``.
+
+        Args:
+          target: a TrainState (arrays or ``jax.ShapeDtypeStruct`` with shardings) of the
+            run being resumed, e.g. a freshly initialised one.
+          iteration: which checkpoint; default the newest.
+
+        Returns:
+          (state, meta).
+
+        Raises:
+          ValueError: no checkpoint, or its arrays do not fit ``target``.
+        """
+        iteration = self._require(iteration)
+        meta = self.read_meta(iteration)
+        abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, target)
+        try:
+            restored = self._manager.restore(
+                iteration, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract))
+            )
+        except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
+            raise ValueError(
+                f"checkpoint {self.directory / str(iteration)} is unreadable or does not fit "
+                f"this run's train state (different network, env or num_envs?): {e}"
+            ) from e
+        return restored["state"], meta
+
+    def close(self) -> None:
+        self._manager.close()
+
+    def _require(self, iteration: int | None) -> int:
+        if iteration is None:
+            iteration = self.latest()
+        if iteration is None:
+            raise ValueError(
+                f"no checkpoint in {self.directory}; train first or pass the run directory "
+                "that holds checkpoints/"
+            )
+        return iteration
+
+
+def check_compatible(
+    meta: dict[str, Any], robot: str, config: dict[str, Any], may_change: frozenset[str]
+) -> None:
+    """Refuses to continue a checkpoint of another robot or an incompatible config.
+
+    Args:
+      meta: the checkpoint's metadata (``robot`` and ``config``).
+      robot: the robot of the run being resumed.
+      config: the run's config as a JSON-like dict (nested dicts allowed).
+      may_change: top-level config keys allowed to differ (e.g. total_steps).
+
+    Raises:
+      ValueError: naming the differing values, the checkpoint's and the run's.
+    """
+    if meta.get("robot") != robot:
+        raise ValueError(
+            f"checkpoint was trained for robot {meta.get('robot')!r} but this run is for "
+            f"robot {robot!r}; pass --robot {meta.get('robot')} or a different --run-dir"
+        )
+    saved = meta.get("config", {})
+    differences = [
+        f"{path}: checkpoint {a!r}, this run {b!r}"
+        for path, a, b in _diff(saved, config, "")
+        if path.split(".")[0] not in may_change
+    ]
+    if differences:
+        raise ValueError(
+            "checkpoint config is incompatible with this run; differing values: "
+            + "; ".join(differences)
+            + ". Resume with the checkpoint's settings or start a new --run-dir."
+        )
+
+
+def _diff(a: Any, b: Any, prefix: str):
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            path = f"{prefix}.{key}" if prefix else key
+            yield from _diff(a.get(key), b.get(key), path)
+    elif a != b:
+        yield prefix, a, b

@@ -1,0 +1,105 @@
+"""Host-side training logs: terminal progress lines, ``metrics.jsonl`` and TensorBoard.
+
+Nothing here runs under jit; the training loop hands over one dict of scalars per
+iteration. ``metrics.jsonl`` gets one JSON object per logged iteration with ``step``
+(environment steps), ``iteration`` and ``time`` (seconds since the run started) plus
+every metric, which is what the sweep notebook plots.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from tensorboardX import SummaryWriter
+
+
+def _human(n: float) -> str:
+    for unit, scale in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+        if abs(n) >= scale:
+            return f"{n / scale:.1f}{unit}"
+    return f"{n:.0f}"
+
+
+def _duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    seconds = int(seconds)
+    return f"{seconds // 3600}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
+
+
+def progress_line(step: int, total_steps: int, sps: float, metrics: dict[str, float]) -> str:
+    """One terminal line: steps, steps/s, success, SPL, return, ETA."""
+    eta = (total_steps - step) / sps if sps > 0 else math.inf
+    return (
+        f"[{_human(step):>7}/{_human(total_steps)} {100 * step / max(total_steps, 1):3.0f}%] "
+        f"{_human(sps):>6} steps/s  success {metrics.get('episode/success', math.nan):.3f}  "
+        f"SPL {metrics.get('episode/spl', math.nan):.3f}  "
+        f"return {metrics.get('episode/return', math.nan):7.3f}  "
+        f"episodes {metrics.get('episode/count', 0):.0f}  ETA {_duration(eta)}"
+    )
+
+
+class RunLogger:
+    """Writes a run's metrics to the terminal, ``metrics.jsonl`` and TensorBoard.
+
+    Args:
+      run_dir: the run directory (created).
+      total_steps: the run's step budget, for the progress percentage and ETA.
+      print_every: print a progress line every this many iterations.
+      stream: where progress lines go.
+      tensorboard: also write TensorBoard event files in ``run_dir / "tb"``.
+    """
+
+    def __init__(
+        self,
+        run_dir: str | Path,
+        total_steps: int,
+        print_every: int = 1,
+        stream: TextIO = sys.stdout,
+        tensorboard: bool = True,
+    ):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.total_steps = total_steps
+        self.print_every = max(1, print_every)
+        self.stream = stream
+        self._jsonl = open(self.run_dir / "metrics.jsonl", "a")  # noqa: SIM115
+        self._tb = SummaryWriter(str(self.run_dir / "tb")) if tensorboard else None
+        self._start = time.perf_counter()
+
+    def log(self, iteration: int, step: int, metrics: dict[str, Any]) -> None:
+        """Records the metrics of one iteration (values convertible to float)."""
+        values = {k: float(v) for k, v in metrics.items()}
+        record = {
+            "iteration": int(iteration),
+            "step": int(step),
+            "time": time.perf_counter() - self._start,
+        }
+        record.update({k: (v if math.isfinite(v) else None) for k, v in values.items()})
+        self._jsonl.write(json.dumps(record) + "\n")
+        self._jsonl.flush()
+        if self._tb is not None:
+            for name, value in values.items():
+                self._tb.add_scalar(name, value, step)
+        if iteration % self.print_every == 0:
+            line = progress_line(step, self.total_steps, values.get("perf/sps", 0.0), values)
+            print(line, file=self.stream, flush=True)
+
+    def message(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        self._jsonl.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
+    """The records of a ``metrics.jsonl`` file, in order."""
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]

@@ -1,0 +1,320 @@
+"""``python -m legnav_jax.train``: trains a PointNav policy with PPO.
+
+    python -m legnav_jax.train --robot spot [--sim kinematic --noise coupled
+        --controller raibert --total-steps N --num-envs N --run-dir runs/NAME --resume]
+
+The run is sized to the device found: on a GPU thousands of environments and the full
+network; on a CPU a small preset (few scenes, small network) that shows learning within
+minutes. A config is a frozen dataclass with defaults; flags only override fields. The
+host loop only times, logs and checkpoints; each iteration is one jitted call.
+``--env toy`` trains on the tiny toy environment instead (seconds on a CPU).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from legnav_jax import parallel
+from legnav_jax.agents import checkpoint, networks
+from legnav_jax.agents import ppo as ppo_lib
+from legnav_jax.logging import RunLogger
+
+ENVS = ("pointnav", "toy")
+"""Environments the command line trains on."""
+
+RESUME_MAY_CHANGE = frozenset({"total_steps", "checkpoint_every", "print_every"})
+"""Config fields a resumed run may change; any other difference is refused."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+      robot: registered robot name (``legnav_jax.robots.names()``).
+      env: ``pointnav`` or ``toy`` (the tiny test environment; ignores robot and sim).
+      sim: motion backend, ``kinematic`` or ``dynamic``.
+      noise: actuation noise of the kinematic backend (``none``, ``coupled``,
+        ``decoupled`` or a model .json).
+      controller: low-level controller of the dynamic backend (``raibert``, ``mpc``).
+      num_scenes: train on only the first scenes of the split (None: all).
+      total_steps: environment steps to train for (rounded up to whole iterations).
+      seed: seed of parameters, environments and actions.
+      checkpoint_every: iterations between periodic checkpoints (a final one is always
+        written).
+      print_every: iterations between progress lines (every iteration is logged to
+        metrics.jsonl and TensorBoard).
+      ppo: PPO and network configuration.
+    """
+
+    robot: str = "spot"
+    env: str = "pointnav"
+    sim: str = "kinematic"
+    noise: str = "none"
+    controller: str = "raibert"
+    num_scenes: int | None = None
+    total_steps: int = 100_000_000
+    seed: int = 0
+    checkpoint_every: int = 50
+    print_every: int = 1
+    ppo: ppo_lib.PPOConfig = ppo_lib.PPOConfig()
+
+    def __post_init__(self):
+        if self.env not in ENVS:
+            raise ValueError(f"unknown env {self.env!r}; use one of {', '.join(ENVS)}")
+        if self.total_steps < 1:
+            raise ValueError(f"total_steps must be >= 1, got {self.total_steps}")
+        if self.checkpoint_every < 1:
+            raise ValueError(f"checkpoint_every must be >= 1, got {self.checkpoint_every}")
+
+    @property
+    def num_iterations(self) -> int:
+        """Training iterations that cover ``total_steps``."""
+        return math.ceil(self.total_steps / self.ppo.steps_per_iteration)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible dict (tuples as lists), as stored in checkpoints."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    """Inverse of :meth:`TrainConfig.to_dict` (e.g. a checkpoint's stored config)."""
+    data = dict(data)
+    ppo_data = dict(data.pop("ppo"))
+    net = {
+        k: tuple(v) if isinstance(v, list) else v for k, v in ppo_data.pop("network").items()
+    }
+    ppo_data["normalize_fields"] = tuple(ppo_data["normalize_fields"])
+    return TrainConfig(
+        **data, ppo=ppo_lib.PPOConfig(**ppo_data, network=networks.NetworkConfig(**net))
+    )
+
+
+CPU_NETWORK = networks.NetworkConfig(
+    cnn_features=(8, 16),
+    cnn_kernels=(5, 3),
+    cnn_strides=(2, 2),
+    visual_size=64,
+    embed_size=16,
+    core_size=64,
+)
+"""Small network of the CPU preset."""
+
+
+def preset(backend: str, env: str) -> dict[str, Any]:
+    """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}``.
+
+    GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network.
+    CPU: 32 environments, 32-step rollouts, a small network, a higher learning rate and
+    (PointNav) 4 scenes, so that learning shows within minutes on two cores.
+    """
+    if backend in ("gpu", "tpu", "cuda", "rocm"):
+        return {"ppo": ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4)}
+    cpu = ppo_lib.PPOConfig(
+        num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
+        network=CPU_NETWORK,
+    )
+    overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 2_000_000, "checkpoint_every": 20}
+    if env == "pointnav":
+        overrides["num_scenes"] = 4
+    else:
+        overrides["total_steps"] = 40_000
+    return overrides
+
+
+def make_env(config: TrainConfig, split: str = "train", num_scenes: int | None = None):
+    """The (env, params) of a run; ``split`` and ``num_scenes`` select PointNav scenes."""
+    if config.env == "toy":
+        from legnav_jax.envs import toy
+
+        return toy.make_env()
+    from legnav_jax.tasks import pointnav
+
+    env_config = pointnav.PointNavConfig(
+        robot=config.robot,
+        sim=config.sim,
+        noise=config.noise,
+        controller=config.controller,
+        split=split,
+        num_scenes=num_scenes,
+        scene_seed=config.seed if split == "train" else 0,
+    )
+    return pointnav.make_env(env_config)
+
+
+@functools.lru_cache(maxsize=8)
+def compiled(ppo_config: ppo_lib.PPOConfig, env: Any, mesh: Any):
+    """Jitted (init, train_step) for a config, env and mesh, shared within a process."""
+    return ppo_lib.make_init(ppo_config, env, mesh), ppo_lib.make_train_step(ppo_config, env, mesh)
+
+
+def checkpoint_meta(config: TrainConfig) -> dict[str, Any]:
+    """What a checkpoint records besides the state."""
+    return {"robot": config.robot, "env": config.env, "config": config.to_dict()}
+
+
+def run(
+    config: TrainConfig,
+    run_dir: str | Path,
+    resume: bool = False,
+    logger: RunLogger | None = None,
+) -> tuple[ppo_lib.TrainState, dict[str, float]]:
+    """Trains for ``config.total_steps``; returns the final state and last metrics.
+
+    Args:
+      config: the run.
+      run_dir: where checkpoints, metrics.jsonl and TensorBoard events go.
+      resume: continue from the newest checkpoint in ``run_dir`` (exactly: same key
+        stream, same observation statistics); without it an existing checkpoint is an
+        error, so runs are never overwritten by accident.
+      logger: a logger to use (default: one on ``run_dir``).
+
+    Raises:
+      ValueError: resuming a checkpoint of another robot or an incompatible config, or
+        starting a new run in a directory that holds one.
+    """
+    run_dir = Path(run_dir)
+    main = parallel.is_main_process()
+    own_logger = logger is None
+    if logger is None:
+        logger = RunLogger(run_dir, config.total_steps, config.print_every,
+                           tensorboard=main)
+    ckpt = checkpoint.Checkpointer(run_dir)
+    mesh = parallel.make_mesh()
+    env, env_params = make_env(config, num_scenes=config.num_scenes)
+    env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
+    init, step = compiled(config.ppo, env, mesh)
+    init_key, run_key = jax.random.split(jax.random.PRNGKey(config.seed))
+    state = init(env_params, init_key)
+
+    latest = ckpt.latest()
+    if resume and latest is not None:
+        meta = ckpt.read_meta(latest)
+        if meta.get("env") != config.env:
+            raise ValueError(
+                f"checkpoint in {run_dir} is for env {meta.get('env')!r}, this run is for "
+                f"env {config.env!r}"
+            )
+        checkpoint.check_compatible(meta, config.robot, config.to_dict(), RESUME_MAY_CHANGE)
+        state, _ = ckpt.restore(state, latest)
+        logger.message(f"resumed {run_dir} at iteration {latest}")
+    elif latest is not None:
+        raise ValueError(
+            f"{run_dir} already holds a checkpoint (iteration {latest}); pass --resume to "
+            "continue it or choose a new --run-dir"
+        )
+
+    steps_per_iteration = config.ppo.steps_per_iteration
+    meta = checkpoint_meta(config)
+    metrics: dict[str, float] = {}
+    iteration = int(state.iteration)
+    if main:
+        logger.message(
+            f"training {config.env} robot={config.robot} sim={config.sim} "
+            f"noise={config.noise}: {config.ppo.num_envs} envs x "
+            f"{config.ppo.rollout_length} steps on {len(mesh.devices.flat)} "
+            f"{jax.devices()[0].platform} device(s), {config.num_iterations} iterations"
+        )
+    while iteration < config.num_iterations:
+        t0 = time.perf_counter()
+        state, device_metrics = step(env_params, state, jax.random.fold_in(run_key, iteration))
+        metrics = {k: float(v) for k, v in jax.device_get(device_metrics).items()}
+        elapsed = time.perf_counter() - t0
+        metrics["perf/sps"] = steps_per_iteration / elapsed
+        metrics["perf/iteration_s"] = elapsed
+        iteration += 1
+        if main:
+            logger.log(iteration, iteration * steps_per_iteration, metrics)
+        if iteration % config.checkpoint_every == 0 or iteration == config.num_iterations:
+            ckpt.save(iteration, state, meta)
+    ckpt.close()
+    if own_logger:
+        logger.close()
+    return state, metrics
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m legnav_jax.train", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--robot", default=TrainConfig.robot)
+    p.add_argument("--env", default=TrainConfig.env, choices=ENVS)
+    p.add_argument("--sim", default=TrainConfig.sim)
+    p.add_argument("--noise", default=TrainConfig.noise)
+    p.add_argument("--controller", default=TrainConfig.controller)
+    p.add_argument("--total-steps", type=int)
+    p.add_argument("--num-envs", type=int)
+    p.add_argument("--rollout-length", type=int)
+    p.add_argument("--num-minibatches", type=int)
+    p.add_argument("--num-epochs", type=int)
+    p.add_argument("--learning-rate", type=float)
+    p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
+    p.add_argument("--core-size", type=int, help="LSTM hidden size")
+    p.add_argument("--num-scenes", type=int)
+    p.add_argument("--seed", type=int, default=TrainConfig.seed)
+    p.add_argument("--checkpoint-every", type=int)
+    p.add_argument("--print-every", type=int)
+    p.add_argument("--preset", choices=("auto", "gpu", "cpu", "none"), default="auto",
+                   help="size the run to the device (auto), force one, or use plain defaults")
+    p.add_argument("--run-dir", help="default runs/<env>_<robot>_<sim>_<noise>_s<seed>")
+    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    p.add_argument("--distributed", action="store_true",
+                   help="multi-host: call jax.distributed.initialize() first")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The run config: defaults, then the device preset, then the flags given."""
+    backend = jax.default_backend() if args.preset == "auto" else args.preset
+    base = {} if args.preset == "none" else preset(backend, args.env)
+    ppo_config = base.pop("ppo", ppo_lib.PPOConfig())
+    ppo_overrides = {
+        "num_envs": args.num_envs,
+        "rollout_length": args.rollout_length,
+        "num_minibatches": args.num_minibatches,
+        "num_epochs": args.num_epochs,
+        "learning_rate": args.learning_rate,
+        "desired_kl": args.desired_kl,
+    }
+    ppo_overrides = {k: v for k, v in ppo_overrides.items() if v is not None}
+    network = ppo_config.network
+    if args.core_size is not None:
+        network = dataclasses.replace(network, core_size=args.core_size)
+    ppo_config = dataclasses.replace(ppo_config, network=network, **ppo_overrides)
+    fields = {
+        "robot": args.robot, "env": args.env, "sim": args.sim, "noise": args.noise,
+        "controller": args.controller, "seed": args.seed, "total_steps": args.total_steps,
+        "num_scenes": args.num_scenes, "checkpoint_every": args.checkpoint_every,
+        "print_every": args.print_every,
+    }
+    base.update({k: v for k, v in fields.items() if v is not None})
+    return TrainConfig(**base, ppo=ppo_config)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = _parser().parse_args(argv)
+    parallel.initialize(args.distributed)
+    try:
+        config = config_from_args(args)
+        run_dir = args.run_dir or (
+            f"runs/{config.env}_{config.robot}_{config.sim}_{config.noise}_s{config.seed}"
+        )
+        run(config, run_dir, resume=args.resume)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from e
+
+
+if __name__ == "__main__":
+    main()

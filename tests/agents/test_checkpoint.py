@@ -1,0 +1,91 @@
+"""Checkpoints: resume equals an uninterrupted run; wrong robot / config / files refused."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+from legnav_jax import train
+from legnav_jax.agents import checkpoint
+from legnav_jax.logging import RunLogger
+
+
+def _config(micro_config, iterations, **changes):
+    return train.TrainConfig(
+        env="toy", total_steps=iterations * micro_config.steps_per_iteration,
+        checkpoint_every=2, ppo=micro_config, **changes,
+    )
+
+
+def _run(config, run_dir, resume=False):
+    logger = RunLogger(run_dir, config.total_steps, stream=io.StringIO(), tensorboard=False)
+    state, metrics = train.run(config, run_dir, resume=resume, logger=logger)
+    logger.close()
+    return jax.tree_util.tree_map(np.asarray, state), metrics
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, micro_config):
+    base = tmp_path_factory.mktemp("runs")
+    full, _ = _run(_config(micro_config, 4), base / "full")
+    _run(_config(micro_config, 2), base / "split")
+    resumed, _ = _run(_config(micro_config, 4), base / "split", resume=True)
+    return base, full, resumed
+
+
+@pytest.mark.slow
+def test_resume_continues_exactly(runs):
+    base, full, resumed = runs
+    assert int(resumed.iteration) == int(full.iteration) == 4
+    # Everything, parameters, optimiser, observation statistics, env and recurrent
+    # state, matches bit for bit: the key of iteration i depends only on the seed and i.
+    jax.tree_util.tree_map(np.testing.assert_array_equal, full, resumed)
+    records = (base / "split" / "metrics.jsonl").read_text().splitlines()
+    assert len(records) == 4
+    assert checkpoint.Checkpointer(base / "split").latest() == 4
+
+
+@pytest.mark.slow
+def test_other_robot_or_incompatible_config_is_refused(runs, micro_config):
+    base, _, _ = runs
+    with pytest.raises(ValueError, match="robot 'spot'.*robot 'a1'"):
+        _run(_config(micro_config, 6, robot="a1"), base / "split", resume=True)
+    wider = dataclasses.replace(micro_config, num_envs=16)
+    with pytest.raises(ValueError, match=r"ppo\.num_envs: checkpoint 8, this run 16"):
+        _run(_config(wider, 6), base / "split", resume=True)
+    with pytest.raises(ValueError, match="--resume"):
+        _run(_config(micro_config, 6), base / "split")
+
+
+def test_compatibility_check_allows_listed_changes_only():
+    meta = {"robot": "spot", "config": {"total_steps": 10, "ppo": {"gamma": 0.99}}}
+    checkpoint.check_compatible(
+        meta, "spot", {"total_steps": 20, "ppo": {"gamma": 0.99}}, frozenset({"total_steps"})
+    )
+    with pytest.raises(ValueError, match="ppo.gamma: checkpoint 0.99, this run 0.9"):
+        checkpoint.check_compatible(
+            meta, "spot", {"total_steps": 10, "ppo": {"gamma": 0.9}}, frozenset()
+        )
+
+
+def test_missing_checkpoint_raises(tmp_path):
+    with pytest.raises(ValueError, match="no checkpoint"):
+        checkpoint.Checkpointer(tmp_path / "empty").read_meta()
+
+
+@pytest.mark.slow
+def test_corrupt_checkpoint_raises(runs, tmp_path):
+    base, full, _ = runs
+    shutil.copytree(base / "full", tmp_path / "bad")
+    step_dir = tmp_path / "bad" / "checkpoints" / "4"
+    shutil.rmtree(step_dir / "state")
+    with pytest.raises(ValueError, match="unreadable or does not fit"):
+        checkpoint.Checkpointer(tmp_path / "bad").restore(full)
+    (step_dir / "meta" / "metadata").write_text("not json")
+    with pytest.raises(ValueError, match="not a legnav_jax checkpoint"):
+        checkpoint.Checkpointer(tmp_path / "bad").read_meta()
