@@ -19,6 +19,7 @@ accelerator. Sampling is deterministic from the seed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 from collections.abc import Sequence
@@ -110,7 +111,13 @@ def _draw_points(rng: np.random.Generator, cells: np.ndarray, n: int) -> np.ndar
 
 
 def _on_cpu(fn, *args, **kwargs):
-    with jax.default_device(jax.devices("cpu")[0]):
+    """Runs ``fn`` on the CPU when the CPU backend is enabled (the same episodes on every
+    machine), else on the default device; returns host arrays."""
+    try:
+        device = jax.devices("cpu")[0]
+    except RuntimeError:
+        device = None
+    with contextlib.nullcontext() if device is None else jax.default_device(device):
         return jax.device_get(fn(*args, **kwargs))
 
 
