@@ -22,9 +22,9 @@ def full_model() -> ExtendedModel:
     p = AxisParams(delay=2, deadband=0.1, saturation=0.4, gain=0.9, bias=0.01, alpha=0.5,
                    std0=0.05, slope=0.1, dof=3.0)
     return ExtendedModel(
-        vx=dataclasses.replace(p, coupling=(0.0, 0.1, 0.1)),
-        vy=dataclasses.replace(p, coupling=(0.1, 0.0, 0.1)),
-        wz=dataclasses.replace(p, coupling=(0.1, 0.1, 0.0)),
+        vx=dataclasses.replace(p, coupling=(0.0, 0.1, 0.1), coupling_abs=(0.0, -0.1, -0.1)),
+        vy=dataclasses.replace(p, coupling=(0.1, 0.0, 0.1), coupling_abs=(-0.1, 0.0, -0.1)),
+        wz=dataclasses.replace(p, coupling=(0.1, 0.1, 0.0), coupling_abs=(-0.1, -0.1, 0.0)),
     )
 
 

@@ -124,7 +124,9 @@ def effect_params(name: str, p: AxisParams, axis: int, dt: float) -> dict[str, f
     if name == "heteroscedastic":
         return {"slope": p.slope, "std0": p.std0}
     if name == "coupling":
-        return {AXES[b]: p.coupling[b] for b in range(3) if b != axis}
+        others = [b for b in range(3) if b != axis]
+        return {**{AXES[b]: p.coupling[b] for b in others},
+                **{f"abs_{AXES[b]}": p.coupling_abs[b] for b in others}}
     if name == "latency":
         return {"steps": p.delay, "seconds": p.delay * dt}
     if name == "lag":

@@ -35,7 +35,7 @@ EFFECTS = (
 """The discrepancy vocabulary (part of the API)."""
 
 DOF = {
-    "bias": 1, "scale": 1, "heteroscedastic": 1, "coupling": 2, "latency": 1, "lag": 1,
+    "bias": 1, "scale": 1, "heteroscedastic": 1, "coupling": 4, "latency": 1, "lag": 1,
     # A threshold is a change point: its likelihood ratio runs above chi2(1), so two
     # degrees of freedom (checked on null data by tests/discrepancy).
     "deadband": 2, "saturation": 2, "heavy_tail": 1,
@@ -138,18 +138,21 @@ def fit_linear(p: AxisParams, d: AxisData, effects: frozenset[str]) -> AxisParam
         p,
         gain=0.0 if "scale" in effects else p.gain,
         coupling=(0.0, 0.0, 0.0) if "coupling" in effects else p.coupling,
+        coupling_abs=(0.0, 0.0, 0.0) if "coupling" in effects else p.coupling_abs,
         bias=0.0 if "bias" in effects else p.bias,
     )
     columns = []
     if "scale" in effects:
-        unit = dataclasses.replace(off, gain=1.0, coupling=(0.0, 0.0, 0.0), bias=0.0)
+        unit = dataclasses.replace(off, gain=1.0, coupling=(0.0, 0.0, 0.0),
+                                   coupling_abs=(0.0, 0.0, 0.0), bias=0.0)
         columns.append(lag_filter(axis_target(unit, d.axis, d.cmd), p.alpha))
         names.append("gain")
     others = [b for b in range(3) if b != d.axis]
     if "coupling" in effects:
         x = delayed(d.cmd, p.delay)
-        columns += [lag_filter(x[..., b], p.alpha) for b in others]
-        names += ["coupling"] * 2
+        columns += [lag_filter(f(x[..., b]), p.alpha) for f in (np.asarray, np.abs)
+                    for b in others]
+        names += ["coupling"] * 4
     if "bias" in effects:
         columns.append(lag_filter(np.ones_like(d.y), p.alpha))
         names.append("bias")
@@ -160,14 +163,17 @@ def fit_linear(p: AxisParams, d: AxisData, effects: frozenset[str]) -> AxisParam
     design = np.stack([c.ravel() for c in columns], -1)
     beta, *_ = np.linalg.lstsq(design * w[:, None], target * w, rcond=None)
     values = dict(zip(names, beta, strict=True))
-    coupling = list(p.coupling)
+    coupling, coupling_abs = list(p.coupling), list(p.coupling_abs)
     if "coupling" in effects:
-        for b, c in zip(others, beta[names.index("coupling"):][:2], strict=True):
-            coupling[b] = float(c)
+        first = names.index("coupling")
+        for i, b in enumerate(others):
+            coupling[b] = float(beta[first + i])
+            coupling_abs[b] = float(beta[first + 2 + i])
     return dataclasses.replace(
         p,
         gain=float(values.get("gain", p.gain)),
         coupling=tuple(coupling),
+        coupling_abs=tuple(coupling_abs),
         bias=float(values.get("bias", p.bias)),
     )
 
@@ -222,6 +228,17 @@ def _with(p: AxisParams, name: str, value: float) -> AxisParams:
     return dataclasses.replace(p, **{name: int(value) if name == "delay" else float(value)})
 
 
+def _refine_threshold(grid: np.ndarray, best: int, d: AxisData, delay: int) -> np.ndarray:
+    """Thresholds between neighbouring grid points at which the likelihood can change:
+    midpoints of consecutive distinct |command| values of the (delayed) axis."""
+    lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
+    if not math.isfinite(hi):
+        hi = grid[-2]
+    speed = np.abs(delayed(d.cmd, delay)[..., d.axis])[d.mask]
+    values = np.unique(speed[(speed > lo) & (speed < hi)])
+    return 0.5 * (values[1:] + values[:-1])
+
+
 def _search(p: AxisParams, d: AxisData, effects: frozenset[str], name: str) -> AxisParams:
     """Best value of one shape parameter, the others fixed (linear terms refitted)."""
 
@@ -229,15 +246,21 @@ def _search(p: AxisParams, d: AxisData, effects: frozenset[str], name: str) -> A
         q = fit_linear(_with(p, name, value), d, effects)
         return nll(q, d), q
 
-    scored = [score(v) for v in _grid(name, d)]
+    grid = _grid(name, d)
+    scored = [score(v) for v in grid]
     best = int(np.argmin([s for s, _ in scored]))
-    q = scored[best][1]
+    best_nll, q = scored[best]
     if name == "alpha":
         lo, hi = ALPHA_GRID[max(best - 1, 0)], ALPHA_GRID[min(best + 1, len(ALPHA_GRID) - 1)]
         res = optimize.minimize_scalar(lambda a: score(a)[0], bounds=(lo, hi), method="bounded",
                                        options={"xatol": 1e-3})
-        if res.fun < scored[best][0]:
+        if res.fun < best_nll:
             q = score(res.x)[1]
+    elif name in ("deadband", "saturation"):
+        for value in _refine_threshold(grid, best, d, p.delay):
+            s, candidate = score(value)
+            if s < best_nll:
+                best_nll, q = s, candidate
     return q
 
 

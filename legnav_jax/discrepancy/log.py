@@ -27,8 +27,12 @@ DT_RTOL = 1e-3
 """Relative tolerance on dt within and across episodes."""
 
 MAX_YAW_RATE = 6.0
-"""rad/s; faster than any legged robot turns (Spot and A1 stay below about 3 rad/s), so
-larger |wz| or |cmd_wz| means the log is in deg/s."""
+"""rad/s; faster than any legged robot turns (Spot and A1 stay below about 3 rad/s), so a
+larger |cmd_wz| means the log is in deg/s."""
+
+MAX_FAST_SHARE = 0.01
+"""Share of rows whose measured |wz| may exceed MAX_YAW_RATE (glitches, outliers) before
+the log counts as deg/s."""
 
 DEG_RATIO_BAND = (30.0, 110.0)
 """A least-squares wz / cmd_wz ratio inside this band (180 / pi = 57.3 at its centre)
@@ -75,8 +79,9 @@ class Log:
 
 
 def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
-    too_fast = (np.abs(cmd[:, 2]) > MAX_YAW_RATE) | (np.abs(vel[:, 2]) > MAX_YAW_RATE)
-    if too_fast.any():
+    fast_cmd, fast = np.abs(cmd[:, 2]) > MAX_YAW_RATE, np.abs(vel[:, 2]) > MAX_YAW_RATE
+    if fast_cmd.any() or fast.mean() > MAX_FAST_SHARE:
+        too_fast = fast_cmd | fast
         raise ValueError(
             f"|wz| or |cmd_wz| above {MAX_YAW_RATE} rad/s at {_lines(lines[too_fast])}: "
             "angular velocities look like deg/s; convert both columns to rad/s "

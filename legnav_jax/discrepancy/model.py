@@ -4,7 +4,7 @@ For each axis ``a`` of (vx, vy, wz) one control step computes, from the command 
 
     x      = v_cmd(t - delay_a)                       # latency (whole command vector)
     m      = clip(deadzone(x_a, deadband_a), +-saturation_a)
-    u      = gain_a * m + sum_b coupling_a[b] * x_b + bias_a
+    u      = gain_a * m + sum_b (coupling_a[b] x_b + coupling_abs_a[b] |x_b|) + bias_a
     y      = y_prev + alpha_a * (u - y_prev)          # lag (first order; alpha 1 = none)
     v_a    = y + (std0_a + slope_a * |v_cmd_a(t)|) * eps,   eps ~ Student-t(dof_a) or N(0, 1)
 
@@ -60,6 +60,9 @@ class AxisParams:
     """Scale: achieved / commanded velocity on the axis (1 = exact tracking)."""
     coupling: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Velocity added per unit command of each axis (vx, vy, wz); own entry must be 0."""
+    coupling_abs: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Velocity added per unit |command| of each axis (e.g. slowing down while turning);
+    own entry must be 0."""
     bias: float = 0.0
     """Constant offset of the achieved velocity; axis units."""
     alpha: float = 1.0
@@ -75,8 +78,9 @@ class AxisParams:
         problems = []
         if not (isinstance(self.delay, int) and 0 <= self.delay <= MAX_DELAY):
             problems.append(f"delay must be an int in 0..{MAX_DELAY}, got {self.delay!r}")
-        if len(self.coupling) != 3:
-            problems.append(f"coupling needs 3 entries (vx, vy, wz), got {self.coupling}")
+        if len(self.coupling) != 3 or len(self.coupling_abs) != 3:
+            problems.append(f"coupling and coupling_abs need 3 entries (vx, vy, wz), got "
+                            f"{self.coupling}, {self.coupling_abs}")
         if not 0.0 < self.alpha <= 1.0:
             problems.append(f"alpha must be in (0, 1], got {self.alpha}")
         if self.deadband < 0 or self.saturation <= 0:
@@ -88,7 +92,7 @@ class AxisParams:
                 f"std0, slope must be >= 0 and dof > 0, got {self.std0}, {self.slope}, {self.dof}"
             )
         values = (self.deadband, self.gain, self.bias, self.alpha, self.std0, self.slope,
-                  *self.coupling)
+                  *self.coupling, *self.coupling_abs)
         if not all(math.isfinite(v) for v in values):
             problems.append(f"parameters must be finite (saturation, dof may be inf): {self}")
         if problems:
@@ -96,7 +100,8 @@ class AxisParams:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        d["coupling"] = dict(zip(AXES, map(float, self.coupling), strict=True))
+        for key in ("coupling", "coupling_abs"):
+            d[key] = dict(zip(AXES, map(float, getattr(self, key)), strict=True))
         d["saturation"] = _finite_or_none(self.saturation)
         d["dof"] = _finite_or_none(self.dof)
         return d
@@ -107,9 +112,10 @@ class AxisParams:
         if unknown:
             raise ValueError(f"unknown axis parameters {sorted(unknown)}")
         d = dict(d)
-        if "coupling" in d:
-            c = d["coupling"]
-            d["coupling"] = tuple(float(c[a]) for a in AXES) if isinstance(c, dict) else tuple(c)
+        for key in ("coupling", "coupling_abs"):
+            if key in d:
+                c = d[key]
+                d[key] = tuple(float(c[a]) for a in AXES) if isinstance(c, dict) else tuple(c)
         for key in ("saturation", "dof"):
             if key in d:
                 d[key] = _none_to_inf(d[key])
@@ -146,7 +152,7 @@ class ExtendedModel:
 
     def __post_init__(self):
         for i, p in enumerate(self.axes):
-            if p.coupling[i] != 0.0:
+            if p.coupling[i] != 0.0 or p.coupling_abs[i] != 0.0:
                 raise ValueError(f"{AXES[i]}: coupling to its own command must be 0; use gain")
         if not self.dt > 0:
             raise ValueError(f"dt must be > 0 s, got {self.dt}")
@@ -188,7 +194,9 @@ class ExtendedModel:
         moving = jnp.where(jnp.abs(own) < f32("deadband"), 0.0, own)
         clipped = jnp.clip(moving, -f32("saturation"), f32("saturation"))
         coupling = jnp.array([p.coupling for p in axes], jnp.float32)
-        target = f32("gain") * clipped + jnp.sum(coupling * delayed, 1) + f32("bias")
+        coupling_abs = jnp.array([p.coupling_abs for p in axes], jnp.float32)
+        cross = jnp.sum(coupling * delayed + coupling_abs * jnp.abs(delayed), 1)
+        target = f32("gain") * clipped + cross + f32("bias")
         response = mstate.response + f32("alpha") * (target - mstate.response)
         keys = jax.random.split(key, 3)
         eps = jnp.stack([
@@ -241,7 +249,7 @@ def axis_target(p: AxisParams, axis: int, cmd: np.ndarray) -> np.ndarray:
     own = x[..., axis]
     moving = np.where(np.abs(own) < p.deadband, 0.0, own)
     return p.gain * np.clip(moving, -p.saturation, p.saturation) + x @ np.asarray(
-        p.coupling) + p.bias
+        p.coupling) + np.abs(x) @ np.asarray(p.coupling_abs) + p.bias
 
 
 def predict_mean(model: ExtendedModel, cmd: np.ndarray) -> np.ndarray:

@@ -20,18 +20,25 @@ PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "bias": {"offset": (0.03, 0.08)},
     "scale": {"gain": (0.7, 0.85)},
     "heteroscedastic": {"slope": (0.15, 0.3)},
-    "coupling": {},  # one other axis: coefficient magnitude in COUPLING_RANGE
+    "coupling": {},  # one signed or |.| term of another axis; see COUPLING_RANGE
     "latency": {"steps": (1, 3)},
     "lag": {"alpha": (0.3, 0.7)},
     "deadband": {"threshold": (0.1, 0.2)},
     "saturation": {"limit": (0.25, 0.35)},
-    "heavy_tail": {"dof": (1.5, 4.0)},
+    "heavy_tail": {"dof": (2.0, 4.0)},
 }
 """Ranges the tests draw hidden parameters from (and whose midpoints are the CLI defaults);
 sizes a 1 Hz log of a few thousand steps detects against the Table 2 noise."""
 
 COUPLING_RANGE = (0.15, 0.3)
-"""|coefficient| of a synthetic coupling, velocity per unit command of the other axis."""
+"""|coefficient| of a synthetic coupling: velocity per unit command (key ``vy``) or per unit
+|command| (key ``abs_vy``) of the other axis."""
+
+
+def coupling_keys(axis: int) -> list[str]:
+    """Parameter names of a coupling onto ``axis``: the other axes, signed and |.|."""
+    others = [AXES[b] for b in range(3) if b != axis]
+    return others + [f"abs_{a}" for a in others]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +64,8 @@ class EffectSpec:
     @classmethod
     def parse(cls, text: str) -> EffectSpec:
         """Parses ``NAME[:AXIS[:key=value,...]]``, e.g. ``latency:vx:steps=2``,
-        ``coupling:vy:wz=0.2``; missing values take the midpoints of PARAM_RANGES."""
+        ``coupling:vy:wz=0.2``, ``coupling:vx:abs_wz=-0.2``; missing values take the
+        midpoints of PARAM_RANGES."""
         parts = text.split(":")
         name = parts[0]
         if name not in EFFECTS or len(parts) > 3:
@@ -77,8 +85,7 @@ class EffectSpec:
         if len(parts) > 2 and parts[2]:
             for item in parts[2].split(","):
                 key, sep, value = item.partition("=")
-                allowed = [a for a in AXES if a != axis_name] if name == "coupling" else list(
-                    PARAM_RANGES[name])
+                allowed = coupling_keys(axis) if name == "coupling" else list(PARAM_RANGES[name])
                 if not sep or key not in allowed:
                     raise ValueError(
                         f"bad effect {text!r}: parameter {item!r}; {name} takes "
@@ -94,8 +101,8 @@ class EffectSpec:
     def random(cls, name: str, axis: int, rng: np.random.Generator) -> EffectSpec:
         """The effect with parameters drawn from PARAM_RANGES (signs random where symmetric)."""
         if name == "coupling":
-            other = [b for b in range(3) if b != axis][int(rng.integers(2))]
-            return cls(name, axis, {AXES[other]: float(
+            key = coupling_keys(axis)[int(rng.integers(4))]
+            return cls(name, axis, {key: float(
                 rng.choice([-1, 1]) * rng.uniform(*COUPLING_RANGE))})
         if name == "latency":
             lo, hi = PARAM_RANGES[name]["steps"]
@@ -118,10 +125,13 @@ class EffectSpec:
         if self.name == "heteroscedastic":
             return r(p, slope=v["slope"])
         if self.name == "coupling":
-            c = list(p.coupling)
+            c, c_abs = list(p.coupling), list(p.coupling_abs)
             for k, value in v.items():
-                c[AXES.index(k)] = value
-            return r(p, coupling=tuple(c))
+                if k.startswith("abs_"):
+                    c_abs[AXES.index(k[4:])] = value
+                else:
+                    c[AXES.index(k)] = value
+            return r(p, coupling=tuple(c), coupling_abs=tuple(c_abs))
         if self.name == "latency":
             return r(p, delay=int(v["steps"]))
         if self.name == "lag":

@@ -62,6 +62,6 @@ def test_bad_effect_specs():
     for text in ("wobble", "bias:vz", "lag:vx:beta=0.3", "bias:vx:offset=abc"):
         with pytest.raises(ValueError, match="bad effect"):
             EffectSpec.parse(text)
-    spec = EffectSpec.parse("coupling:vy:wz=0.2")
-    assert spec.axis == 1 and spec.params == {"wz": 0.2}
+    spec = EffectSpec.parse("coupling:vy:wz=0.2,abs_vx=-0.1")
+    assert spec.axis == 1 and spec.params == {"wz": 0.2, "abs_vx": -0.1}
     assert EffectSpec.parse("saturation").params == {"limit": 0.3}

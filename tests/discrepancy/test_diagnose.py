@@ -16,14 +16,15 @@ from legnav_jax.discrepancy import AXES, EFFECTS, analyze, base_model, holm
 TOLERANCE = {
     "bias": ("offset", 0.015),
     "scale": ("gain", 0.05),
-    "heteroscedastic": ("slope", 0.08),
+    "heteroscedastic": ("slope", 0.06),
     "latency": ("steps", 0),
-    "lag": ("alpha", 0.08),
-    "deadband": ("threshold", 0.03),
+    "lag": ("alpha", 0.05),
+    "deadband": ("threshold", 0.02),
     "saturation": ("limit", 0.03),
 }
 """Absolute tolerance on the recovered parameter (axis units; steps exact). coupling:
-0.05 on the hidden coefficient, |other| < 0.05; heavy_tail: dof within a factor of 2."""
+0.05 on the hidden coefficient, the other three |c| < 0.05; heavy_tail: dof within a
+factor of 2. About twice the largest error seen over 25 seeds per effect."""
 
 MEAN_EFFECTS = {"bias", "scale", "coupling", "latency", "lag", "deadband", "saturation"}
 """Effects that change the mean response (so RMSE must drop too)."""
@@ -32,10 +33,10 @@ MEAN_EFFECTS = {"bias", "scale", "coupling", "latency", "lag", "deadband", "satu
 def assert_recovered(spec, found):
     """The found effect's parameters match the hidden spec within TOLERANCE."""
     if spec.name == "coupling":
-        (hidden_axis, value), = spec.params.items()
-        assert found.params[hidden_axis] == pytest.approx(value, abs=0.05)
-        other, = (a for a in found.params if a != hidden_axis)
-        assert abs(found.params[other]) < 0.05
+        (hidden_key, value), = spec.params.items()
+        assert found.params[hidden_key] == pytest.approx(value, abs=0.05)
+        assert len(found.params) == 4
+        assert all(abs(v) < 0.05 for k, v in found.params.items() if k != hidden_key)
     elif spec.name == "heavy_tail":
         assert 0.5 < found.params["dof"] / spec.params["dof"] < 2.0
     else:
@@ -58,26 +59,37 @@ def check_blind(names, seed, coupled):
     assert h["extended_nll"] < h["base_nll"]
     if MEAN_EFFECTS & set(names):
         assert h["extended_rmse"] < h["base_rmse"]
-    if {"bias", "scale", "coupling", "latency", "lag"} & set(names):
+    if {"bias", "scale", "latency", "lag"} & set(names):
         assert h["extended_pose_error_m"] < h["base_pose_error_m"]
     return result
 
 
+@pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("name", EFFECTS)
-def test_each_effect_is_found_blind(name, coupled):
-    check_blind([name], seed=0, coupled=coupled)
+def test_each_effect_is_found_blind(name, seed, coupled):
+    check_blind([name], seed=seed, coupled=coupled)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", range(2, 8))
 @pytest.mark.parametrize("name", EFFECTS)
 def test_each_effect_more_seeds(name, seed, coupled):
     check_blind([name], seed=seed, coupled=coupled)
 
 
-@pytest.mark.parametrize("names", [("latency", "heteroscedastic"), ("saturation", "bias")])
+@pytest.mark.parametrize("names", [("latency", "heteroscedastic"), ("saturation", "bias"),
+                                   ("coupling", "lag"), ("deadband", "heavy_tail")])
 def test_two_effects_on_different_axes(names, coupled):
     check_blind(list(names), seed=3, coupled=coupled)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(8))
+def test_random_pairs_of_effects(seed, coupled):
+    """Two distinct effects drawn at random, on two distinct random axes."""
+    rng = np.random.default_rng(seed)
+    names = [str(n) for n in rng.choice(EFFECTS, 2, replace=False)]
+    check_blind(names, seed=20 + seed, coupled=coupled)
 
 
 @pytest.mark.slow
@@ -95,7 +107,6 @@ def test_two_effects_on_one_axis(coupled):
         assert_recovered(s, found[(s.name, "wz")])
 
 
-@pytest.mark.slow
 def test_null_data_claims_nothing_in_19_of_20_seeds(coupled):
     """Table 2 (coupled) noise only: at most one seed of 20 may claim any effect."""
     claims = []

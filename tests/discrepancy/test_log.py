@@ -86,6 +86,12 @@ def test_degrees_per_second_by_magnitude(tmp_path):
         read_log(write(tmp_path, rows))
 
 
+def test_one_fast_measured_glitch_is_not_a_unit_error(tmp_path):
+    rows = rows_of(n=150)
+    rows[7] = rows[7].rsplit(",", 1)[0] + ",9.0"
+    assert read_log(write(tmp_path, rows)).vel[0, 7, 2] == 9.0
+
+
 def test_degrees_per_second_by_ratio(tmp_path):
     """cmd_wz in rad/s but wz in deg/s: each row's ratio is about 57.3."""
     rows = [f"a,{i},0.3,0,0.05,0.3,0,{0.05 * 57.3 * (1 + 0.02 * (-1) ** i)}" for i in range(8)]
