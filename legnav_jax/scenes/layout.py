@@ -4,7 +4,7 @@ A layout is a small set of axis-aligned boxes inside ``[0, extent_x] x [0, exten
 four outer walls, interior walls (``wall_thickness`` thick) that each leave one doorway,
 optional corridors (a strip between two parallel walls, each with a doorway) and
 furniture boxes inside the rooms. The split tree with one doorway per wall connects every
-room; later walls keep clear of earlier doorways, and a furniture box is kept only when
+room; later walls and furniture keep clear of doorways, and a furniture box is kept only when
 the free space, inflated by each of ``clearance_radii``, stays one connected region. Every
 coordinate is snapped to ``snap`` m (the grid's cell size), so walls lie on cell borders.
 Generation is deterministic from the seed.
@@ -36,8 +36,10 @@ class LayoutConfig:
       room_area_range: a region stops splitting below an area drawn from this range, m^2.
       corridor_probability: chance that a split makes a corridor instead of one wall.
       corridor_width_range: corridor width range.
-      door_margin: smallest distance from a doorway to the end of its wall.
+      door_margin: smallest distance from a doorway to the end of its wall, so a long
+        robot (Spot, 1.1 m) can line up with it away from the perpendicular wall.
       door_clearance: a later wall keeps at least this far from an earlier doorway.
+      clutter_door_clearance: furniture keeps at least this far from every doorway.
       clutter_range: (fewest, most) furniture boxes tried per room.
       clutter_size_range: side length range of a furniture box.
       clearance_radii: the free space inflated by each of these radii must be one
@@ -56,9 +58,10 @@ class LayoutConfig:
     room_area_range: tuple[float, float] = (8.0, 30.0)
     corridor_probability: float = 0.25
     corridor_width_range: tuple[float, float] = (1.2, 1.8)
-    door_margin: float = 0.2
-    door_clearance: float = 0.6
-    clutter_range: tuple[int, int] = (0, 3)
+    door_margin: float = 0.5
+    door_clearance: float = 0.8
+    clutter_door_clearance: float = 1.0
+    clutter_range: tuple[int, int] = (0, 4)
     clutter_size_range: tuple[float, float] = (0.3, 1.0)
     clearance_radii: tuple[float, ...] = (0.15, 0.155, 0.25, 0.3)
     max_wall_boxes: int = 30
@@ -169,6 +172,7 @@ class _Builder:
         self.rng = rng
         self.cfg = config
         self.walls: list[tuple[float, float, float, float]] = []
+        self.doorways: list[tuple[float, float, float, float]] = []
         self.rooms: list[_Region] = []
 
     def snap(self, v: float) -> float:
@@ -196,12 +200,17 @@ class _Builder:
         """Adds a wall at ``s`` spanning [a, b] with one doorway; returns the doorway."""
         cfg, t = self.cfg, self.cfg.wall_thickness
         width = self.uniform(*cfg.door_width_range)
-        d0 = self.uniform(a + cfg.door_margin, b - cfg.door_margin - width)
-        d0 = min(max(d0, a + cfg.door_margin), b - cfg.door_margin - width)
+        lo, hi = a + cfg.door_margin, b - cfg.door_margin - width
+        # A wall too short for both margins gets its doorway in the middle.
+        if hi >= lo:
+            d0 = min(max(self.uniform(lo, hi), lo), hi)
+        else:
+            d0 = self.snap(0.5 * (a + b - width))
         d1 = d0 + width
         for lo, hi in ((a, d0), (d1, b)):
             if hi - lo > 1e-6:
                 self.walls.append((s, lo, s + t, hi) if vertical else (lo, s, hi, s + t))
+        self.doorways.append((s, d0, s + t, d1) if vertical else (d0, s, d1, s + t))
         return (d0, d1)
 
     def split(self, region: _Region) -> None:
@@ -241,6 +250,15 @@ class _Builder:
                     region.doors_x + tuple(new_doors), region.doors_y,
                 )
             self.split(child)
+
+
+def _box_gap(box: tuple[float, ...], others: list[tuple[float, ...]]) -> float:
+    """Smallest Euclidean distance from ``box`` to any of ``others`` (inf when none), m."""
+    gaps = [
+        np.hypot(max(0.0, o[0] - box[2], box[0] - o[2]), max(0.0, o[1] - box[3], box[1] - o[3]))
+        for o in others
+    ]
+    return min(gaps, default=np.inf)
 
 
 def _connected(clear: np.ndarray, to_border: np.ndarray, radii: tuple[float, ...]) -> bool:
@@ -283,6 +301,8 @@ def _try_layout(rng: np.random.Generator, config: LayoutConfig, seed: int) -> La
             cy = b.uniform(room.y0, room.y1 - sy)
             cx, cy = min(max(cx, room.x0), room.x1 - sx), min(max(cy, room.y0), room.y1 - sy)
             box = (cx, cy, cx + sx, cy + sy)
+            if _box_gap(box, b.doorways) < config.clutter_door_clearance:
+                continue
             new_clear = np.minimum(clear, grid.box_distance(np.asarray([box]), x, y))
             if _connected(new_clear, to_border, radii):
                 boxes.append(box)
