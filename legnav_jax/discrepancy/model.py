@@ -183,14 +183,27 @@ class ExtendedModel:
             response=jnp.zeros((3,), jnp.float32),
         )
 
-    def apply(self, mstate: ExtendedState, v_cmd: jax.Array, key: jax.Array):
-        """Achieved velocity [3] for command ``v_cmd`` [3] (m/s, m/s, rad/s)."""
+    def apply(self, mstate: ExtendedState, v_cmd: jax.Array, key: jax.Array
+              ) -> tuple[ExtendedState, jax.Array]:
+        """One control step.
+
+        Args:
+          mstate: the state from :meth:`init` or the previous step.
+          v_cmd: [3] commanded (vx, vy, wz); m/s, m/s, rad/s.
+          key: PRNG key of this step's noise.
+
+        Returns:
+          (mstate, v): the next state and the achieved velocity [3].
+        """
         v_cmd = jnp.asarray(v_cmd, jnp.float32)
         history = jnp.concatenate([v_cmd[None], mstate.history[:-1]], 0)
         axes = self.axes
         delayed = history[jnp.array([p.delay for p in axes])]  # [3 axes, 3 command axes]
         own = jnp.diagonal(delayed)
-        f32 = lambda name: jnp.array([getattr(p, name) for p in axes], jnp.float32)  # noqa: E731
+
+        def f32(name: str) -> jax.Array:
+            return jnp.array([getattr(p, name) for p in axes], jnp.float32)
+
         moving = jnp.where(jnp.abs(own) < f32("deadband"), 0.0, own)
         clipped = jnp.clip(moving, -f32("saturation"), f32("saturation"))
         coupling = jnp.array([p.coupling for p in axes], jnp.float32)
