@@ -162,3 +162,18 @@ def test_residual_logpdf_matches_scipy():
     r, s = np.linspace(-1.0, 1.0, 9), np.full(9, 0.2)
     np.testing.assert_allclose(residual_logpdf(r, s, math.inf), stats.norm.logpdf(r, scale=s))
     np.testing.assert_allclose(residual_logpdf(r, s, 2.5), stats.t.logpdf(r, 2.5, scale=s))
+
+
+def test_episodes_of_different_lengths(tmp_path, coupled):
+    """Episodes end early (5..60 steps) and go through the CSV: lag still found."""
+    from legnav_jax.discrepancy import EffectSpec, read_log, synth, write_log
+
+    cmd, vel, _ = synth(coupled, [EffectSpec.parse("lag:vy:alpha=0.5")], 20, 60, seed=3)
+    lengths = np.random.default_rng(0).integers(5, 61, 20)
+    mask = np.arange(60)[None] < lengths[:, None]
+    log = read_log(write_log(tmp_path / "log.csv", cmd, vel, 1.0, mask))
+    result = analyze(log, coupled)
+    (effect,) = result.diagnosis.effects
+    assert (effect.name, effect.axis) == ("lag", "vy")
+    assert effect.params["alpha"] == pytest.approx(0.5, abs=0.05)
+    assert result.heldout["pose_windows"] > 0
