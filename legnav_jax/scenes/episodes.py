@@ -1,10 +1,12 @@
 """PointNav episode sampling in the style of Habitat's episode generator.
 
 For one layout and one robot: goals are drawn on the largest connected region of the
-free space inflated by the robot's inscribed radius (where the robot can also stand at
-yaw 0 or 90 deg); starts are drawn on the same region with a random yaw and kept when
+free space inflated by the robot's inscribed radius, where the robot's rectangle, grown
+by ``clearance``, fits at yaw 0 or 90 deg; starts are drawn on the same region with a
+random yaw and kept when
 
-- the robot's rectangle at the start pose overlaps no box (exact, ``footprint_overlaps``),
+- the robot's rectangle at the start pose, grown by ``clearance`` on every side, overlaps
+  no box (exact, ``footprint_overlaps``), so no episode starts pressed against furniture,
 - the goal is reachable and the start's geodesic distance lies in
   ``[min_geodesic, max_geodesic(robot)]``, where the maximum is what the robot covers in
   half its step limit at full speed, capped at ``max_geodesic``,
@@ -46,6 +48,8 @@ class EpisodeConfig:
         ``max_steps * max_linear_velocity`` (what the robot covers at full speed).
       ratio_threshold: geodesic / Euclidean ratio below which a start is "too easy".
       ratio_reject_probability: chance that a too-easy start is rejected.
+      clearance: room the robot's rectangle must leave to every box at the start pose
+        and at the goal, m (no start or goal wedged between furniture and a wall).
       candidates: starts drawn per round for one goal.
       max_rounds: rounds of candidates before a goal is replaced.
       max_goal_draws: goals drawn per requested goal before giving up.
@@ -56,6 +60,7 @@ class EpisodeConfig:
     step_budget_fraction: float = 0.5
     ratio_threshold: float = 1.1
     ratio_reject_probability: float = 0.95
+    clearance: float = 0.1
     candidates: int = 256
     max_rounds: int = 20
     max_goal_draws: int = 20
@@ -92,6 +97,13 @@ def _start_checks(field, boxes, starts, footprint: Footprint, resolution: float)
     dist = jax.vmap(geodesic.lookup, (None, None, 0))(field, resolution, starts[:, :2])
     hit = jax.vmap(footprint_overlaps, (None, 0, None))(boxes, starts, footprint)
     return dist, hit
+
+
+def _grown(footprint: Footprint, margin: float) -> Footprint:
+    """The footprint grown by ``margin`` on every side."""
+    if margin < 0:
+        raise ValueError(f"EpisodeConfig.clearance must be >= 0 m, got {margin}")
+    return Footprint(length=footprint.length + 2 * margin, width=footprint.width + 2 * margin)
 
 
 def _largest_region(free: np.ndarray) -> np.ndarray:
@@ -138,15 +150,18 @@ def _draw_goals(rng, cells, boxes, footprint, n: int) -> np.ndarray:
     raise RuntimeError("found no goal where the robot can stand; is the scene too cramped?")
 
 
-def _draw_starts(rng, cells, boxes, field, goal, robot, count, config) -> np.ndarray | None:
-    """[count, 4] accepted (x, y, yaw, geodesic) starts for one goal, or None."""
+def _draw_starts(
+    rng, cells, boxes, field, goal, robot, body, count, config
+) -> np.ndarray | None:
+    """[count, 4] accepted (x, y, yaw, geodesic) starts for one goal, or None; ``body`` is
+    the footprint that must fit at the start."""
     lo, hi = config.min_geodesic, max_geodesic(robot, config)
     accepted: list[np.ndarray] = []
     for _ in range(config.max_rounds):
         pts = _draw_points(rng, cells, config.candidates)
         yaw = rng.uniform(-np.pi, np.pi, (config.candidates, 1)).astype(np.float32)
         starts = np.concatenate([pts, yaw], axis=1)
-        dist, hit = _on_cpu(_start_checks, field, boxes, starts, robot.footprint, grid.RESOLUTION)
+        dist, hit = _on_cpu(_start_checks, field, boxes, starts, body, grid.RESOLUTION)
         euclid = np.hypot(pts[:, 0] - goal[0], pts[:, 1] - goal[1])
         easy = dist < config.ratio_threshold * euclid
         keep_easy = rng.uniform(size=config.candidates) >= config.ratio_reject_probability
@@ -192,18 +207,19 @@ def sample_episodes(
     free = grid.inflated_free(layout.boxes, layout.extent, radius)
     cells = np.argwhere(_largest_region(free))
     boxes = layout.padded(MAX_BOXES)
-    goals = _draw_goals(rng, cells, boxes, robot.footprint, num_goals)
+    body = _grown(robot.footprint, config.clearance)
+    goals = _draw_goals(rng, cells, boxes, body, num_goals)
     fields = geodesic.cached_distance_fields(layout.boxes, layout.extent, radius, goals)
     starts = []
     for g in range(num_goals):
         found = None
         for _ in range(config.max_goal_draws):
             found = _draw_starts(
-                rng, cells, boxes, fields[g], goals[g], robot, starts_per_goal, config
+                rng, cells, boxes, fields[g], goals[g], robot, body, starts_per_goal, config
             )
             if found is not None:
                 break
-            goals[g] = _draw_goals(rng, cells, boxes, robot.footprint, 1)[0]
+            goals[g] = _draw_goals(rng, cells, boxes, body, 1)[0]
             fields[g] = geodesic.cached_distance_fields(
                 layout.boxes, layout.extent, radius, goals[g : g + 1]
             )[0]

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from legnav_jax.robots import Footprint
 from legnav_jax.scenes import dataset, episodes, geodesic, grid
 from legnav_jax.scenes.geometry import footprint_overlaps
 from legnav_jax.scenes.types import UNREACHABLE
@@ -48,6 +49,10 @@ def test_episodes_satisfy_filters(spot_episodes, spot):
     overlap = jax.jit(jax.vmap(footprint_overlaps, (None, 0, None)), static_argnums=2)
     overlaps = overlap(jnp.asarray(lay.boxes), jnp.asarray(eps.start), spot.footprint)
     assert not np.any(overlaps)
+    # ... nor does the footprint grown by the clearance (0.1 m on every side).
+    m = episodes.EpisodeConfig().clearance
+    grown = Footprint(spot.footprint.length + 2 * m, spot.footprint.width + 2 * m)
+    assert not np.any(overlap(jnp.asarray(lay.boxes), jnp.asarray(eps.start), grown))
     euclid = np.linalg.norm(eps.start[:, :2] - eps.goals[eps.goal_index], axis=1)
     assert np.all(d >= euclid - 1e-4)  # a geodesic is never shorter than the straight line
     assert np.all(np.abs(eps.start[:, 2]) <= np.pi)
