@@ -16,7 +16,7 @@ from legnav_jax.discrepancy.diagnose import (
     holm,
 )
 from legnav_jax.discrepancy.fit import DOF, EFFECTS, fit_axis
-from legnav_jax.discrepancy.gain import heldout, integrate, pose_error, scores
+from legnav_jax.discrepancy.gain import heldout, integrate, pose_error, scores, twist_from_poses
 from legnav_jax.discrepancy.log import COLUMNS, Log, log_from_arrays, read_log, write_log
 from legnav_jax.discrepancy.model import (
     AXES,
@@ -39,5 +39,5 @@ __all__ = [
     "ExtendedState", "Log", "Test", "analyze", "base_model", "commands", "diagnose",
     "fit_axis", "heldout", "holm", "integrate", "log_from_arrays", "pose_error",
     "predict_mean", "predict_scale", "read_log", "sample", "scores", "split", "synth",
-    "write_log", "write_report",
+    "twist_from_poses", "write_log", "write_report",
 ]

@@ -36,6 +36,30 @@ def integrate(twist: np.ndarray, dt: float) -> np.ndarray:
     return pose
 
 
+def twist_from_poses(poses: np.ndarray, dt: float) -> np.ndarray:
+    """The constant body twist of each step that moves pose t to pose t + 1 (the inverse of
+    :func:`integrate`): what a "measured" velocity is when a simulator logs poses.
+
+    Args:
+      poses: [N, K + 1, 3] (x, y, yaw) per step, world frame; m, m, rad.
+      dt: control step, s.
+
+    Returns:
+      [N, K, 3] body (vx, vy, wz); m/s, m/s, rad/s. A turn of more than pi per step
+      aliases (yaw differences are wrapped to [-pi, pi)).
+    """
+    poses = np.asarray(poses, np.float64)
+    start, end = poses[:, :-1], poses[:, 1:]
+    a = np.angle(np.exp(1j * (end[..., 2] - start[..., 2])))
+    dx, dy = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
+    cy, sy = np.cos(start[..., 2]), np.sin(start[..., 2])
+    bx, by = cy * dx + sy * dy, -sy * dx + cy * dy  # displacement in the start body frame
+    s = dt * np.sinc(a / np.pi)
+    c = dt * 0.5 * a * np.sinc(0.5 * a / np.pi) ** 2
+    det = s * s + c * c  # [[s, -c], [c, s]] (vx, vy) = (bx, by)
+    return np.stack([(s * bx + c * by) / det, (s * by - c * bx) / det, a / dt], -1)
+
+
 def windows(log: Log, window: int) -> tuple[np.ndarray, np.ndarray]:
     """Non-overlapping full windows: (episode [W], start step [W])."""
     lengths = log.mask.sum(1)
