@@ -38,6 +38,9 @@ DEG_RATIO_BAND = (30.0, 110.0)
 """A least-squares wz / cmd_wz ratio inside this band (180 / pi = 57.3 at its centre)
 means one of the two columns is in deg/s and the other in rad/s."""
 
+MIN_RATIO_R2 = 0.5
+"""The ratio test applies only where wz = ratio * cmd_wz explains this share of wz^2."""
+
 _SHOWN = 5  # lines named in an error message
 
 
@@ -91,8 +94,12 @@ def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
     if turning.sum() >= 5:
         c, w = cmd[turning, 2], vel[turning, 2]
         ratio = float(c @ w / (c @ c))
+        # Only a ratio that explains wz counts (a robot that hardly turns has a small
+        # ratio too, but its wz does not follow the command).
+        explained = 1.0 - float(np.sum((w - ratio * c) ** 2) / max(float(w @ w), 1e-300))
         lo, hi = DEG_RATIO_BAND
-        if lo <= abs(ratio) <= hi or lo <= abs(1.0 / ratio if ratio else math.inf) <= hi:
+        off = lo <= abs(ratio) <= hi or lo <= abs(1.0 / ratio if ratio else math.inf) <= hi
+        if off and explained > MIN_RATIO_R2:
             raise ValueError(
                 f"wz / cmd_wz is about {ratio:.3g} over {_lines(lines[turning])}: one of the "
                 "two columns is in deg/s and the other in rad/s (180 / pi = 57.3); convert "
