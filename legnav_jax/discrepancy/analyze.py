@@ -62,12 +62,14 @@ class Analysis:
 
     Attributes:
       diagnosis: effects, fitted model (training episodes) and tests.
+      declared: the base as given.
       base: the base as scored (zero noise scales fitted on the training episodes).
       heldout: base versus extended scores on the held-out episodes.
       train_episodes, heldout_episodes: the episode ids of each part.
     """
 
     diagnosis: Diagnosis
+    declared: ExtendedModel
     base: ExtendedModel
     heldout: dict[str, Any]
     train_episodes: tuple[str, ...]
@@ -96,7 +98,7 @@ def analyze(log: Log, base: ExtendedModel, config: DiagnosisConfig | None = None
     train, test = log.subset(train_idx), log.subset(test_idx)
     diagnosis = diagnose(train, base, config)
     scored_base = effective_base(base, train)
-    return Analysis(diagnosis, scored_base, heldout(scored_base, diagnosis.model, test),
+    return Analysis(diagnosis, base, scored_base, heldout(scored_base, diagnosis.model, test),
                     train.episodes, test.episodes)
 
 
@@ -124,8 +126,9 @@ def report_dict(a: Analysis, source: str, base_spec: str) -> dict[str, Any]:
         "effects": [e.to_dict() for e in a.diagnosis.effects],
         "heldout": a.heldout,
         "noise_scale": {
-            axis: {"base": b.std0, "fitted": x.std0}
-            for axis, b, x in zip(AXES, a.base.axes, a.diagnosis.model.axes, strict=True)
+            axis: {"base": b.std0, "scored_base": s.std0, "fitted": x.std0}
+            for axis, b, s, x in zip(AXES, a.declared.axes, a.base.axes, a.diagnosis.model.axes,
+                                     strict=True)
         },
         "tests": [t.to_dict() for t in a.diagnosis.tests],
         "base_model": a.base.to_dict(),
@@ -170,9 +173,11 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
         f"| heading error after {h['pose_window_s']:g} s (rad) | "
         f"{_fmt(h['base_yaw_error_rad'])} | {_fmt(h['extended_yaw_error_rad'])} |",
         "", f"{h['steps']} held-out steps, {h['pose_windows']} pose windows.", "",
-        "## Noise scale (base as declared, fitted on the training episodes)", "",
-        "| axis | base | fitted |", "|---|---|---|",
-        *(f"| {k} | {_fmt(v['base'])} | {_fmt(v['fitted'])} |"
+        "## Noise scale", "",
+        "Base as declared, as scored (a declared 0 is fitted on the training episodes, "
+        "else a likelihood is undefined) and as fitted in the extended model.", "",
+        "| axis | base | scored base | fitted |", "|---|---|---|---|",
+        *(f"| {k} | {_fmt(v['base'])} | {_fmt(v['scored_base'])} | {_fmt(v['fitted'])} |"
           for k, v in report["noise_scale"].items()),
         "",
         "## First-round tests (every effect x axis against the base)", "",
