@@ -3,9 +3,11 @@
 It shows that episodes are solvable within the robots' limits, and is the scripted
 policy of the dynamic-backend tests. Each step it simulates a grid of candidate actions
 one step ahead with the noise-free kinematic model, discards those whose swept footprint
-hits a box, and picks the one that ends closest to the goal along the geodesic field,
-with a small bonus for facing down the field (so the long body turns into corridors
-before it enters them).
+hits a box, and picks the one that ends closest to the goal along a guide field, with a
+cost for not facing down the field (so the long body turns into corridors before it
+enters them). The guide is the task's geodesic field, or one computed with a clearance
+margin (:func:`guide_fields`) that keeps a long body such as Spot's out of gaps it
+cannot turn in.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ import numpy as np
 
 from legnav_jax.envs.kinematic import integrate_twist
 from legnav_jax.envs.types import State
-from legnav_jax.scenes import geodesic
+from legnav_jax.scenes import geodesic, grid
 from legnav_jax.scenes.geometry import swept_overlaps
+from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE
 from legnav_jax.tasks.pointnav import NavParams, PointNav
 
 _LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)
@@ -29,21 +32,59 @@ CANDIDATES = np.array(list(itertools.product(_LEVELS, _LEVELS, _LEVELS)), np.flo
 _PROBE_ANGLES = np.linspace(-np.pi, np.pi, 32, endpoint=False, dtype=np.float32)
 
 
+def guide_fields(params: NavParams, radius: float) -> np.ndarray:
+    """Per-episode guide fields on the map inflated by ``radius`` (host side, cached).
+
+    Where an episode's goal or start is not reachable on that map, its guide is the
+    task's own field.
+
+    Args:
+      params: the environment's params (scenes and episodes).
+      radius: inflation radius, m (e.g. the footprint's inscribed radius + 0.1 m).
+
+    Returns:
+      [E, H, W] float32 fields, m.
+    """
+    eps = jax.tree_util.tree_map(np.asarray, params.episodes)
+    task_fields = np.asarray(params.scenes.geodesic)
+    guides = task_fields[eps.field].copy()
+    boxes_all = np.asarray(params.scenes.boxes)
+    extents = np.asarray(params.scenes.extent)
+    res = params.scenes.resolution
+    for s in np.unique(eps.scene):
+        boxes = boxes_all[s][~np.all(boxes_all[s] == PAD_BOX, axis=1)]
+        free = grid.inflated_free(boxes, tuple(extents[s]), radius, res)
+        members = np.nonzero(eps.scene == s)[0]
+        cells = grid.point_to_cell(eps.goal[members], res)
+        members = members[free[cells[:, 0], cells[:, 1]]]
+        if members.size == 0:
+            continue
+        fields = geodesic.cached_distance_fields(boxes, tuple(extents[s]), radius,
+                                                 eps.goal[members], res)
+        start_cells = grid.point_to_cell(eps.start[members, :2], res)
+        at_start = fields[np.arange(members.size), start_cells[:, 0], start_cells[:, 1]]
+        ok = at_start < 0.5 * UNREACHABLE
+        guides[members[ok]] = fields[ok]
+    return guides
+
+
 def oracle_action(
-    env: PointNav, params: NavParams, state: State, heading_weight: float = 2.0,
-    substeps: int = 8,
+    env: PointNav, params: NavParams, state: State, guide: jax.Array | None = None,
+    heading_weight: float = 2.0, substeps: int = 8,
 ) -> jax.Array:
     """The oracle's action [3] for one environment's state (jittable, vmappable).
 
     Args:
       env, params, state: the PointNav environment, its params and one env's state.
+      guide: [E, H, W] per-episode guide fields (:func:`guide_fields`); None follows
+        the task's geodesic field.
       heading_weight: cost per unit of (1 - cos) between the heading and the field's
         descent direction, m.
       substeps: footprint checks along each candidate's arc.
     """
     sim = state.sim
     scenes = params.scenes
-    field = scenes.geodesic[sim.field]
+    field = scenes.geodesic[sim.field] if guide is None else guide[sim.episode]
     boxes = scenes.boxes[params.episodes.scene[sim.episode]]
     pose = env.backend.pose(sim.backend)
 
