@@ -52,6 +52,9 @@ ALPHA_GRID = np.linspace(0.05, 1.0, 20)
 THRESHOLD_POINTS = 41
 """Grid points for deadband and saturation thresholds."""
 
+REFINE_POINTS = 32
+"""Most thresholds tried between two grid points (midpoints of distinct |command| values)."""
+
 MAX_DOF = 200.0
 """Upper bound of the fitted Student-t dof (beyond it the noise is Gaussian)."""
 
@@ -236,6 +239,8 @@ def _refine_threshold(grid: np.ndarray, best: int, d: AxisData, delay: int) -> n
         hi = grid[-2]
     speed = np.abs(delayed(d.cmd, delay)[..., d.axis])[d.mask]
     values = np.unique(speed[(speed > lo) & (speed < hi)])
+    if len(values) > REFINE_POINTS + 1:  # long logs: evenly spaced by rank
+        values = values[np.linspace(0, len(values) - 1, REFINE_POINTS + 1).astype(int)]
     return 0.5 * (values[1:] + values[:-1])
 
 
