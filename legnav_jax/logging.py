@@ -51,7 +51,7 @@ class RunLogger:
       run_dir: the run directory (created).
       total_steps: the run's step budget, for the progress percentage and ETA.
       print_every: print a progress line every this many iterations.
-      stream: where progress lines go.
+      stream: where progress lines go (default: sys.stdout at the time of printing).
       tensorboard: also write TensorBoard event files in ``run_dir / "tb"``.
     """
 
@@ -60,7 +60,7 @@ class RunLogger:
         run_dir: str | Path,
         total_steps: int,
         print_every: int = 1,
-        stream: TextIO = sys.stdout,
+        stream: TextIO | None = None,
         tensorboard: bool = True,
     ):
         self.run_dir = Path(run_dir)
@@ -88,10 +88,10 @@ class RunLogger:
                 self._tb.add_scalar(name, value, step)
         if iteration % self.print_every == 0:
             line = progress_line(step, self.total_steps, values.get("perf/sps", 0.0), values)
-            print(line, file=self.stream, flush=True)
+            self.message(line)
 
     def message(self, text: str) -> None:
-        print(text, file=self.stream, flush=True)
+        print(text, file=self.stream or sys.stdout, flush=True)
 
     def close(self) -> None:
         self._jsonl.close()

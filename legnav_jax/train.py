@@ -192,56 +192,59 @@ def run(
         logger = RunLogger(run_dir, config.total_steps, config.print_every,
                            tensorboard=main)
     ckpt = checkpoint.Checkpointer(run_dir)
-    mesh = parallel.make_mesh()
-    env, env_params = make_env(config, num_scenes=config.num_scenes)
-    env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
-    init, step = compiled(config.ppo, env, mesh)
-    init_key, run_key = jax.random.split(jax.random.PRNGKey(config.seed))
-    state = init(env_params, init_key)
-
-    latest = ckpt.latest()
-    if resume and latest is not None:
-        meta = ckpt.read_meta(latest)
-        if meta.get("env") != config.env:
+    try:
+        latest = ckpt.latest()
+        if resume and latest is not None:
+            meta = ckpt.read_meta(latest)
+            if meta.get("env") != config.env:
+                raise ValueError(
+                    f"checkpoint in {run_dir} is for env {meta.get('env')!r}, this run is for "
+                    f"env {config.env!r}"
+                )
+            checkpoint.check_compatible(meta, config.robot, config.to_dict(), RESUME_MAY_CHANGE)
+        elif latest is not None:
             raise ValueError(
-                f"checkpoint in {run_dir} is for env {meta.get('env')!r}, this run is for "
-                f"env {config.env!r}"
+                f"{run_dir} already holds a checkpoint (iteration {latest}); pass --resume to "
+                "continue it or choose a new --run-dir"
             )
-        checkpoint.check_compatible(meta, config.robot, config.to_dict(), RESUME_MAY_CHANGE)
-        state, _ = ckpt.restore(state, latest)
-        logger.message(f"resumed {run_dir} at iteration {latest}")
-    elif latest is not None:
-        raise ValueError(
-            f"{run_dir} already holds a checkpoint (iteration {latest}); pass --resume to "
-            "continue it or choose a new --run-dir"
-        )
 
-    steps_per_iteration = config.ppo.steps_per_iteration
-    meta = checkpoint_meta(config)
-    metrics: dict[str, float] = {}
-    iteration = int(state.iteration)
-    if main:
-        logger.message(
-            f"training {config.env} robot={config.robot} sim={config.sim} "
-            f"noise={config.noise}: {config.ppo.num_envs} envs x "
-            f"{config.ppo.rollout_length} steps on {len(mesh.devices.flat)} "
-            f"{jax.devices()[0].platform} device(s), {config.num_iterations} iterations"
-        )
-    while iteration < config.num_iterations:
-        t0 = time.perf_counter()
-        state, device_metrics = step(env_params, state, jax.random.fold_in(run_key, iteration))
-        metrics = {k: float(v) for k, v in jax.device_get(device_metrics).items()}
-        elapsed = time.perf_counter() - t0
-        metrics["perf/sps"] = steps_per_iteration / elapsed
-        metrics["perf/iteration_s"] = elapsed
-        iteration += 1
+        mesh = parallel.make_mesh()
+        env, env_params = make_env(config, num_scenes=config.num_scenes)
+        env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
+        init, step = compiled(config.ppo, env, mesh)
+        init_key, run_key = jax.random.split(jax.random.PRNGKey(config.seed))
+        state = init(env_params, init_key)
+        if resume and latest is not None:
+            state, _ = ckpt.restore(state, latest)
+            logger.message(f"resumed {run_dir} at iteration {latest}")
+
+        steps_per_iteration = config.ppo.steps_per_iteration
+        meta = checkpoint_meta(config)
+        metrics: dict[str, float] = {}
+        iteration = int(state.iteration)
         if main:
-            logger.log(iteration, iteration * steps_per_iteration, metrics)
-        if iteration % config.checkpoint_every == 0 or iteration == config.num_iterations:
-            ckpt.save(iteration, state, meta)
-    ckpt.close()
-    if own_logger:
-        logger.close()
+            logger.message(
+                f"training {config.env} robot={config.robot} sim={config.sim} "
+                f"noise={config.noise}: {config.ppo.num_envs} envs x "
+                f"{config.ppo.rollout_length} steps on {len(mesh.devices.flat)} "
+                f"{jax.devices()[0].platform} device(s), {config.num_iterations} iterations"
+            )
+        while iteration < config.num_iterations:
+            t0 = time.perf_counter()
+            state, device_metrics = step(env_params, state, jax.random.fold_in(run_key, iteration))
+            metrics = {k: float(v) for k, v in jax.device_get(device_metrics).items()}
+            elapsed = time.perf_counter() - t0
+            metrics["perf/sps"] = steps_per_iteration / elapsed
+            metrics["perf/iteration_s"] = elapsed
+            iteration += 1
+            if main:
+                logger.log(iteration, iteration * steps_per_iteration, metrics)
+            if iteration % config.checkpoint_every == 0 or iteration == config.num_iterations:
+                ckpt.save(iteration, state, meta)
+    finally:
+        ckpt.close()
+        if own_logger:
+            logger.close()
     return state, metrics
 
 

@@ -106,6 +106,45 @@ class Checkpointer:
             ) from e
         return restored["state"], meta
 
+    def restore_subset(
+        self, target: dict[str, Any], iteration: int | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Restores only some fields of the saved train state (e.g. params, obs_stats).
+
+        Evaluation uses this: it needs the policy but not the training environments'
+        state, which may not even have the same structure in another simulator.
+
+        Args:
+          target: field name -> pytree of arrays or ``jax.ShapeDtypeStruct`` (placed on
+            the first local device when they carry no sharding).
+          iteration: which checkpoint; default the newest.
+
+        Returns:
+          ({field: restored pytree}, meta).
+        """
+        iteration = self._require(iteration)
+        meta = self.read_meta(iteration)
+        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+
+        def placed(x: Any) -> jax.ShapeDtypeStruct:
+            sharding = getattr(x, "sharding", None) or device
+            return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+
+        abstract = jax.tree_util.tree_map(placed, target)
+        args = ocp.args.PyTreeRestore(
+            abstract,
+            restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
+            partial_restore=True,
+        )
+        try:
+            restored = self._manager.restore(iteration, args=ocp.args.Composite(state=args))
+        except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
+            raise ValueError(
+                f"checkpoint {self.directory / str(iteration)} is unreadable or its "
+                f"{', '.join(target)} do not fit this network: {e}"
+            ) from e
+        return dict(restored["state"]), meta
+
     def close(self) -> None:
         self._manager.close()
 

@@ -44,6 +44,7 @@ class ToyConfig:
       success_reward: reward on reaching the goal.
       collision_penalty: reward added on a step that hits a wall (the move is reverted).
       slack_penalty: reward added on every step.
+      eval_episodes: number of fixed evaluation episodes (``reset_to`` indices).
     """
 
     arena_half_size: float = 2.0
@@ -61,6 +62,7 @@ class ToyConfig:
     success_reward: float = 2.5
     collision_penalty: float = -0.03
     slack_penalty: float = -0.01
+    eval_episodes: int = 200
 
     def __post_init__(self):
         if not 0 < self.goal_min_distance <= self.goal_max_distance:
@@ -186,6 +188,21 @@ class ToyNav:
             goal=_goal_obs(sim.pose, sim.goal),
             prev_action=prev_action,
         )
+
+    @property
+    def max_steps(self) -> int:
+        """Episode length limit, steps."""
+        return self.config.max_steps
+
+    def num_episodes(self, params: ToyParams) -> int:
+        """Number of fixed evaluation episodes."""
+        del params
+        return self.config.eval_episodes
+
+    def reset_to(self, params: ToyParams, key: jax.Array, episode: jax.Array) -> State:
+        """Starts fixed episode number ``episode``: its start and goal depend on it only."""
+        state = self.reset(params, jax.random.fold_in(jax.random.PRNGKey(0), episode))
+        return state.replace(key=key)
 
     def reset(self, params: ToyParams, key: jax.Array) -> State:
         cfg = self.config

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
-from legnav_jax import parallel
+from legnav_jax import parallel, train
 from legnav_jax.agents import networks, ppo
 from legnav_jax.envs import toy
 
@@ -20,18 +22,15 @@ TINY = ppo.PPOConfig(
     num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3, network=TINY_NETWORK
 )
 
-MICRO = ppo.PPOConfig(
+MICRO = dataclasses.replace(
+    train.preset("cpu", "toy")["ppo"],
     num_envs=8,
     rollout_length=8,
-    num_minibatches=2,
     num_epochs=2,
-    learning_rate=1e-3,
-    network=networks.NetworkConfig(
-        cnn_features=(4,), cnn_kernels=(3,), cnn_strides=(2,), visual_size=16, embed_size=8,
-        core_size=16,
-    ),
+    network=dataclasses.replace(train.CPU_NETWORK, core_size=16),
 )
-"""Smallest config, for tests that compile their own variant of the iteration."""
+"""Smallest config; equals the train CLI's ``--preset cpu --num-envs 8 --rollout-length 8
+--num-epochs 2 --core-size 16``, so CLI and checkpoint tests share one compilation."""
 
 
 @pytest.fixture(scope="session")

@@ -39,12 +39,13 @@ def test_sequence_forward_equals_step_by_step_rollout(tiny_config):
         cell=jax.random.normal(jax.random.PRNGKey(3), (1, batch, 32)),
         hidden=jax.random.normal(jax.random.PRNGKey(4), (1, batch, 32)),
     )
-    seq = ppo.sequence_forward(model, params, core0, obs, start)
+    seq = jax.jit(ppo.sequence_forward, static_argnums=0)(model, params, core0, obs, start)
 
+    apply = jax.jit(model.apply)
     core = core0
     for t in range(steps):
         obs_t = jax.tree_util.tree_map(lambda x, t=t: x[t], obs)
-        core, out = model.apply(params, core, obs_t, start[t])
+        core, out = apply(params, core, obs_t, start[t])
         np.testing.assert_allclose(seq.value[t], out.value, rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(seq.mean[t], out.mean, rtol=1e-5, atol=1e-6)
 

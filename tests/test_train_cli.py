@@ -1,0 +1,88 @@
+"""The train and eval command lines, end to end on the toy env at a tiny size."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from legnav_jax import eval as eval_cli
+from legnav_jax import train
+from legnav_jax.logging import read_jsonl
+
+# The same PPO config as tests/agents' MICRO, so the compiled step is shared in-process.
+TINY_FLAGS = ["--env", "toy", "--num-envs", "8", "--rollout-length", "8", "--num-epochs", "2",
+              "--core-size", "16", "--preset", "cpu", "--checkpoint-every", "1"]
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("cli") / "run"
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        train.main([*TINY_FLAGS, "--total-steps", "128", "--run-dir", str(run_dir)])
+    return run_dir, stdout.getvalue()
+
+
+def test_module_entry_points_parse_flags():
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    for module in ("legnav_jax.train", "legnav_jax.eval"):
+        out = subprocess.run([sys.executable, "-m", module, "--help"], env=env,
+                             capture_output=True, text=True, timeout=300, check=False)
+        assert out.returncode == 0, out.stderr[-2000:]
+        flag = "--checkpoint" if module.endswith("eval") else "--total-steps"
+        assert flag in out.stdout
+
+
+@pytest.mark.slow
+def test_train_cli_logs_progress_metrics_and_checkpoints(trained_run):
+    run_dir, stdout = trained_run
+    assert "steps/s" in stdout and "success" in stdout and "ETA" in stdout
+    records = read_jsonl(run_dir / "metrics.jsonl")
+    assert [r["step"] for r in records] == [64, 128]
+    for key in ("loss/policy", "loss/value", "loss/entropy", "ppo/approx_kl", "ppo/clipfrac",
+                "ppo/explained_variance", "ppo/lr", "episode/success", "episode/spl",
+                "episode/return", "episode/length", "episode/collisions", "episode/count",
+                "perf/sps"):
+        assert key in records[-1], key
+    assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["1", "2"]
+    assert any((run_dir / "tb").iterdir())
+
+
+@pytest.mark.slow
+def test_eval_cli_reports_confidence_intervals(trained_run, tmp_path, capsys):
+    run_dir, _ = trained_run
+    out = tmp_path / "eval.json"
+    eval_cli.main(["--checkpoint", str(run_dir), "--seeds", "2", "--out", str(out)])
+    report = json.loads(out.read_text())
+    assert report["num_episodes"] == 200 and report["seeds"] == 2
+    success = report["metrics"]["success"]
+    assert success["n"] == 400 and len(success["per_seed"]) == 2
+    low, high = success["ci95"]
+    assert low <= success["mean"] <= high
+    assert "95% CI" in capsys.readouterr().out
+
+
+def test_resume_with_another_robot_is_refused(trained_run):
+    run_dir, _ = trained_run
+    with pytest.raises(SystemExit, match="robot 'spot'.*robot 'a1'"):
+        train.main([*TINY_FLAGS, "--robot", "a1", "--total-steps", "256", "--run-dir",
+                    str(run_dir), "--resume"])
+    with pytest.raises(SystemExit, match="--resume"):
+        train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(run_dir)])
+
+
+def test_config_round_trips_through_json():
+    config = train.config_from_args(train._parser().parse_args(TINY_FLAGS))
+    assert config.ppo.num_envs == 8 and config.ppo.network.core_size == 16
+    assert train.config_from_dict(config.to_dict()) == config
+
+
+def test_bad_flags_give_clear_errors():
+    with pytest.raises(SystemExit, match="multiple of num_minibatches"):
+        train.main(["--env", "toy", "--num-envs", "7", "--run-dir", "/nonexistent/x"])
