@@ -41,6 +41,7 @@ means one of the two columns is in deg/s and the other in rad/s."""
 MIN_RATIO_R2 = 0.5
 """The ratio test applies only where wz = ratio * cmd_wz explains this share of wz^2."""
 
+_WZ = 2  # yaw rate's index in a (vx, vy, wz) vector
 _SHOWN = 5  # lines named in an error message
 
 
@@ -82,7 +83,7 @@ class Log:
 
 
 def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
-    fast_cmd, fast = np.abs(cmd[:, 2]) > MAX_YAW_RATE, np.abs(vel[:, 2]) > MAX_YAW_RATE
+    fast_cmd, fast = np.abs(cmd[:, _WZ]) > MAX_YAW_RATE, np.abs(vel[:, _WZ]) > MAX_YAW_RATE
     if fast_cmd.any() or fast.mean() > MAX_FAST_SHARE:
         too_fast = fast_cmd | fast
         raise ValueError(
@@ -90,9 +91,9 @@ def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
             "angular velocities look like deg/s; convert both columns to rad/s "
             "(multiply by pi / 180)"
         )
-    turning = np.abs(cmd[:, 2]) > 1e-3
+    turning = np.abs(cmd[:, _WZ]) > 1e-3
     if turning.sum() >= 5:
-        c, w = cmd[turning, 2], vel[turning, 2]
+        c, w = cmd[turning, _WZ], vel[turning, _WZ]
         ratio = float(c @ w / (c @ c))
         # Only a ratio that explains wz counts (a robot that hardly turns has a small
         # ratio too, but its wz does not follow the command).
