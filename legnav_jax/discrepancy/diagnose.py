@@ -48,7 +48,16 @@ class DiagnosisConfig:
 
 @dataclasses.dataclass(frozen=True)
 class Test:
-    """One likelihood-ratio test of an effect on an axis against the axis's current model."""
+    """One likelihood-ratio test of an effect on an axis against the axis's current model.
+
+    Attributes:
+      round: selection round (0: against the base).
+      name, axis: the effect and the axis tested.
+      statistic: 2 (log L_with - log L_without) on the training episodes.
+      df: degrees of freedom of its chi-square reference.
+      p_value, p_holm: raw and Holm-adjusted (over the round's tests) p-values.
+      nll_gain_per_step: statistic / 2 / training steps.
+    """
 
     round: int
     name: str
@@ -77,7 +86,14 @@ class _Candidate(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class Effect:
-    """An effect found: its fitted parameters and the evidence for it."""
+    """An effect found: its fitted parameters and the evidence for it.
+
+    Attributes:
+      name, axis: the effect (from EFFECTS) and the axis (from AXES).
+      params: fitted parameters in report units (see :func:`effect_params`).
+      evidence: round, statistic, df, p_value, p_holm, nll_gain_per_step and
+        cv_nll_gain_per_step (cross-validated NLL drop per training step).
+    """
 
     name: str
     axis: str
