@@ -222,6 +222,8 @@ def _grid(name: str, d: AxisData) -> np.ndarray:
         return np.arange(MAX_DELAY + 1)
     if name == "alpha":
         return ALPHA_GRID
+    if top == 0.0:  # never commanded: nothing to threshold
+        return np.array([0.0 if name == "deadband" else math.inf])
     if name == "deadband":
         return np.linspace(0.0, 0.8 * top, THRESHOLD_POINTS)
     return np.append(np.linspace(0.1 * top, top, THRESHOLD_POINTS - 1), math.inf)
@@ -234,6 +236,8 @@ def _with(p: AxisParams, name: str, value: float) -> AxisParams:
 def _refine_threshold(grid: np.ndarray, best: int, d: AxisData, delay: int) -> np.ndarray:
     """Thresholds between neighbouring grid points at which the likelihood can change:
     midpoints of consecutive distinct |command| values of the (delayed) axis."""
+    if len(grid) < 3:
+        return np.zeros(0)
     lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
     if not math.isfinite(hi):
         hi = grid[-2]

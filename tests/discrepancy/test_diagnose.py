@@ -177,3 +177,16 @@ def test_episodes_of_different_lengths(tmp_path, coupled):
     assert (effect.name, effect.axis) == ("lag", "vy")
     assert effect.params["alpha"] == pytest.approx(0.5, abs=0.05)
     assert result.heldout["pose_windows"] > 0
+
+
+def test_an_axis_never_commanded(coupled):
+    """Forward-only navigation: cmd_vy is always 0; a gain error on vx is still found."""
+    from legnav_jax.discrepancy import EffectSpec, commands, log_from_arrays, sample
+    from legnav_jax.discrepancy.synth import hidden_model
+
+    rng = np.random.default_rng(0)
+    cmd = commands(rng, 16, 50)
+    cmd[..., 1] = 0.0
+    vel = sample(hidden_model(coupled, [EffectSpec.parse("scale:vx:gain=0.8")]), cmd, rng)
+    result = analyze(log_from_arrays(cmd, vel, 1.0), coupled)
+    assert [(e.name, e.axis) for e in result.diagnosis.effects] == [("scale", "vx")]
