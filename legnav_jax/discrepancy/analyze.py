@@ -160,6 +160,11 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
             ev = e["evidence"]
             lines.append(f"| {e['name']} | {e['axis']} | {params} | {_fmt(ev['statistic'])} | "
                          f"{ev['p_holm']:.2g} | {_fmt(ev['nll_gain_per_step'])} |")
+        for e in report["effects"]:
+            if e["evidence"]["alternatives"]:
+                lines.append(f"\n{e['name']} on {e['axis']} explains the data as well as "
+                             f"{', '.join(e['evidence']['alternatives'])}: the log cannot tell "
+                             "them apart (vary the commands on that axis).")
     else:
         lines.append("None: the base model explains the data (no test significant after "
                      "Holm-Bonferroni, or no cross-validated gain).")

@@ -72,6 +72,12 @@ class Test:
         return dataclasses.asdict(self)
 
 
+TIE_LR = 2.0
+"""Significant effects whose ratio is within this of the chosen one's (likelihoods within
+one nat) explain the data as well; they are reported as alternatives (e.g. bias and scale
+when an axis is always commanded the same)."""
+
+
 class _Candidate(NamedTuple):
     """An effect tried on an axis in one round: its test and its fit."""
 
@@ -91,14 +97,15 @@ class Effect:
     Attributes:
       name, axis: the effect (from EFFECTS) and the axis (from AXES).
       params: fitted parameters in report units (see :func:`effect_params`).
-      evidence: round, statistic, df, p_value, p_holm, nll_gain_per_step and
-        cv_nll_gain_per_step (cross-validated NLL drop per training step).
+      evidence: round, statistic, df, p_value, p_holm, nll_gain_per_step,
+        cv_nll_gain_per_step (cross-validated NLL drop per training step) and
+        alternatives (effects on the axis that the data cannot tell from this one).
     """
 
     name: str
     axis: str
     params: dict[str, float]
-    evidence: dict[str, float]
+    evidence: dict[str, Any]
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -231,6 +238,8 @@ def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisC
                     "round": rnd, "statistic": c.lr, "df": DOF[c.name], "p_value": c.p_value,
                     "p_holm": c.p_holm, "nll_gain_per_step": c.lr / 2.0 / steps,
                     "cv_nll_gain_per_step": (cv[a] - cv_alt) / steps,
+                    "alternatives": [o.name for o in significant
+                                     if o is not c and c.lr - o.lr < TIE_LR],
                 }))
                 chosen[a], fits[a], cv[a] = chosen[a] | {c.name}, (c.params, c.nll), cv_alt
                 accepted = added = True

@@ -190,3 +190,16 @@ def test_an_axis_never_commanded(coupled):
     vel = sample(hidden_model(coupled, [EffectSpec.parse("scale:vx:gain=0.8")]), cmd, rng)
     result = analyze(log_from_arrays(cmd, vel, 1.0), coupled)
     assert [(e.name, e.axis) for e in result.diagnosis.effects] == [("scale", "vx")]
+
+
+def test_indistinguishable_effects_are_reported_as_alternatives(coupled):
+    """vx always commanded 0.5 m/s: a bias and a gain error fit the same; both are named."""
+    from legnav_jax.discrepancy import EffectSpec, commands, log_from_arrays, sample
+    from legnav_jax.discrepancy.synth import hidden_model
+
+    rng = np.random.default_rng(0)
+    cmd = commands(rng, 16, 50)
+    cmd[..., 0] = 0.5
+    vel = sample(hidden_model(coupled, [EffectSpec.parse("bias:vx:offset=-0.05")]), cmd, rng)
+    (effect,) = analyze(log_from_arrays(cmd, vel, 1.0), coupled).diagnosis.effects
+    assert {effect.name, *effect.evidence["alternatives"]} >= {"bias", "scale"}
