@@ -148,3 +148,9 @@ def heading_frame(qpos: jax.Array, qvel: jax.Array) -> HeadingFrame:
         roll=jnp.arctan2(tilt[2, 1], tilt[2, 2]),
         pitch=jnp.arcsin(jnp.clip(-tilt[2, 0], -1.0, 1.0)),
     )
+
+
+def standing_height(joints: tuple[float, float, float], leg: LegGeometry) -> float:
+    """Trunk height over a flat floor with every leg at ``joints`` and the feet on it, m."""
+    foot = foot_position(jnp.asarray(joints, jnp.float32), jnp.float32(1.0), leg)
+    return float(-foot[2]) + leg.foot_radius

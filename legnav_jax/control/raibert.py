@@ -2,15 +2,17 @@
 
 Each control tick:
   1. the gait clock gives every leg a phase; the trot pairs {FR, RL} and {FL, RR} are half
-     a period apart and a leg is in stance for the first ``duty_factor`` of its period;
-  2. foot targets are set in the heading frame H (yaw-aligned, level, at the trunk):
-     stance feet move backwards under the hip at the commanded hip velocity (commanded
-     body velocity plus the yaw-rate motion of the hip) at the commanded height; swing
-     feet travel from lift-off to the Raibert landing point
-     ``p = p_hip + v T_stance / 2 + k (v - v_des)`` (x and y, v the measured hip velocity)
-     on a raised-cosine profile with ``swing_height`` clearance;
-  3. the targets are taken as trunk-frame positions, so stance feet all at one height
-     under the trunk hold it level and at height; closed-form IK gives joint angles;
+     a period apart and a leg is in stance for the first ``duty_factor`` of its period
+     (under a zero command every leg stays in stance and the robot stands);
+  2. foot targets are set in the trunk frame: a stance foot moves backwards from where it
+     touched down at the commanded hip velocity (commanded body velocity plus the
+     yaw-rate motion of the hip) at the commanded height; a swing foot travels from where
+     it lifted off to the Raibert
+     landing point ``p = p_hip + v T_stance / 2 + k (v - v_des)`` (x and y; v the
+     measured hip velocity in the heading frame) on a raised-cosine profile with
+     ``swing_height`` clearance. Stance feet all at one height under the trunk make the
+     legs hold it level and at height;
+  3. closed-form IK turns the targets into joint angles;
   4. the command is joint PD on the IK angles plus a feed-forward that carries the
      robot's weight on the stance legs (tau = J^T f).
 """
@@ -30,6 +32,9 @@ from legnav_jax.control.kinematics import heading_frame
 
 GRAVITY = 9.81  # m/s^2
 
+STAND_COMMAND = 1e-3
+"""Commands with every |component| below this (m/s, rad/s) make the robot stand, not trot."""
+
 TROT_OFFSETS = (0.0, 0.5, 0.5, 0.0)
 """Gait-phase offset per leg (FR, FL, RR, RL): FR and RL together, FL and RR opposite."""
 
@@ -45,7 +50,8 @@ class RaibertParams:
       duty_factor: [] fraction of the stride in stance.
       swing_height: [] apex of the swing foot over its stance height, m.
       placement_gain: [] k of the Raibert placement, s.
-      body_height: [] commanded trunk height over the floor, m.
+      body_height: [] commanded trunk height over the floor, m (default: the standing
+        pose's, by forward kinematics).
       mass: [] total robot mass the stance legs carry, kg.
     """
 
@@ -61,13 +67,20 @@ class RaibertParams:
 
 @struct.dataclass
 class RaibertState:
-    """Controller state: the gait clock.
+    """Controller state: the gait clock and where each foot's current phase began.
 
     Attributes:
       time: [] seconds since ``init``, s.
+      anchor: [4, 2] trunk-frame (x, y) of each foot when its current stance or swing
+        began (measured by forward kinematics), m.
+      anchor_time: [4] time at which that phase began, s.
+      in_stance: [4] bool, the leg was in stance at the previous tick.
     """
 
     time: jax.Array
+    anchor: jax.Array
+    anchor_time: jax.Array
+    in_stance: jax.Array
 
 
 def _leg_gains(values: list[float], name: str, key: str) -> jax.Array:
@@ -111,13 +124,26 @@ class Raibert:
             duty_factor=f32(duty),
             swing_height=f32(table["swing_height"]),
             placement_gain=f32(table["placement_gain"]),
-            body_height=f32(robot_model.standing_pose(self.robot).height),
+            body_height=f32(
+                kinematics.standing_height(robot_model.standing_pose(self.robot).joints, self.leg)
+            ),
             mass=f32(mj_model.body_mass.sum()),
         )
 
+    def nominal_feet(self) -> jax.Array:
+        """[4, 3] trunk-frame foot positions under the thighs, z = 0, m."""
+        hips = jnp.asarray(self.leg.hip_positions())
+        return hips.at[:, 1].add(jnp.asarray(robot_model.LEG_SIDE) * self.leg.abduction_offset)
+
     def init(self, params: RaibertParams) -> RaibertState:
         del params
-        return RaibertState(time=jnp.zeros((), jnp.float32))
+        return RaibertState(
+            time=jnp.zeros((), jnp.float32),
+            anchor=self.nominal_feet()[:, :2],
+            anchor_time=jnp.zeros(robot_model.NUM_LEGS, jnp.float32),
+            # "Not in stance" makes the first tick anchor the stance feet where they are.
+            in_stance=jnp.zeros(robot_model.NUM_LEGS, bool),
+        )
 
     def act(
         self, params: RaibertParams, cstate: RaibertState, data, v_cmd: jax.Array
@@ -128,8 +154,7 @@ class Raibert:
         frame = heading_frame(data.qpos, data.qvel)
         sides = jnp.asarray(robot_model.LEG_SIDE)
         hips = jnp.asarray(leg.hip_positions())
-        # Nominal foot under the thigh, heading frame; the stance feet's height.
-        nominal = hips.at[:, 1].add(sides * leg.abduction_offset)
+        nominal = self.nominal_feet()[:, :2]
         foot_z = -(params.body_height - leg.foot_radius)
 
         def hip_velocity(v_xy, wz):
@@ -138,25 +163,33 @@ class Raibert:
         v_des = hip_velocity(v_cmd[:2], v_cmd[2])  # [4, 2]
         v_now = hip_velocity(frame.velocity[:2], frame.yaw_rate)
 
+        t = cstate.time
         period = params.stance_duration / params.duty_factor
-        phase = jnp.mod(cstate.time / period + jnp.asarray(TROT_OFFSETS), 1.0)  # [4]
-        stance = phase < params.duty_factor
-        stance_s = phase / params.duty_factor
+        phase = jnp.mod(t / period + jnp.asarray(TROT_OFFSETS), 1.0)  # [4]
+        # Under a (near) zero command every leg stays in stance: the robot stands still.
+        walking = jnp.any(jnp.abs(v_cmd) > STAND_COMMAND)
+        stance = (phase < params.duty_factor) | ~walking
         swing_s = (phase - params.duty_factor) / (1.0 - params.duty_factor)
 
+        # A phase change re-anchors the foot where it is, so targets never jump.
+        feet = kinematics.legs_fk(q, sides, leg) + hips
+        changed = stance != cstate.in_stance
+        anchor = jnp.where(changed[:, None], feet[:, :2], cstate.anchor)
+        anchor_time = jnp.where(changed, t, cstate.anchor_time)
+
+        # Stance: the foot sweeps backwards at the commanded hip velocity.
+        stance_xy = anchor - v_des * (t - anchor_time)[:, None]
+        # Swing: towards the Raibert landing point on a raised-cosine profile.
         half_stride = 0.5 * params.stance_duration
-        stance_xy = nominal[:, :2] + v_des * params.stance_duration * (0.5 - stance_s)[:, None]
-        lift_xy = nominal[:, :2] - v_des * half_stride
-        land_xy = nominal[:, :2] + v_now * half_stride + params.placement_gain * (v_now - v_des)
+        land_xy = nominal + v_now * half_stride + params.placement_gain * (v_now - v_des)
         blend = 0.5 * (1.0 - jnp.cos(jnp.pi * swing_s))
-        swing_xy = lift_xy + (land_xy - lift_xy) * blend[:, None]
+        swing_xy = anchor + (land_xy - anchor) * blend[:, None]
         xy = jnp.where(stance[:, None], stance_xy, swing_xy)
         lift = jnp.where(stance, 0.0, params.swing_height * jnp.sin(jnp.pi * swing_s))
-        target_h = jnp.concatenate([xy, (foot_z + lift)[:, None]], -1)  # [4, 3]
+        target = jnp.concatenate([xy, (foot_z + lift)[:, None]], -1)  # [4, 3]
 
-        # Targets are used as trunk-frame positions: stance feet at one height under a
-        # level trunk frame make the legs hold the trunk parallel to the floor.
-        q_des = kinematics.legs_ik(target_h - hips, sides, leg)
+        # Trunk-frame targets: stance feet at one height hold the trunk parallel to the floor.
+        q_des = kinematics.legs_ik(target - hips, sides, leg)
 
         n_stance = jnp.maximum(jnp.sum(stance), 1)
         weight_h = jnp.array([0.0, 0.0, -1.0]) * params.mass * GRAVITY / n_stance
@@ -171,7 +204,10 @@ class Raibert:
             kd=params.kd,
             tau_ff=tau.reshape(-1),
         )
-        return RaibertState(time=cstate.time + self.control_dt), command
+        next_state = RaibertState(
+            time=t + self.control_dt, anchor=anchor, anchor_time=anchor_time, in_stance=stance
+        )
+        return next_state, command
 
 
 def make(robot: str) -> Raibert:

@@ -342,12 +342,7 @@ def make(
     leg = robot_model.leg_geometry(mj_model)
     pose = robot_model.standing_pose(robot)
     joints = pose.joint_vector()
-    feet = kinematics.legs_fk(
-        jnp.asarray(joints.reshape(robot_model.NUM_LEGS, -1)),
-        jnp.asarray(robot_model.LEG_SIDE),
-        leg,
-    )
-    height = float(-jnp.min(feet[:, 2])) + leg.foot_radius
+    height = kinematics.standing_height(pose.joints, leg)
     standing = np.zeros(mj_model.nq, np.float32)
     standing[robot_model.ROOT_POS] = (0.0, 0.0, height)
     standing[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
@@ -369,3 +364,18 @@ def make(
         substeps=substeps,
         ticks=ticks,
     )
+
+
+def make_backend(
+    robot: Any, controller: str = "raibert", control_dt: float = 1.0
+) -> tuple[DynamicBackend, DynamicParams]:
+    """The backend and its default params, as PointNav's ``make_backend`` asks for them.
+
+    Args:
+      robot: a ``legnav_jax.robots.Robot`` or a robot name.
+      controller: registered low-level controller name.
+      control_dt: seconds of motion per navigation action, s.
+    """
+    name = robot if isinstance(robot, str) else robot.name
+    backend = make(name, controller, DynamicConfig(nav_dt=control_dt))
+    return backend, backend.default_params()

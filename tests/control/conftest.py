@@ -1,0 +1,34 @@
+"""Shared MJX walks: one compiled rollout per robot, reused by every tracking test."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from legnav_jax import robots
+from legnav_jax.control import tracking
+from legnav_jax.envs import dynamic
+from legnav_jax.scenes.types import PAD_BOX
+
+WALK_STEPS = 20  # navigation steps of 1 s
+NUM_RANDOM = 3  # random commands next to one zero command
+
+
+@functools.cache
+def walk(robot: str):
+    """(commands [B, S, 3], Rollout) of a zero and NUM_RANDOM random commands on flat ground."""
+    backend = dynamic.make(robot, "raibert")
+    params = backend.default_params()
+    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
+    limits = robots.load(robot).velocity_limits
+    random = tracking.random_commands(jax.random.key(7), limits, NUM_RANDOM, WALK_STEPS)
+    commands = jnp.concatenate([jnp.zeros((1, WALK_STEPS, 3), jnp.float32), random], 0)
+    run = jax.jit(lambda c: tracking.rollout(backend, params, boxes, c))
+    return np.asarray(commands), jax.device_get(run(commands))
+
+
+@pytest.fixture(scope="session")
+def walks():
+    return walk

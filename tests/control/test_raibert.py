@@ -1,0 +1,88 @@
+"""The Raibert controller makes every robot stand, track its Table 1 limits and not fall."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from legnav_jax import robots
+from legnav_jax.control import raibert, registry, tracking
+from legnav_jax.control.base import JointCommand
+
+ROBOTS = ("a1", "aliengo", "spot")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_stands_still_for_5_s(walks, robot):
+    _, run = walks(robot)
+    poses = run.poses[0, : 5 + 1]
+    assert not run.fell[0, :5].any() and not run.invalid[0, :5].any()
+    drift = np.hypot(poses[:, 0], poses[:, 1]).max()
+    assert drift < 0.02, f"{robot} drifted {drift:.3f} m standing"
+    assert np.abs(poses[:, 2]).max() < 0.02
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_tracks_random_commands_within_limits(walks, robot):
+    commands, run = walks(robot)
+    velocity = tracking.body_velocity(run.poses[1:], 1.0)
+    err = np.abs(tracking.tracking_errors(commands[1:], velocity, warmup=2)).mean(0)
+    limits = np.asarray(robots.load(robot).velocity_limits)
+    assert np.all(err < 0.25 * limits), f"{robot}: mean |error| {err} vs limits {limits}"
+    # Not standing in place: the commands moved the robot (the planar ones are > 0.2 limit).
+    assert np.abs(velocity[:, 2:, :2]).mean() > 0.2 * limits[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_never_falls_on_flat_ground_in_20_s(walks, robot):
+    _, run = walks(robot)
+    assert run.poses.shape[1] == 21
+    assert not run.fell.any(), f"{robot} fell"
+    assert not run.invalid.any()
+    assert not run.collided.any()  # no walls
+
+
+def test_registry_makes_raibert_and_rejects_unknown():
+    controller = registry.make("raibert", "a1")
+    assert isinstance(controller, raibert.Raibert)
+    assert "raibert" in registry.names()
+    with pytest.raises(ValueError, match="unknown controller 'nope'.*raibert"):
+        registry.make("nope", "a1")
+
+
+def test_act_is_jittable_vmappable_and_pure():
+    from mujoco import mjx
+
+    from legnav_jax import robot_model
+
+    controller = registry.make("raibert", "a1")
+    params = controller.default_params()
+    mj_model = robot_model.load_mj_model("a1")
+    data = mjx.make_data(mjx.put_model(mj_model))
+    qpos = data.qpos.at[robot_model.ROOT_QUAT].set(jnp.array([1.0, 0, 0, 0]))
+    qpos = qpos.at[robot_model.JOINT_QPOS].set(robot_model.standing_pose("a1").joint_vector())
+    data = data.replace(qpos=qpos)
+    cstate = controller.init(params)
+    before = jax.tree_util.tree_map(np.array, cstate)
+    batch = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), (cstate, data))
+    v = jnp.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.1]])
+    out_state, command = jax.jit(jax.vmap(controller.act, (None, 0, 0, 0)))(
+        params, batch[0], batch[1], v
+    )
+    assert isinstance(command, JointCommand)
+    assert command.q_des.shape == (2, 12) and command.tau_ff.shape == (2, 12)
+    assert np.all(np.isfinite(np.asarray(command.q_des)))
+    np.testing.assert_allclose(np.asarray(out_state.time), controller.control_dt)
+    # Standing at the standing pose under a zero command: targets are the standing pose.
+    np.testing.assert_allclose(
+        np.asarray(command.q_des[0]), robot_model.standing_pose("a1").joint_vector(), atol=2e-3
+    )
+    jax.tree_util.tree_map(np.testing.assert_array_equal, before, cstate)
+
+
+def test_bad_gains_raise():
+    with pytest.raises(ValueError, match="kp needs 3"):
+        raibert._leg_gains([1.0, 2.0], "a1", "kp")
