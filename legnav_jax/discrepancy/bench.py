@@ -59,3 +59,15 @@ def run(batch: int, steps: int, out: str | None) -> None:
               f"(compile {compile_s:.2f} s)")
     path = write_result("discrepancy_apply", {"batch": batch, "steps": steps, **results}, out)
     print(f"wrote {path}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``main(argv)`` in the form ``python -m legnav_jax.bench`` expects of a benchmark."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="discrepancy bench", description=__doc__)
+    p.add_argument("--batch", type=int, default=1024, help="robots")
+    p.add_argument("--steps", type=int, default=100, help="control steps per robot")
+    p.add_argument("--out", default=None, help="result JSON (default experiments/results/)")
+    args = p.parse_args(argv)
+    run(args.batch, args.steps, args.out)
