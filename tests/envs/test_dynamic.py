@@ -1,0 +1,123 @@
+"""The MJX backend: MotionBackend shapes under jit + vmap, walls, NaN handling, hooks."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from legnav_jax import robot_model
+from legnav_jax.envs import dynamic
+from legnav_jax.envs.types import Motion
+from legnav_jax.scenes.types import PAD_BOX, WALL_HEIGHT
+
+ROBOT = "spot"
+NUM_BOXES = 48
+WALL_X = 1.2  # m, near face of the wall in front of env 0
+
+
+def _boxes(*real):
+    boxes = np.tile(PAD_BOX, (NUM_BOXES, 1))
+    for i, b in enumerate(real):
+        boxes[i] = b
+    return jnp.asarray(boxes)
+
+
+@pytest.fixture(scope="module")
+def spot():
+    """Backend, params and the jitted, vmapped init and move (batch of two)."""
+    backend = dynamic.make(ROBOT, "raibert")
+    params = backend.default_params()
+    init = jax.jit(jax.vmap(backend.init, (None, 0, 0, 0)))
+    move = jax.jit(jax.vmap(backend.move, (None, 0, 0, 0)))
+    boxes = jnp.stack([_boxes((WALL_X, -2.0, WALL_X + 0.2, 2.0)), _boxes()])
+    keys = jax.random.split(jax.random.key(0), 2)
+    state = init(params, keys, boxes, jnp.zeros((2, 3)))
+    return backend, params, move, state, keys
+
+
+def test_nearest_walls_clips_sorts_and_parks():
+    boxes = _boxes((3.0, -1.0, 3.2, 1.0), (0.5, -10.0, 0.7, 10.0), (20.0, 0.0, 21.0, 1.0))
+    pos, size = dynamic.nearest_walls(boxes, jnp.zeros(2), window=1.5, num_slots=4)
+    # Only the long wall at x in [0.5, 0.7] reaches into the +-1.5 m window: clipped to y
+    # in [-1.5, 1.5], it is a 0.2 x 3 m box centred at (0.6, 0).
+    np.testing.assert_allclose(pos[0], [0.6, 0.0, WALL_HEIGHT / 2], atol=1e-6)
+    np.testing.assert_allclose(size[0], [0.1, 1.5, WALL_HEIGHT / 2], atol=1e-6)
+    assert np.all(np.asarray(pos[1:, :2]) >= robot_model.PARK_DISTANCE)
+
+
+@pytest.mark.slow
+def test_motion_backend_shapes_under_jit_and_vmap(spot):
+    backend, params, move, state, keys = spot
+    before = jax.tree_util.tree_map(np.array, state)
+    v = jnp.array([[0.3, 0.0, 0.0], [0.0, 0.0, 0.2]])
+    new_state, motion = move(params, state, v, keys)
+    assert isinstance(motion, Motion)
+    assert motion.pose.shape == (2, 3) and motion.pose.dtype == jnp.float32
+    for flag in (motion.collided, motion.fell, motion.invalid):
+        assert flag.shape == (2,) and flag.dtype == jnp.bool_
+    np.testing.assert_allclose(jax.vmap(backend.pose)(new_state), motion.pose, atol=1e-6)
+    assert jax.tree_util.tree_structure(new_state) == jax.tree_util.tree_structure(state)
+    # The input state is untouched (pure function).
+    jax.tree_util.tree_map(np.testing.assert_array_equal, before, jax.device_get(state))
+    assert backend.physics_steps_per_move == 250
+
+
+@pytest.mark.slow
+def test_wall_stops_the_robot_and_counts_a_collision(spot):
+    _, params, move, state, keys = spot
+    v = jnp.array([[0.5, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    collided = np.zeros(2, bool)
+    for _ in range(4):
+        state, motion = move(params, state, v, keys)
+        collided |= np.asarray(motion.collided)
+    x = np.asarray(motion.pose[:, 0])
+    # Free robot walks about 2 m; the blocked one stops with its trunk (0.425 m ahead of
+    # its centre) at the wall.
+    assert x[1] > 1.5 and not collided[1]
+    assert x[0] < WALL_X - 0.3, f"went through the wall: x = {x[0]:.2f}"
+    assert collided[0]
+    assert not np.asarray(motion.invalid).any()
+
+
+@pytest.mark.slow
+def test_nan_state_ends_invalid_with_finite_pose_and_state(spot):
+    _, params, move, state, keys = spot
+    v = jnp.array([[0.3, 0.0, 0.0], [0.3, 0.0, 0.0]])
+    data = state.data
+    bad = state.replace(data=data.replace(qvel=data.qvel.at[0].set(jnp.nan)))
+    clean_state, clean = move(params, state, v, keys)
+    new_state, motion = move(params, bad, v, keys)
+    assert bool(motion.invalid[0]) and not bool(motion.invalid[1])
+    assert not bool(motion.fell[0]) and not bool(motion.collided[0])
+    np.testing.assert_array_equal(np.asarray(motion.pose[0]), np.asarray(state.last_pose[0]))
+    for leaf in jax.tree_util.tree_leaves(new_state):
+        if jnp.issubdtype(leaf.dtype, jnp.floating):
+            assert np.all(np.isfinite(np.asarray(leaf)))
+    # The neighbour is unaffected.
+    np.testing.assert_array_equal(np.asarray(motion.pose[1]), np.asarray(clean.pose[1]))
+
+
+def test_friction_and_payload_hooks_reach_the_model(spot):
+    backend, params, _, _, _ = spot
+    boxes = _boxes()
+    base = backend._model(params, boxes, jnp.zeros(2))
+    tuned = backend._model(
+        params.replace(friction=jnp.float32(0.5), payload=jnp.float32(3.0)), boxes, jnp.zeros(2)
+    )
+    ids = backend.friction_ids
+    np.testing.assert_allclose(tuned.geom_friction[ids, 0], 0.5 * base.geom_friction[ids, 0])
+    trunk = backend.trunk_id
+    np.testing.assert_allclose(tuned.body_mass[trunk], base.body_mass[trunk] + 3.0, rtol=1e-6)
+    # The params' model itself never changes.
+    np.testing.assert_array_equal(params.model.body_mass, backend.default_params().model.body_mass)
+
+
+def test_bad_inputs_raise():
+    backend = dynamic.make(ROBOT, "raibert")
+    params = backend.default_params()
+    with pytest.raises(ValueError, match=r"boxes must be \[N, 4\]"):
+        backend.init(params, jax.random.key(0), jnp.zeros((48, 3)), jnp.zeros(3))
+    with pytest.raises(ValueError, match="unknown robot"):
+        dynamic.make("nope")
+    with pytest.raises(ValueError, match="whole number of controller ticks"):
+        dynamic.make(ROBOT, "raibert", dynamic.DynamicConfig(nav_dt=1.001))
