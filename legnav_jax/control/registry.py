@@ -12,6 +12,7 @@ import importlib
 from typing import Any
 
 FACTORIES: dict[str, str] = {
+    "mpc": "legnav_jax.control.mpc:make",
     "raibert": "legnav_jax.control.raibert:make",
 }
 """Registered controllers: name -> ``"module:factory"`` of a ``make(robot)`` function."""
