@@ -1,0 +1,104 @@
+"""MJX dynamic-backend throughput: physics and navigation steps/s, compile time.
+
+``python -m legnav_jax.bench dynamic [--robots spot] [--batch-sizes 1024,4096,8192]
+[--nav-steps 2] [--split val] [--controller raibert]``
+
+Each measurement is one jitted ``lax.scan`` of ``--nav-steps`` vmapped ``move`` calls
+(each 1 s: controller ticks and MJX physics substeps) of robots that start at the split's
+episode starts among their scene's walls, with uniformly random commands within the
+robot's velocity limits. Physics steps/s counts every env's MJX steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+
+from legnav_jax import robots
+from legnav_jax.bench.common import block, time_compiled, write_result
+from legnav_jax.envs import dynamic
+
+
+def _starts(robot: str, split: str, batch_size: int):
+    """[B, 48, 4] boxes and [B, 3] start poses from the split's episodes (cycled)."""
+    from legnav_jax.scenes import dataset
+
+    scenes, episodes = dataset.load_split(split, robots.load(robot))
+    idx = jnp.arange(batch_size) % episodes.num_episodes
+    return scenes.boxes[episodes.scene[idx]], episodes.start[idx]
+
+
+def measure(robot: str, controller: str, batch_size: int, nav_steps: int, split: str,
+            seed: int = 0) -> dict:
+    """Throughput and compile times of one (robot, batch size)."""
+    backend = dynamic.make(robot, controller)
+    params = backend.default_params()
+    boxes, starts = _starts(robot, split, batch_size)
+    keys = jax.random.split(jax.random.key(seed), batch_size)
+    init = jax.jit(jax.vmap(backend.init, (None, 0, 0, 0)))
+    t0 = time.perf_counter()
+    state = block(init(params, keys, boxes, starts))
+    init_compile_s = time.perf_counter() - t0
+    limits = jnp.asarray(robots.load(robot).velocity_limits)
+
+    def rollout(params, state, key):
+        def body(state, step_key):
+            v = jax.random.uniform(step_key, (batch_size, 3), minval=-1.0, maxval=1.0) * limits
+            move_keys = jax.random.split(step_key, batch_size)
+            state, motion = jax.vmap(backend.move, (None, 0, 0, 0))(params, state, v, move_keys)
+            return state, (motion.fell, motion.collided, motion.invalid)
+
+        return jax.lax.scan(body, state, jax.random.split(key, nav_steps))
+
+    compile_s, run_s = time_compiled(jax.jit(rollout), params, state, jax.random.key(seed + 1))
+    _, (fell, collided, invalid) = jax.jit(rollout)(params, state, jax.random.key(seed + 1))
+    nav = batch_size * nav_steps
+    return {
+        "robot": robot,
+        "controller": controller,
+        "batch_size": batch_size,
+        "nav_steps": nav_steps,
+        "physics_steps_per_nav_step": backend.physics_steps_per_move,
+        "wall_slots": len(backend.wall_ids),
+        "init_compile_s": round(init_compile_s, 3),
+        "compile_s": round(compile_s, 3),
+        "run_s": round(run_s, 4),
+        "nav_steps_per_s": nav / run_s,
+        "physics_steps_per_s": nav * backend.physics_steps_per_move / run_s,
+        "fell_fraction": float(jnp.mean(fell)),
+        "collided_fraction": float(jnp.mean(collided)),
+        "invalid_fraction": float(jnp.mean(invalid)),
+    }
+
+
+def _ints(text: str) -> list[int]:
+    return [int(x) for x in text.split(",") if x]
+
+
+def main(argv: list[str]) -> None:
+    on_gpu = jax.default_backend() == "gpu"
+    parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench dynamic")
+    parser.add_argument("--robots", default="spot", help="comma-separated robot names")
+    parser.add_argument("--controller", default="raibert")
+    parser.add_argument(
+        "--batch-sizes", type=_ints, default=[1024, 4096, 8192] if on_gpu else [8],
+        help="comma-separated batch sizes",
+    )
+    parser.add_argument("--nav-steps", type=int, default=2, help="1 s moves per timed run")
+    parser.add_argument("--split", default="val")
+    parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
+    args = parser.parse_args(argv)
+    if args.nav_steps < 1:
+        raise SystemExit("--nav-steps must be positive")
+    rows = []
+    for robot in [r for r in args.robots.split(",") if r]:
+        for batch_size in args.batch_sizes:
+            row = measure(robot, args.controller, batch_size, args.nav_steps, args.split)
+            print(json.dumps(row))
+            rows.append(row)
+    path = write_result("dynamic", {"args": vars(args), "results": rows}, args.out)
+    print(f"wrote {path}")
