@@ -50,12 +50,14 @@ class EvalCarry:
     result: Any
 
 
-def _max_steps(env: Any) -> int:
+def max_steps(env: Any) -> int:
+    """The env's episode step limit (PointNav: the robot's; the toy env: its config's)."""
     robot = getattr(env, "robot", None)
     return robot.nav.max_steps if robot is not None else env.max_steps
 
 
-def _num_episodes(env: Any, params: Any) -> int:
+def num_episodes(env: Any, params: Any) -> int:
+    """Number of fixed episodes ``reset_to`` accepts (PointNav: the split's)."""
     episodes = getattr(params, "episodes", None)
     return episodes.num_episodes if episodes is not None else env.num_episodes(params)
 
@@ -116,7 +118,7 @@ def evaluate_episodes(
         result=state.metrics,
     )
     step = functools.partial(eval_step, config, env, env_params, policy_params, obs_stats)
-    carry, _ = jax.lax.scan(step, carry, None, length=_max_steps(env))
+    carry, _ = jax.lax.scan(step, carry, None, length=max_steps(env))
     unfinished = ~carry.finished
 
     def fill(last: jax.Array, recorded: jax.Array) -> jax.Array:
@@ -190,7 +192,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     ckpt.close()
 
     evaluate = jax.jit(functools.partial(evaluate_episodes, config.ppo, env))
-    episodes = jnp.arange(_num_episodes(env, env_params), dtype=jnp.int32)
+    episodes = jnp.arange(num_episodes(env, env_params), dtype=jnp.int32)
     per_seed = []
     for seed in range(args.seeds):
         metrics = evaluate(

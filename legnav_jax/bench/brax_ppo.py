@@ -1,0 +1,324 @@
+"""Our PPO against brax's PPO on the same environment and the same number of steps.
+
+``python -m legnav_jax.bench brax_ppo [--env pointnav --robot spot] [--total-steps N]
+[--num-envs N] [--rollout-length 128]``
+
+Both learners get the same environment (our PointNav or toy env, adapted to brax's
+``Env`` interface), the same number of environments, rollout length, minibatches,
+epochs, discount, GAE lambda, clip, entropy and gradient-norm settings, and the same
+step budget. Differences that remain, and that the JSON records:
+
+* Networks: ours is the CNN + LSTM actor-critic; brax's PPO (``make_ppo_networks``) is
+  an MLP over the flattened observation (depth pixels, goal, previous action), with a
+  tanh-squashed Gaussian. Brax's vision PPO needs its own pixel-observation layout.
+* Resets: brax's ``AutoResetWrapper`` restarts every env slot from the same first
+  state forever; the harness supplies a wrapper that draws a new episode on every reset,
+  as ours does, so both see the same episode distribution.
+* Time limits: the adapter reports only terminations as ``done``; brax's
+  ``EpisodeWrapper`` applies the env's step limit and marks it as truncation. Brax then
+  masks truncated steps out of GAE and the losses (its default); ours bootstraps them
+  from V(final_obs). Brax's ``bootstrap_on_timeout`` adds gamma V(s_t) of the step's
+  *first* observation, an approximation we leave off.
+
+brax 0.14.2 calls ``jax.device_put_replicated``, which jax 0.10 removed; the harness
+supplies that one function (stacking copies and placing one on each device).
+
+Final success and SPL of both policies are measured by ``legnav_jax.eval`` logic on the
+same fixed episodes (the val split for PointNav), with deterministic actions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import io
+import math
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from legnav_jax import eval as eval_lib
+from legnav_jax import train
+from legnav_jax.bench.common import device_info, write_result
+from legnav_jax.logging import RunLogger, read_jsonl
+
+
+def device_put_replicated(tree: Any, devices: list[jax.Device]) -> Any:
+    """jax < 0.10's ``device_put_replicated``: a leading axis of one copy per device."""
+    mesh = jax.sharding.Mesh(np.array(devices), ("replica",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("replica"))
+
+    def replicate(x: Any) -> jax.Array:
+        x = jnp.asarray(x)
+        return jax.device_put(jnp.broadcast_to(x[None], (len(devices),) + x.shape), sharding)
+
+    return jax.tree_util.tree_map(replicate, tree)
+
+
+def _install_shims() -> None:
+    if not hasattr(jax, "device_put_replicated"):
+        jax.device_put_replicated = device_put_replicated
+
+
+def flat_obs(obs: Any) -> jax.Array:
+    """[..., D] the observation's fields flattened and concatenated (brax's MLP input)."""
+    return jnp.concatenate(
+        [obs.depth.reshape(obs.depth.shape[:-2] + (-1,)), obs.goal, obs.prev_action], axis=-1
+    )
+
+
+def _brax_classes():
+    """The brax adapter and wrapper classes (brax imported only when benchmarking)."""
+    from brax.envs.base import Env as BraxEnv
+    from brax.envs.base import State as BraxState
+    from brax.envs.base import Wrapper as BraxWrapper
+    from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
+
+    class NavAdapter(BraxEnv):
+        """One of our environments behind brax's ``Env`` interface."""
+
+        def __init__(self, env: Any, params: Any):
+            self._env = env
+            self._params = params
+
+        def _metrics(self, state) -> dict[str, jax.Array]:
+            # Per-step values: EpisodeWrapper sums them over the episode, and success and
+            # SPL are non-zero only on an episode's last step.
+            return {"success": state.metrics.success, "spl": state.metrics.spl}
+
+        def reset(self, rng: jax.Array) -> BraxState:
+            state = self._env.reset(self._params, rng)
+            zero = jnp.zeros((), jnp.float32)
+            return BraxState(
+                pipeline_state=state, obs=flat_obs(state.obs), reward=zero, done=zero,
+                metrics={"success": zero, "spl": zero}, info={"rng": rng},
+            )
+
+        def step(self, state: BraxState, action: jax.Array) -> BraxState:
+            inner = self._env.step(self._params, state.pipeline_state, action)
+            terminated = inner.done & ~inner.truncated
+            return state.replace(
+                pipeline_state=inner, obs=flat_obs(inner.obs), reward=inner.reward,
+                done=terminated.astype(jnp.float32),
+                metrics={**state.metrics, **self._metrics(inner)},
+            )
+
+        @property
+        def observation_size(self) -> int:
+            shape = jax.eval_shape(
+                lambda k: flat_obs(self._env.reset(self._params, k).obs),
+                jax.random.PRNGKey(0),
+            )
+            return shape.shape[-1]
+
+        @property
+        def action_size(self) -> int:
+            return self._env.action_size
+
+        @property
+        def backend(self) -> str:
+            return "legnav_jax"
+
+    class ResamplingAutoReset(BraxWrapper):
+        """Auto-reset that starts a freshly sampled episode (brax's reuses the first)."""
+
+        def step(self, state: BraxState, action: jax.Array) -> BraxState:
+            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]),
+                              state.info["steps"])
+            state.info.update(steps=steps)
+            state = state.replace(done=jnp.zeros_like(state.done))
+            state = self.env.step(state, action)
+            keys = jax.vmap(jax.random.split)(state.info["rng"])
+            fresh = self.env.reset(keys[:, 1])
+
+            def where_done(new, old):
+                done = state.done.reshape(state.done.shape + (1,) * (new.ndim - 1))
+                return jnp.where(done > 0, new, old)
+
+            state.info.update(rng=keys[:, 0])
+            return state.replace(
+                pipeline_state=jax.tree_util.tree_map(
+                    where_done, fresh.pipeline_state, state.pipeline_state
+                ),
+                obs=where_done(fresh.obs, state.obs),
+            )
+
+    def wrap(env, episode_length: int, action_repeat: int = 1, randomization_fn=None):
+        del randomization_fn
+        return ResamplingAutoReset(EpisodeWrapper(VmapWrapper(env), episode_length,
+                                                  action_repeat))
+
+    return NavAdapter, wrap
+
+
+def evaluate_feedforward(env: Any, env_params: Any, policy, episodes: jax.Array) -> Any:
+    """Final metrics of ``episodes`` under a stateless brax policy (obs -> action)."""
+    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(jax.random.PRNGKey(0), episodes)
+    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
+    finished = jnp.zeros(episodes.shape[0], bool)
+
+    def step(carry, key):
+        state, finished, result = carry
+        action, _ = policy(flat_obs(state.obs), key)
+        state = jax.vmap(env.step, in_axes=(None, 0, 0))(env_params, state, action)
+        ends = state.done & ~finished
+        result = jax.tree_util.tree_map(lambda n, o: jnp.where(ends, n, o), state.metrics,
+                                        result)
+        return (state, finished | state.done, result), None
+
+    steps = eval_lib.max_steps(env)
+    (state, finished, result), _ = jax.lax.scan(
+        step, (state, finished, state.metrics), jax.random.split(jax.random.PRNGKey(1), steps)
+    )
+    return jax.tree_util.tree_map(lambda n, o: jnp.where(finished, o, n), state.metrics, result)
+
+
+def _summary(metrics: Any) -> dict[str, float]:
+    return {"success": float(jnp.mean(metrics.success)), "spl": float(jnp.mean(metrics.spl))}
+
+
+def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict[str, Any]:
+    """Trains with our PPO; returns timing, training curve and final eval."""
+    with tempfile.TemporaryDirectory() as tmp:
+        logger = RunLogger(tmp, config.total_steps, stream=io.StringIO(), tensorboard=False)
+        t0 = time.perf_counter()
+        state, _ = train.run(config, Path(tmp) / "run", logger=logger)
+        wall = time.perf_counter() - t0
+        logger.close()
+        records = read_jsonl(Path(tmp) / "metrics.jsonl")
+    sps = [r["perf/sps"] for r in records[1:]] or [records[0]["perf/sps"]]
+    final = eval_lib.evaluate_episodes(
+        config.ppo, eval_env, eval_params, state.params, state.obs_stats, episodes,
+        jax.random.PRNGKey(0),
+    )
+    return {
+        "wall_s": wall,
+        "first_iteration_s": records[0]["perf/iteration_s"],
+        "train_steps_per_s": float(np.median(sps)),
+        "env_steps": records[-1]["step"],
+        "curve": [{"step": r["step"], "success": r.get("episode/success"),
+                   "return": r.get("episode/return")} for r in records],
+        "final": _summary(final),
+    }
+
+
+def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict[str, Any]:
+    """Trains with brax's PPO on the adapted env; returns the same fields as ours."""
+    _install_shims()
+    from brax.training.agents.ppo import networks as brax_networks
+    from brax.training.agents.ppo import train as brax_train
+
+    nav_adapter, wrap = _brax_classes()
+    env, env_params = train.make_env(config, num_scenes=config.num_scenes)
+    p = config.ppo
+    curve: list[dict[str, Any]] = []
+
+    def progress(step: int, metrics: dict[str, Any]) -> None:
+        curve.append({"step": int(step),
+                      "success": float(metrics.get("eval/episode_success", math.nan)),
+                      "return": float(metrics.get("eval/episode_reward", math.nan)),
+                      "sps": float(metrics.get("training/sps", math.nan))})
+
+    network_factory = functools.partial(
+        brax_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=(256, 256),
+        value_hidden_layer_sizes=(256, 256),
+    )
+    t0 = time.perf_counter()
+    make_policy, params, _ = brax_train.train(
+        environment=nav_adapter(env, env_params),
+        num_timesteps=config.total_steps,
+        wrap_env_fn=wrap,
+        episode_length=eval_lib.max_steps(env),
+        num_envs=p.num_envs,
+        unroll_length=p.rollout_length,
+        batch_size=p.num_envs // p.num_minibatches,
+        num_minibatches=p.num_minibatches,
+        num_updates_per_batch=p.num_epochs,
+        learning_rate=p.learning_rate,
+        entropy_cost=p.entropy_coef,
+        discounting=p.gamma,
+        gae_lambda=p.gae_lambda,
+        clipping_epsilon=p.clip_eps,
+        max_grad_norm=p.max_grad_norm,
+        normalize_observations=True,
+        num_evals=3,
+        num_eval_envs=min(128, p.num_envs),
+        network_factory=network_factory,
+        progress_fn=progress,
+        seed=config.seed,
+    )
+    wall = time.perf_counter() - t0
+    policy = make_policy(params, deterministic=True)
+    final = jax.jit(functools.partial(evaluate_feedforward, eval_env, policy=policy))(
+        eval_params, episodes=episodes
+    )
+    sps = [c["sps"] for c in curve if math.isfinite(c["sps"])]
+    return {
+        "wall_s": wall,
+        "train_steps_per_s": float(np.median(sps[1:] or sps)) if sps else math.nan,
+        "env_steps": config.total_steps,
+        "curve": curve,
+        "final": _summary(final),
+    }
+
+
+def main(argv: list[str]) -> None:
+    backend = jax.default_backend()
+    parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench brax_ppo")
+    parser.add_argument("--env", default="pointnav", choices=train.ENVS)
+    parser.add_argument("--robot", default="spot")
+    parser.add_argument("--total-steps", type=int,
+                        default=20_000_000 if backend == "gpu" else 40_000)
+    parser.add_argument("--num-envs", type=int)
+    parser.add_argument("--rollout-length", type=int)
+    parser.add_argument("--num-scenes", type=int)
+    parser.add_argument("--eval-scenes", type=int, help="val scenes to evaluate on (all)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
+    args = parser.parse_args(argv)
+
+    overrides = train.preset(backend, args.env)
+    ppo_config = overrides.pop("ppo")
+    ppo_config = dataclasses.replace(
+        ppo_config,
+        num_envs=args.num_envs or ppo_config.num_envs,
+        rollout_length=args.rollout_length or ppo_config.rollout_length,
+    )
+    overrides.update(total_steps=args.total_steps, seed=args.seed,
+                     checkpoint_every=10**9)
+    if args.num_scenes is not None:
+        overrides["num_scenes"] = args.num_scenes
+    config = train.TrainConfig(env=args.env, robot=args.robot, ppo=ppo_config, **overrides)
+    eval_env, eval_params = train.make_env(config, split="val", num_scenes=args.eval_scenes)
+    episodes = jnp.arange(eval_lib.num_episodes(eval_env, eval_params), dtype=jnp.int32)
+
+    ours = run_ours(config, eval_env, eval_params, episodes)
+    print(f"ours: {ours['train_steps_per_s']:,.0f} steps/s, final {ours['final']}", flush=True)
+    theirs = run_brax(config, eval_env, eval_params, episodes)
+    print(f"brax: {theirs['train_steps_per_s']:,.0f} steps/s, final {theirs['final']}",
+          flush=True)
+    payload = {
+        "env": args.env,
+        "robot": args.robot,
+        "config": config.to_dict(),
+        "eval_episodes": int(episodes.shape[0]),
+        "ours": ours,
+        "brax": theirs,
+        "notes": "ours: CNN+LSTM; brax: MLP(256,256) on flattened obs, tanh-normal policy; "
+                 "same env, steps, envs, rollout, minibatches, epochs, gamma, lambda, clip",
+    }
+    path = write_result(f"brax_ppo_{args.env}", payload, args.out)
+    print(f"\n{device_info()['device_kind']}: {args.env} {args.robot}, "
+          f"{config.total_steps:,} steps, {ppo_config.num_envs} envs")
+    print(f"{'':6}{'steps/s':>12}{'wall s':>10}{'success':>10}{'SPL':>8}")
+    for name, r in (("ours", ours), ("brax", theirs)):
+        print(f"{name:6}{r['train_steps_per_s']:>12,.0f}{r['wall_s']:>10.1f}"
+              f"{r['final']['success']:>10.3f}{r['final']['spl']:>8.3f}")
+    print(f"written to {path}")
