@@ -253,7 +253,7 @@ def bench(args: argparse.Namespace) -> None:
         "lookups_per_s": args.lookup_batch / run_s,
     }
     print(payload)
-    print(f"wrote {write_result('scenes', payload)}")
+    print(f"wrote {write_result(f'scenes_{args.split}_{args.robot}', payload)}")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
