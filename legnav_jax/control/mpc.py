@@ -116,13 +116,18 @@ def composite_body(mj_model: mujoco.MjModel, qpos: np.ndarray) -> tuple[float, n
     return float(mass.sum()), inertia
 
 
-def contact_schedule(params: raibert.RaibertParams, time: jax.Array, dt: float,
-                     horizon: int) -> jax.Array:
-    """[N, 4] stance flags of the Raibert trot clock at time + k dt, k = 0 .. N-1."""
+def contact_schedule(params: raibert.RaibertParams, time: jax.Array, v_cmd: jax.Array,
+                     dt: float, horizon: int) -> jax.Array:
+    """[N, 4] stance flags of the Raibert trot clock at time + k dt, k = 0 .. N-1.
+
+    The same rule as :class:`legnav_jax.control.raibert.Raibert`: a leg is in stance for
+    the first ``duty_factor`` of its period, and every leg is under a (near) zero command.
+    """
     period = params.stance_duration / params.duty_factor
     t = time + dt * jnp.arange(horizon, dtype=jnp.float32)
     phase = jnp.mod(t[:, None] / period + jnp.asarray(raibert.TROT_OFFSETS), 1.0)
-    return phase < params.duty_factor
+    walking = jnp.any(jnp.abs(v_cmd) > raibert.STAND_COMMAND)
+    return (phase < params.duty_factor) | ~walking
 
 
 def clip_forces(config: srb.SrbConfig, forces: jax.Array, stance: jax.Array,
@@ -186,7 +191,7 @@ class Mpc:
 
     def init(self, params: MpcParams) -> MpcState:
         n, m = self.problem.num_variables, self.problem.num_constraints
-        contacts = contact_schedule(params.swing, jnp.zeros(()), self.problem.dt,
+        contacts = contact_schedule(params.swing, jnp.zeros(()), jnp.zeros(3), self.problem.dt,
                                     self.problem.horizon)
         # Start from the weight shared by the stance feet at every step.
         share = contacts / jnp.maximum(contacts.sum(-1, keepdims=True), 1)
@@ -222,7 +227,7 @@ class Mpc:
             v_cmd: jax.Array) -> tuple[MpcState, JointCommand]:
         """Joint command for body velocity ``v_cmd`` ([3] vx, vy m/s; wz rad/s)."""
         cfg = self.problem
-        contacts = contact_schedule(params.swing, cstate.swing.time, cfg.dt, cfg.horizon)
+        contacts = contact_schedule(params.swing, cstate.swing.time, v_cmd, cfg.dt, cfg.horizon)
         stance = contacts[0].astype(jnp.float32)
         x0, feet, rot = self.srb_state(data)
         x_ref = srb.reference_trajectory(cfg, x0, v_cmd, params.body_height)

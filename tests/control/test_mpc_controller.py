@@ -1,0 +1,168 @@
+"""The MPC controller on single ticks: torques, schedule, graceful degradation, bad input."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from legnav_jax import robot_model
+from legnav_jax.control import mpc, raibert, registry, srb
+from legnav_jax.control import qp as qp_lib
+
+ROBOT = "a1"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    controller = mpc.make(ROBOT)
+    params = controller.default_params()
+    mj_model = robot_model.load_mj_model(ROBOT)
+    model = mjx.put_model(mj_model)
+    pose = robot_model.standing_pose(ROBOT)
+    qpos = np.zeros(mj_model.nq, np.float32)
+    qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
+    qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
+    qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
+    data = jax.jit(mjx.forward)(model, mjx.make_data(model).replace(qpos=jnp.asarray(qpos)))
+    act = jax.jit(controller.act)
+    return controller, params, data, act
+
+
+def test_registry_makes_mpc():
+    assert isinstance(registry.make("mpc", ROBOT), mpc.Mpc)
+
+
+def test_composite_body_matches_model_mass(setup):
+    controller, params, _, _ = setup
+    mj_model = robot_model.load_mj_model(ROBOT)
+    np.testing.assert_allclose(float(params.body.mass), mj_model.body_mass.sum(), rtol=1e-6)
+    inertia = np.asarray(params.body.inertia)
+    # Symmetric positive definite, and at least the trunk's own inertia on the diagonal.
+    np.testing.assert_allclose(inertia, inertia.T, atol=1e-7)
+    assert np.all(np.linalg.eigvalsh(inertia) > 0)
+    trunk = mj_model.body_inertia[controller.trunk_id]
+    assert np.all(np.diag(inertia) > trunk)
+
+
+def test_standing_tick_pushes_down_with_stance_legs(setup):
+    controller, params, data, act = setup
+    state, command = act(params, controller.init(params), data, jnp.zeros(3))
+    assert bool(state.converged) and bool(state.solver_ok) and bool(state.torque_ok)
+    forces = np.asarray(state.forces)
+    mg = float(params.body.mass) * raibert.GRAVITY
+    # A zero command stands on all four feet; they carry about the weight, pushing up.
+    assert np.all(forces[:, 2] > 0.1 * mg)
+    assert 0.7 * mg < forces[:, 2].sum() < 1.5 * mg
+    assert np.all(np.abs(forces[:, :2]) <= controller.problem.mu * forces[:, 2:] + 1e-3)
+    # Stance legs are torque-controlled: no stiffness, feed-forward from -J^T f.
+    np.testing.assert_array_equal(command.kp, 0.0)
+    # Carrying the weight loads every knee.
+    tau = np.asarray(command.tau_ff).reshape(4, 3)
+    assert np.all(np.abs(tau[:, 2]) > 1.0)
+    # Mirror legs get mirrored abduction torques and equal hip and knee torques.
+    np.testing.assert_allclose(tau[0, 1:], tau[1, 1:], rtol=0.05, atol=0.05)
+
+
+def test_schedule_matches_raibert_swing_legs(setup):
+    controller, params, data, act = setup
+    v_cmd = jnp.array([0.2, 0.0, 0.0])
+    state = controller.init(params)
+    for _ in range(12):
+        contacts = mpc.contact_schedule(params.swing, state.swing.time, v_cmd,
+                                        controller.problem.dt, controller.problem.horizon)
+        state, command = act(params, state, data, v_cmd)
+        # The swing legs (Raibert) and the MPC agree on who is on the ground.
+        np.testing.assert_array_equal(np.asarray(state.swing.in_stance), np.asarray(contacts[0]))
+        stance = np.repeat(np.asarray(contacts[0]), 3)
+        kp = np.asarray(command.kp)
+        assert np.all(kp[stance] == 0.0) and np.all(kp[~stance] > 0.0)
+        np.testing.assert_array_equal(np.asarray(command.tau_ff)[~stance], 0.0)
+        # Swing feet get no force.
+        np.testing.assert_array_equal(np.asarray(state.forces)[~np.asarray(contacts[0])], 0.0)
+
+
+def test_trot_schedule_alternates_pairs():
+    params = mpc.make(ROBOT).default_params().swing
+    sched = np.asarray(mpc.contact_schedule(params, jnp.float32(0.0), jnp.array([0.2, 0, 0]),
+                                            0.025, 40))
+    period = float(params.stance_duration / params.duty_factor)
+    # FR with RL, FL with RR; each leg in stance for duty_factor of the time.
+    np.testing.assert_array_equal(sched[:, 0], sched[:, 3])
+    np.testing.assert_array_equal(sched[:, 1], sched[:, 2])
+    assert abs(sched[: round(period / 0.025), 0].mean() - float(params.duty_factor)) < 0.06
+    standing = mpc.contact_schedule(params, jnp.float32(0.3), jnp.zeros(3), 0.025, 10)
+    assert bool(jnp.all(standing))
+
+
+def test_nan_state_gives_finite_torques_and_flags(setup):
+    controller, params, data, act = setup
+    bad = data.replace(qpos=data.qpos.at[robot_model.JOINT_QPOS.start].set(jnp.nan))
+    state, command = act(params, controller.init(params), bad, jnp.array([0.2, 0.0, 0.0]))
+    for field in dataclasses.fields(command):
+        if field.name in ("q_des", "qd_des"):
+            continue
+        assert bool(jnp.all(jnp.isfinite(getattr(command, field.name)))), field.name
+    assert bool(jnp.all(jnp.isfinite(command.tau_ff)))
+    assert not bool(state.torque_ok) or not bool(state.solver_ok)
+    assert bool(jnp.all(jnp.isfinite(state.forces)))
+
+
+def test_unconverged_solve_still_gives_bounded_forces(setup):
+    controller, params, data, _ = setup
+    # Two ADMM iterations from a poor warm start cannot converge; the applied forces must
+    # still respect the pyramid and the normal-force bounds.
+    rushed = dataclasses.replace(controller, solver=qp_lib.ADMMConfig(iterations=2, rho_updates=1))
+    cstate = rushed.init(params)
+    cstate = cstate.replace(warm=cstate.warm.replace(x=cstate.warm.x + 50.0))
+    state, command = jax.jit(rushed.act)(params, cstate, data, jnp.array([0.2, 0.0, 0.1]))
+    assert not bool(state.converged)
+    forces = np.asarray(state.forces)
+    mg = float(params.body.mass) * raibert.GRAVITY
+    cfg = controller.problem
+    stance = forces[:, 2] > 0
+    assert np.all(forces[stance, 2] <= cfg.fz_max * mg + 1e-3)
+    assert np.all(forces[stance, 2] >= cfg.fz_min * mg - 1e-3)
+    assert np.all(np.abs(forces[:, :2]) <= cfg.mu * forces[:, 2:] + 1e-3)
+    assert bool(jnp.all(jnp.isfinite(command.tau_ff)))
+
+
+def test_clip_forces_projects_into_the_bounds():
+    cfg = srb.SrbConfig(mu=0.5, fz_min=0.1, fz_max=2.0)
+    mg = jnp.float32(100.0)
+    forces = jnp.array([[30.0, -40.0, 50.0], [1.0, 1.0, 500.0], [5.0, 0.0, -10.0],
+                        [3.0, 3.0, 30.0]])
+    stance = jnp.array([1.0, 1.0, 1.0, 0.0])
+    clipped = np.asarray(mpc.clip_forces(cfg, forces, stance, mg))
+    np.testing.assert_allclose(clipped[0], [25.0, -25.0, 50.0])  # pyramid: |f_t| <= 25
+    np.testing.assert_allclose(clipped[1], [1.0, 1.0, 200.0])  # f_z <= 2 m g
+    np.testing.assert_allclose(clipped[2], [5.0, 0.0, 10.0])  # f_z >= 0.1 m g
+    np.testing.assert_allclose(clipped[3], 0.0)  # swing foot
+
+
+def test_act_vmaps_and_leaves_inputs_unchanged(setup):
+    controller, params, data, _ = setup
+    cstate = controller.init(params)
+    before = jax.tree_util.tree_map(np.asarray, cstate)
+    batch = 2
+    stack = lambda t: jax.tree_util.tree_map(lambda x: jnp.stack([x] * batch), t)  # noqa: E731
+    v = jnp.array([[0.2, 0.0, 0.0], [0.0, 0.1, 0.1]])
+    states, commands = jax.jit(jax.vmap(lambda s, d, c: controller.act(params, s, d, c)))(
+        stack(cstate), stack(data), v)
+    assert commands.tau_ff.shape == (batch, 12)
+    assert states.forces.shape == (batch, 4, 3)
+    jax.tree_util.tree_map(np.testing.assert_array_equal, before,
+                           jax.tree_util.tree_map(np.asarray, cstate))
+
+
+def test_bad_mpc_table_raises(monkeypatch):
+    table = {"horizon": 10, "dt": 0.025, "weights": [1.0] * 12, "force_weight": 1e-5,
+             "mu": 0.5, "fz_min": 0.1, "fz_max": 10.0}
+    monkeypatch.setattr(mpc.robots, "load_section", lambda name, section: dict(table))
+    with pytest.raises(ValueError, match="weights"):
+        mpc.srb_config(ROBOT)
+    del table["mu"]
+    with pytest.raises(ValueError, match="missing mu"):
+        mpc.srb_config(ROBOT)
