@@ -121,3 +121,33 @@ def test_bad_inputs_raise():
         dynamic.make("nope")
     with pytest.raises(ValueError, match="whole number of controller ticks"):
         dynamic.make(ROBOT, "raibert", dynamic.DynamicConfig(nav_dt=1.001))
+
+
+@pytest.mark.slow
+def test_oracle_reaches_an_easy_goal_in_the_dynamic_backend():
+    from legnav_jax.tasks.oracle import oracle_action
+    from legnav_jax.tasks.pointnav import PointNavConfig, make_env
+
+    config = PointNavConfig(robot=ROBOT, sim="dynamic", split="val", num_scenes=1)
+    env, params = make_env(config)
+    assert isinstance(env.backend, dynamic.DynamicBackend)
+    # The easiest episode of the scene: shortest geodesic start distance.
+    episode = int(np.argmin(np.asarray(params.episodes.start_geodesic)))
+    start_distance = float(params.episodes.start_geodesic[episode])
+    state = jax.jit(env.reset_to)(params, jax.random.key(0), jnp.int32(episode))
+
+    @jax.jit
+    def step(state):
+        return env.step(params, state, oracle_action(env, params, state))
+
+    # Spot covers at most 0.5 m per 1 s step; allow detours and turning.
+    for _ in range(int(3 * start_distance / 0.5) + 10):
+        state = step(state)
+        assert np.isfinite(float(state.reward))
+        if bool(state.done):
+            break
+    metrics = state.metrics
+    assert bool(state.done) and float(metrics.success) == 1.0, (
+        f"oracle failed in MJX: distance left {float(metrics.distance_to_goal):.2f} m of "
+        f"{start_distance:.2f} m, fell={float(metrics.fell)}"
+    )
