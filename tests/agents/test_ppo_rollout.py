@@ -1,0 +1,41 @@
+"""The rollout bootstraps truncated steps from the final observation, not the reset one."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import numpy as np
+import pytest
+
+from legnav_jax.agents import ppo
+from legnav_jax.envs import toy
+
+
+@pytest.mark.slow
+def test_bootstrap_value_comes_from_the_finished_episode(micro_config):
+    # Goals 2.5 m away at 0.05 m/s: no success, every episode is truncated after 3 steps.
+    env, params = toy.make_env(toy.ToyConfig(
+        arena_half_size=3.0, goal_min_distance=2.5, goal_max_distance=2.6, max_steps=3,
+        max_linear_velocity=0.05,
+    ))
+    config = dataclasses.replace(micro_config, rollout_length=7)
+    state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
+    carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
+    rollout = jax.jit(functools.partial(
+        ppo.rollout, config, ppo.batched_env(env), ppo.make_model(config, env.action_size),
+    ))
+    _, tr, last_value = rollout(params, state.params, state.obs_stats, carry,
+                                jax.random.PRNGKey(1))
+    truncated, done = np.asarray(tr.truncated), np.asarray(tr.done)
+    assert truncated[2].all() and truncated[5].all() and (done == truncated).all()
+    # A step's next observation starts a new episode exactly after a truncation.
+    np.testing.assert_array_equal(np.asarray(tr.start)[1:], truncated[:-1])
+    value, boot = np.asarray(tr.value), np.asarray(tr.bootstrap_value)
+    next_value = np.concatenate([value[1:], np.asarray(last_value)[None]])
+    # Mid-episode, V(final_obs) is the next step's V(obs) (same observation, same core) ...
+    np.testing.assert_allclose(boot[~done], next_value[~done], rtol=1e-5, atol=1e-6)
+    # ... but at a truncation it is the value of the finished episode's last observation,
+    # not of the new episode's first one (with a reset core).
+    assert np.all(np.abs(boot[truncated] - next_value[truncated]) > 1e-6)
