@@ -33,9 +33,9 @@ def _starts(robot: str, split: str, batch_size: int):
 
 
 def measure(robot: str, controller: str, batch_size: int, nav_steps: int, split: str,
-            seed: int = 0) -> dict:
+            config: dynamic.DynamicConfig, seed: int = 0) -> dict:
     """Throughput and compile times of one (robot, batch size)."""
-    backend = dynamic.make(robot, controller)
+    backend = dynamic.make(robot, controller, config)
     params = backend.default_params()
     boxes, starts = _starts(robot, split, batch_size)
     keys = jax.random.split(jax.random.key(seed), batch_size)
@@ -64,6 +64,8 @@ def measure(robot: str, controller: str, batch_size: int, nav_steps: int, split:
         "nav_steps": nav_steps,
         "physics_steps_per_nav_step": backend.physics_steps_per_move,
         "wall_slots": len(backend.wall_ids),
+        "solver_iterations": config.solver_iterations,
+        "ls_iterations": config.ls_iterations,
         "init_compile_s": round(init_compile_s, 3),
         "compile_s": round(compile_s, 3),
         "run_s": round(run_s, 4),
@@ -90,14 +92,22 @@ def main(argv: list[str]) -> None:
     )
     parser.add_argument("--nav-steps", type=int, default=2, help="1 s moves per timed run")
     parser.add_argument("--split", default="val")
+    defaults = dynamic.DynamicConfig()
+    parser.add_argument("--iterations", type=int, default=defaults.solver_iterations,
+                        help="MJX solver iterations")
+    parser.add_argument("--ls-iterations", type=int, default=defaults.ls_iterations,
+                        help="MJX line-search iterations")
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
     if args.nav_steps < 1:
         raise SystemExit("--nav-steps must be positive")
+    config = dynamic.DynamicConfig(
+        solver_iterations=args.iterations, ls_iterations=args.ls_iterations
+    )
     rows = []
     for robot in [r for r in args.robots.split(",") if r]:
         for batch_size in args.batch_sizes:
-            row = measure(robot, args.controller, batch_size, args.nav_steps, args.split)
+            row = measure(robot, args.controller, batch_size, args.nav_steps, args.split, config)
             print(json.dumps(row))
             rows.append(row)
     path = write_result("dynamic", {"args": vars(args), "results": rows}, args.out)

@@ -49,6 +49,9 @@ class DynamicConfig:
       max_wall_pairs: robot-wall geom pairs kept per collision function by MJX's
         bounding-sphere broadphase (``max_geom_pairs``).
       max_wall_contacts: contacts kept per condim group (``max_contact_points``).
+      solver_iterations: MJX constraint-solver iterations (Playground uses 1; speed
+        against contact accuracy).
+      ls_iterations: line-search iterations of the solver (Playground: 5).
     """
 
     nav_dt: float = 1.0
@@ -57,6 +60,8 @@ class DynamicConfig:
     wall_window: float = 1.5
     max_wall_pairs: int = 8
     max_wall_contacts: int = 16
+    solver_iterations: int = 4
+    ls_iterations: int = 6
 
 
 @struct.dataclass
@@ -321,6 +326,10 @@ def make(
     mj_model = robot_model.load_mj_model(robot)
     _set_numeric(mj_model, "max_geom_pairs", config.max_wall_pairs)
     _set_numeric(mj_model, "max_contact_points", config.max_wall_contacts)
+    if config.solver_iterations < 1 or config.ls_iterations < 1:
+        raise ValueError("solver_iterations and ls_iterations must be at least 1")
+    mj_model.opt.iterations = config.solver_iterations
+    mj_model.opt.ls_iterations = config.ls_iterations
 
     dt = float(mj_model.opt.timestep)
     substeps = round(controller.control_dt / dt)
