@@ -32,8 +32,15 @@ def _starts(robot: str, split: str, batch_size: int):
     return scenes.boxes[episodes.scene[idx]], episodes.start[idx]
 
 
-def measure(robot: str, controller: str, batch_size: int, nav_steps: int, split: str,
-            config: dynamic.DynamicConfig, seed: int = 0) -> dict:
+def measure(
+    robot: str,
+    controller: str,
+    batch_size: int,
+    nav_steps: int,
+    split: str,
+    config: dynamic.DynamicConfig,
+    seed: int = 0,
+) -> dict:
     """Throughput and compile times of one (robot, batch size)."""
     backend = dynamic.make(robot, controller, config)
     params = backend.default_params()
@@ -87,16 +94,23 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--robots", default="spot", help="comma-separated robot names")
     parser.add_argument("--controller", default="raibert")
     parser.add_argument(
-        "--batch-sizes", type=_ints, default=[1024, 4096, 8192] if on_gpu else [8],
+        "--batch-sizes",
+        type=_ints,
+        default=[1024, 4096, 8192] if on_gpu else [8],
         help="comma-separated batch sizes",
     )
     parser.add_argument("--nav-steps", type=int, default=2, help="1 s moves per timed run")
     parser.add_argument("--split", default="val")
     defaults = dynamic.DynamicConfig()
-    parser.add_argument("--iterations", type=int, default=defaults.solver_iterations,
-                        help="MJX solver iterations")
-    parser.add_argument("--ls-iterations", type=int, default=defaults.ls_iterations,
-                        help="MJX line-search iterations")
+    parser.add_argument(
+        "--iterations", type=int, default=defaults.solver_iterations, help="MJX solver iterations"
+    )
+    parser.add_argument(
+        "--ls-iterations",
+        type=int,
+        default=defaults.ls_iterations,
+        help="MJX line-search iterations",
+    )
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
     if args.nav_steps < 1:

@@ -13,8 +13,9 @@ environment's model (``model.replace``); unused slots are parked far away. MJX's
 broadphase (``max_geom_pairs``) then keeps only the nearest robot-wall pairs per
 collision function.
 
-Randomisation hooks (per-environment params fields): foot-floor friction scale and a
-payload on the trunk.
+Randomisation hooks (per-environment params fields): foot-floor friction scale, a
+payload on the trunk and, with ``DynamicConfig.terrain_cells``, the heights of a
+height-field floor (rough terrain).
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ class DynamicConfig:
       solver_iterations: MJX constraint-solver iterations (Playground uses 1; speed
         against contact accuracy).
       ls_iterations: line-search iterations of the solver (Playground: 5).
+      terrain_cells: rows and columns of a height-field floor that replaces the flat
+        plane (0: flat plane); ``DynamicParams.terrain`` holds its heights.
+      terrain_size: side of the square height field, m; it covers [0, size]^2, where
+        the scenes lie.
+      terrain_max_height: height of a terrain value of 1, m.
     """
 
     nav_dt: float = 1.0
@@ -62,6 +68,9 @@ class DynamicConfig:
     max_wall_contacts: int = 16
     solver_iterations: int = 4
     ls_iterations: int = 6
+    terrain_cells: int = 0
+    terrain_size: float = 12.0
+    terrain_max_height: float = 0.1
 
 
 @struct.dataclass
@@ -73,12 +82,15 @@ class DynamicParams:
       controller: the controller's params pytree.
       friction: [] scale of the foot and floor sliding friction (1 = the model's).
       payload: [] extra mass on the trunk at its centre of mass, kg.
+      terrain: [C, C] height-field values in [0, 1] (x along rows' columns as MuJoCo
+        stores them) times ``terrain_max_height``; [0, 0] with a flat floor.
     """
 
     model: mjx.Model
     controller: Any
     friction: jax.Array
     payload: jax.Array
+    terrain: jax.Array
 
 
 @struct.dataclass
@@ -152,6 +164,28 @@ def _set_numeric(mj_model: mujoco.MjModel, name: str, value: int) -> None:
     mj_model.numeric_data[mj_model.numeric_adr[i]] = value
 
 
+def _with_terrain(robot: str, config: DynamicConfig) -> mujoco.MjModel:
+    """The robot's model with its floor plane turned into a (flat) height field."""
+    if config.terrain_cells < 2 or config.terrain_size <= 0 or config.terrain_max_height <= 0:
+        raise ValueError(
+            "a height-field floor needs terrain_cells >= 2 and positive terrain_size and "
+            f"terrain_max_height; got {config.terrain_cells}, {config.terrain_size}, "
+            f"{config.terrain_max_height}"
+        )
+    spec = mujoco.MjSpec.from_file(str(robot_model.model_path(robot)))
+    half = 0.5 * config.terrain_size
+    field = spec.add_hfield()
+    field.name = "terrain"
+    field.nrow = field.ncol = config.terrain_cells
+    field.size = [half, half, config.terrain_max_height, 0.1]
+    field.userdata = [0.0] * (config.terrain_cells * config.terrain_cells)
+    floor = spec.geom(robot_model.FLOOR_GEOM)
+    floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+    floor.hfieldname = "terrain"
+    floor.pos = [half, half, 0.0]
+    return spec.compile()
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class DynamicBackend:
     """MotionBackend of one robot in MJX; build it with :func:`make`.
@@ -196,11 +230,13 @@ class DynamicBackend:
 
     def default_params(self) -> DynamicParams:
         """Unrandomised params: the robot's model and its controller's numbers."""
+        cells = self.config.terrain_cells
         return DynamicParams(
             model=mjx.put_model(self.mj_model),
             controller=self.controller.default_params(),
             friction=jnp.ones((), jnp.float32),
             payload=jnp.zeros((), jnp.float32),
+            terrain=jnp.zeros((cells, cells), jnp.float32),
         )
 
     def _model(self, params: DynamicParams, boxes: jax.Array, centre: jax.Array) -> mjx.Model:
@@ -208,6 +244,8 @@ class DynamicBackend:
         model = params.model
         pos, size = nearest_walls(boxes, centre, self.config.wall_window, len(self.wall_ids))
         friction = model.geom_friction.at[self.friction_ids, 0].multiply(params.friction)
+        if self.config.terrain_cells:
+            model = model.replace(hfield_data=params.terrain.reshape(-1))
         return model.replace(
             geom_pos=model.geom_pos.at[self.wall_ids].set(pos),
             geom_size=model.geom_size.at[self.wall_ids].set(size),
@@ -324,6 +362,8 @@ def make(
     if isinstance(controller, str):
         controller = registry.make(controller, robot)
     mj_model = robot_model.load_mj_model(robot)
+    if config.terrain_cells:
+        mj_model = _with_terrain(robot, config)
     _set_numeric(mj_model, "max_geom_pairs", config.max_wall_pairs)
     _set_numeric(mj_model, "max_contact_points", config.max_wall_contacts)
     if config.solver_iterations < 1 or config.ls_iterations < 1:

@@ -151,3 +151,17 @@ def test_oracle_reaches_an_easy_goal_in_the_dynamic_backend():
         f"oracle failed in MJX: distance left {float(metrics.distance_to_goal):.2f} m of "
         f"{start_distance:.2f} m, fell={float(metrics.fell)}"
     )
+
+
+def test_terrain_hook_builds_a_height_field_and_writes_its_heights():
+    config = dynamic.DynamicConfig(terrain_cells=8, terrain_size=4.0, terrain_max_height=0.05)
+    backend = dynamic.make("a1", "raibert", config)
+    assert backend.mj_model.nhfield == 1
+    np.testing.assert_allclose(backend.mj_model.hfield_size[0][:3], [2.0, 2.0, 0.05])
+    params = backend.default_params()
+    assert params.terrain.shape == (8, 8)
+    heights = jnp.linspace(0.0, 1.0, 64, dtype=jnp.float32).reshape(8, 8)
+    model = backend._model(params.replace(terrain=heights), _boxes(), jnp.zeros(2))
+    np.testing.assert_allclose(np.asarray(model.hfield_data), np.asarray(heights).reshape(-1))
+    with pytest.raises(ValueError, match="terrain_cells >= 2"):
+        dynamic.make("a1", "raibert", dynamic.DynamicConfig(terrain_cells=1))
