@@ -200,10 +200,12 @@ def _plot(
         ax.errorbar(mid, mean, yerr=std, marker="o", capsize=3)
         ax.axhline(0.0, color="k", lw=0.5)
         for sign in (-1, 1):
-            ax.axhline(sign * 0.25 * limit, color="r", lw=0.5, ls="--")
+            ax.axhline(sign * 0.25 * limit, color="r", lw=0.5, ls="--",
+                       label="25% of the limit" if sign > 0 else None)
         ax.set_xlabel("commanded planar speed (m/s)")
         ax.set_ylabel(f"{axis} error ({'rad/s' if axis == 'wz' else 'm/s'})")
     axes[0].set_title(title, loc="left")
+    axes[0].legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
