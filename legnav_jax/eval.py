@@ -3,14 +3,14 @@
     python -m legnav_jax.eval --checkpoint runs/NAME [--sim dynamic --noise coupled
         --controller raibert] [--split val] [--seeds 3]
 
-Every episode of the split is run exactly once per seed, all in parallel, with the
-policy's mean action (the recurrent core starts from zero). The simulator may differ
+Every episode of the split is run exactly once per seed, all in parallel, with actions
+sampled from the policy (Habitat's default; ``--deterministic`` takes the mean action).
+The recurrent core starts from zero. The simulator may differ
 from the one trained in (``--sim``, ``--noise``, ``--controller``), which is how the
-sim2sim transfer numbers are measured. Seeds change the simulator's randomness (actuation
-noise, the MJX backend); with the noise-free kinematic simulator they give identical
-results. The report holds means with 95% confidence intervals over all
-(episode, seed) pairs (normal approximation), per-seed means, and is printed as a table
-and written as JSON.
+sim2sim transfer numbers are measured. Seeds change the sampled actions and the
+simulator's randomness (actuation noise, the MJX backend). The report holds means with
+95% confidence intervals over all (episode, seed) pairs (normal approximation) and
+per-seed means; it is printed as a table and written as JSON.
 """
 
 from __future__ import annotations
@@ -65,17 +65,27 @@ def num_episodes(env: Any, params: Any) -> int:
 def eval_step(
     config: ppo.PPOConfig,
     env: Any,
+    deterministic: bool,
     env_params: Any,
     policy_params: Any,
     obs_stats: normalize.RunningStats,
     carry: EvalCarry,
-    _: Any,
+    key: jax.Array,
 ) -> tuple[EvalCarry, None]:
-    """One deterministic step of every episode; records metrics at each episode's end."""
+    """One step of every episode; records metrics at each episode's end.
+
+    Actions are the policy mean when ``deterministic``, else sampled with per-episode
+    keys folded from ``key``.
+    """
     model = ppo.make_model(config, env.action_size)
     obs = normalize.normalize(obs_stats, carry.env_state.obs, config.obs_clip)
     core, out = model.apply(policy_params, carry.core, obs, carry.start)
-    action = jnp.clip(out.mean, -1.0, 1.0)
+    action = out.mean
+    if not deterministic:
+        keys = jax.random.split(key, action.shape[0])
+        noise = jax.vmap(lambda k: jax.random.normal(k, out.log_std.shape))(keys)
+        action = action + jnp.exp(out.log_std) * noise
+    action = jnp.clip(action, -1.0, 1.0)
     state = jax.vmap(env.step, in_axes=(None, 0, 0))(env_params, carry.env_state, action)
     ends = state.done & ~carry.finished
 
@@ -96,6 +106,7 @@ def eval_step(
 def evaluate_episodes(
     config: ppo.PPOConfig,
     env: Any,
+    deterministic: bool,
     env_params: Any,
     policy_params: Any,
     obs_stats: normalize.RunningStats,
@@ -107,7 +118,8 @@ def evaluate_episodes(
     An episode that has not ended after the robot's step limit (which ends every
     PointNav episode) reports its metrics at the limit.
     """
-    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(key, episodes)
+    reset_key, step_key = jax.random.split(key)
+    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
     state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
     num = episodes.shape[0]
     carry = EvalCarry(
@@ -117,8 +129,10 @@ def evaluate_episodes(
         finished=jnp.zeros(num, bool),
         result=state.metrics,
     )
-    step = functools.partial(eval_step, config, env, env_params, policy_params, obs_stats)
-    carry, _ = jax.lax.scan(step, carry, None, length=max_steps(env))
+    step = functools.partial(
+        eval_step, config, env, deterministic, env_params, policy_params, obs_stats
+    )
+    carry, _ = jax.lax.scan(step, carry, jax.random.split(step_key, max_steps(env)))
     unfinished = ~carry.finished
 
     def fill(last: jax.Array, recorded: jax.Array) -> jax.Array:
@@ -166,6 +180,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--deterministic", action="store_true",
+                   help="take the policy's mean action instead of sampling")
     p.add_argument("--out",
                    help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json)")
     return p
@@ -191,7 +207,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     )
     ckpt.close()
 
-    evaluate = jax.jit(functools.partial(evaluate_episodes, config.ppo, env))
+    evaluate = jax.jit(
+        functools.partial(evaluate_episodes, config.ppo, env, args.deterministic)
+    )
     episodes = jnp.arange(num_episodes(env, env_params), dtype=jnp.int32)
     per_seed = []
     for seed in range(args.seeds):
@@ -213,6 +231,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "split": args.split,
         "num_episodes": int(episodes.shape[0]),
         "seeds": args.seeds,
+        "deterministic": args.deterministic,
         "metrics": summary,
     }
 

@@ -48,7 +48,7 @@ class Checkpointer:
         self._manager.save(
             int(iteration),
             args=ocp.args.Composite(
-                state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)
+                state=ocp.args.PyTreeSave(state), meta=ocp.args.JsonSave(meta)
             ),
             force=True,
         )
@@ -95,10 +95,11 @@ class Checkpointer:
         iteration = self._require(iteration)
         meta = self.read_meta(iteration)
         abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, target)
+        args = ocp.args.PyTreeRestore(
+            abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)
+        )
         try:
-            restored = self._manager.restore(
-                iteration, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract))
-            )
+            restored = self._manager.restore(iteration, args=ocp.args.Composite(state=args))
         except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
             raise ValueError(
                 f"checkpoint {self.directory / str(iteration)} is unreadable or does not fit "

@@ -194,7 +194,7 @@ def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
         records = read_jsonl(Path(tmp) / "metrics.jsonl")
     sps = [r["perf/sps"] for r in records[1:]] or [records[0]["perf/sps"]]
     final = eval_lib.evaluate_episodes(
-        config.ppo, eval_env, eval_params, state.params, state.obs_stats, episodes,
+        config.ppo, eval_env, True, eval_params, state.params, state.obs_stats, episodes,
         jax.random.PRNGKey(0),
     )
     return {
