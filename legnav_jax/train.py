@@ -116,17 +116,21 @@ CPU_NETWORK = networks.NetworkConfig(
 def preset(backend: str, env: str) -> dict[str, Any]:
     """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}``.
 
-    GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network.
+    GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network, and
+    the adaptive-KL learning rate (target 0.01, from the seed's 2.5e-4), as legged_gym
+    does for massively parallel PPO: a 524k-step batch gives few updates per sample, and
+    a fixed 2.5e-4 (tuned for DD-PPO's 32k-step batches) learns slowly there.
     CPU: 32 environments, 32-step rollouts, a small network, a higher learning rate and
     (PointNav) 4 scenes, so that learning shows within minutes on two cores.
     """
     if backend in ("gpu", "tpu", "cuda", "rocm"):
-        return {"ppo": ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4)}
+        return {"ppo": ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
+                                         desired_kl=0.01)}
     cpu = ppo_lib.PPOConfig(
         num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
         network=CPU_NETWORK,
     )
-    overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 2_000_000, "checkpoint_every": 20}
+    overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 300_000, "checkpoint_every": 20}
     if env == "pointnav":
         overrides["num_scenes"] = 4
     else:
@@ -170,6 +174,7 @@ def run(
     run_dir: str | Path,
     resume: bool = False,
     logger: RunLogger | None = None,
+    max_seconds: float | None = None,
 ) -> tuple[ppo_lib.TrainState, dict[str, float]]:
     """Trains for ``config.total_steps``; returns the final state and last metrics.
 
@@ -180,6 +185,9 @@ def run(
         stream, same observation statistics); without it an existing checkpoint is an
         error, so runs are never overwritten by accident.
       logger: a logger to use (default: one on ``run_dir``).
+      max_seconds: wall-clock budget of the training loop (compilation included); the
+        run stops after the iteration that exceeds it and writes a final checkpoint, so
+        ``--resume`` can continue it later. None: train for ``total_steps``.
 
     Raises:
       ValueError: resuming a checkpoint of another robot or an incompatible config, or
@@ -229,7 +237,16 @@ def run(
                 f"{config.ppo.rollout_length} steps on {len(mesh.devices.flat)} "
                 f"{jax.devices()[0].platform} device(s), {config.num_iterations} iterations"
             )
+        started = time.perf_counter()
+        saved = iteration
         while iteration < config.num_iterations:
+            if max_seconds is not None and time.perf_counter() - started > max_seconds:
+                if main:
+                    logger.message(
+                        f"stopping at iteration {iteration}: the {max_seconds:.0f} s budget "
+                        "is spent (--resume continues)"
+                    )
+                break
             t0 = time.perf_counter()
             state, device_metrics = step(env_params, state, jax.random.fold_in(run_key, iteration))
             metrics = {k: float(v) for k, v in jax.device_get(device_metrics).items()}
@@ -241,6 +258,9 @@ def run(
                 logger.log(iteration, iteration * steps_per_iteration, metrics)
             if iteration % config.checkpoint_every == 0 or iteration == config.num_iterations:
                 ckpt.save(iteration, state, meta)
+                saved = iteration
+        if saved != iteration:
+            ckpt.save(iteration, state, meta)
     finally:
         ckpt.close()
         if own_logger:
@@ -273,6 +293,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="size the run to the device (auto), force one, or use plain defaults")
     p.add_argument("--run-dir", help="default runs/<env>_<robot>_<sim>_<noise>_s<seed>")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    p.add_argument("--max-minutes", type=float,
+                   help="stop (with a final checkpoint) after this much wall-clock time")
     p.add_argument("--distributed", action="store_true",
                    help="multi-host: call jax.distributed.initialize() first")
     return p
@@ -314,7 +336,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         run_dir = args.run_dir or (
             f"runs/{config.env}_{config.robot}_{config.sim}_{config.noise}_s{config.seed}"
         )
-        run(config, run_dir, resume=args.resume)
+        max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
+        run(config, run_dir, resume=args.resume, max_seconds=max_seconds)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
 

@@ -121,8 +121,26 @@ class DepthEncoder(nn.Module):
         return nn.relu(nn.Dense(cfg.visual_size)(x))
 
 
+class ObsEncoder(nn.Module):
+    """Observation -> [B, visual_size + 2 embed_size] features (no recurrence)."""
+
+    config: NetworkConfig
+
+    @nn.compact
+    def __call__(self, obs: Any) -> jax.Array:
+        cfg = self.config
+        visual = DepthEncoder(cfg)(obs.depth)
+        goal = nn.relu(nn.Dense(cfg.embed_size)(obs.goal))
+        prev = nn.relu(nn.Dense(cfg.embed_size)(obs.prev_action))
+        return jnp.concatenate([visual, goal, prev], axis=-1)
+
+
 class ActorCritic(nn.Module):
     """One recurrent step: (core, obs, start) -> (core, PolicyOutput).
+
+    The step is split into :meth:`encode` (per observation, no recurrence) and
+    :meth:`core_step` (LSTM and heads), so a sequence forward can encode all T x n
+    observations in one batched call and scan only the LSTM over time.
 
     Attributes:
       config: network sizes.
@@ -132,7 +150,51 @@ class ActorCritic(nn.Module):
     config: NetworkConfig
     action_size: int
 
-    @nn.compact
+    def setup(self):
+        cfg = self.config
+        self.encoder = ObsEncoder(cfg)
+        self.cells = [
+            nn.OptimizedLSTMCell(cfg.core_size, name=f"lstm_{layer}")
+            for layer in range(cfg.core_layers)
+        ]
+        self.policy_head = nn.Dense(
+            self.action_size, kernel_init=nn.initializers.orthogonal(0.01)
+        )
+        self.value_head = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0))
+        self.log_std = self.param(
+            "log_std", nn.initializers.constant(cfg.init_log_std), (self.action_size,)
+        )
+
+    def encode(self, obs: Any) -> jax.Array:
+        """Features [..., F] of observations with any leading batch axes."""
+        lead = obs.goal.shape[:-1]
+        flat = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[len(lead):]), obs)
+        features = self.encoder(flat)
+        return features.reshape(lead + features.shape[-1:])
+
+    def core_step(self, core: CoreState, features: jax.Array, start: jax.Array):
+        """Args:
+          core: recurrent state, arrays [L, B, core_size].
+          features: [B, F] from :meth:`encode`.
+          start: [B] bool, True where the observation is the first of an episode; the
+            core is reset to zeros there before the step.
+
+        Returns:
+          (core, PolicyOutput) after this step.
+        """
+        keep = (~start)[None, :, None].astype(jnp.float32)
+        cell, hidden = core.cell * keep, core.hidden * keep
+        x = features
+        new_cells, new_hiddens = [], []
+        for layer, lstm in enumerate(self.cells):
+            (c, h), x = lstm((cell[layer], hidden[layer]), x)
+            new_cells.append(c)
+            new_hiddens.append(h)
+        mean = jnp.tanh(self.policy_head(x))
+        value = self.value_head(x)[:, 0]
+        new_core = CoreState(cell=jnp.stack(new_cells), hidden=jnp.stack(new_hiddens))
+        return new_core, PolicyOutput(mean=mean, log_std=self.log_std, value=value)
+
     def __call__(self, core: CoreState, obs: Any, start: jax.Array):
         """Args:
           core: recurrent state, arrays [L, B, core_size].
@@ -142,32 +204,7 @@ class ActorCritic(nn.Module):
         Returns:
           (core, PolicyOutput) after this step.
         """
-        cfg = self.config
-        keep = (~start)[None, :, None].astype(jnp.float32)
-        cell, hidden = core.cell * keep, core.hidden * keep
-
-        visual = DepthEncoder(cfg)(obs.depth)
-        goal = nn.relu(nn.Dense(cfg.embed_size)(obs.goal))
-        prev = nn.relu(nn.Dense(cfg.embed_size)(obs.prev_action))
-        x = jnp.concatenate([visual, goal, prev], axis=-1)
-
-        new_cells, new_hiddens = [], []
-        for layer in range(cfg.core_layers):
-            (c, h), x = nn.OptimizedLSTMCell(cfg.core_size, name=f"lstm_{layer}")(
-                (cell[layer], hidden[layer]), x
-            )
-            new_cells.append(c)
-            new_hiddens.append(h)
-
-        mean = jnp.tanh(
-            nn.Dense(self.action_size, kernel_init=nn.initializers.orthogonal(0.01))(x)
-        )
-        value = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0))(x)[:, 0]
-        log_std = self.param(
-            "log_std", nn.initializers.constant(cfg.init_log_std), (self.action_size,)
-        )
-        new_core = CoreState(cell=jnp.stack(new_cells), hidden=jnp.stack(new_hiddens))
-        return new_core, PolicyOutput(mean=mean, log_std=log_std, value=value)
+        return self.core_step(core, self.encode(obs), start)
 
 
 def gaussian_log_prob(mean: jax.Array, log_std: jax.Array, action: jax.Array) -> jax.Array:

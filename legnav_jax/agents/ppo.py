@@ -358,6 +358,9 @@ def sequence_forward(
 ) -> networks.PolicyOutput:
     """Runs the recurrent policy over sequences, resetting on episode starts.
 
+    All T x n observations are encoded in one batched call (the CNN has no recurrence);
+    only the LSTM and the heads are scanned over time.
+
     Args:
       model: the actor-critic.
       params: its parameters.
@@ -369,12 +372,14 @@ def sequence_forward(
       PolicyOutput with mean [T, n, A], log_std [T, A], value [T, n].
     """
 
-    def step(carry: networks.CoreState, inputs: tuple[Any, jax.Array]):
-        obs_t, start_t = inputs
-        carry, out = model.apply(params, carry, obs_t, start_t)
-        return carry, out
+    features = model.apply(params, obs, method=networks.ActorCritic.encode)
 
-    _, out = jax.lax.scan(step, core, (obs, start))
+    def step(carry: networks.CoreState, inputs: tuple[jax.Array, jax.Array]):
+        features_t, start_t = inputs
+        return model.apply(params, carry, features_t, start_t,
+                           method=networks.ActorCritic.core_step)
+
+    _, out = jax.lax.scan(step, core, (features, start))
     return out
 
 

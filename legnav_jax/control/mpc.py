@@ -8,9 +8,10 @@ Each ``act`` (every ``control_dt``, 0.02 s by default):
   3. the condensed QP of :mod:`legnav_jax.control.srb` is solved by the fixed-iteration
      ADMM of :mod:`legnav_jax.control.qp`, warm-started from the previous solution shifted
      by one step;
-  4. stance legs get the first step's ground reaction forces as torques tau = -J^T f
-     (``kp = 0``, a little joint damping); swing legs keep the Raibert controller's foot
-     placement, IK and joint PD.
+  4. stance legs get the first step's ground reaction forces as torques
+     tau = qfrc_bias - J^T f (``kp = 0``, a little joint damping; the bias term holds the
+     legs' own weight); swing legs keep the Raibert controller's foot placement, IK and
+     joint PD.
 
 Degrading gracefully: the applied forces are always clipped to the friction pyramid and
 the normal-force bounds of the stance feet; if the solver's iterates were non-finite the
@@ -244,7 +245,10 @@ class Mpc:
         q = data.qpos[robot_model.JOINT_QPOS].reshape(robot_model.NUM_LEGS, -1)
         jac = kinematics.legs_jacobian(q, jnp.asarray(robot_model.LEG_SIDE), self.leg)
         force_body = forces @ rot  # rows: R^T f
-        tau = -jnp.einsum("lij,li->lj", jac, force_body).reshape(-1)
+        # Quasi-static whole-body balance of a stance leg: tau = qfrc_bias - J^T f. The bias
+        # (gravity and Coriolis of the legs) matters: Spot's legs are half its mass.
+        bias = data.qfrc_bias[robot_model.JOINT_QVEL]
+        tau = bias - jnp.einsum("lij,li->lj", jac, force_body).reshape(-1)
         torque_ok = jnp.all(jnp.isfinite(tau))
         tau = jnp.where(torque_ok, tau, 0.0)
 

@@ -1,15 +1,14 @@
 """The batched ADMM QP solver against an interior-point reference on real MPC instances."""
 
+import clarabel
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import sparse
 
 from legnav_jax.control import qp as qp_lib
 from legnav_jax.control import srb
-
-clarabel = pytest.importorskip("clarabel")
-sparse = pytest.importorskip("scipy.sparse")
 
 CONFIG = srb.SrbConfig(mu=0.5)
 # A1-like mass properties (DESIGN.md robot table: total mass, trunk inertia doubled for legs).
