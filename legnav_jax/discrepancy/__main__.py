@@ -4,6 +4,8 @@
         [--base none|coupled|decoupled|model.json]
     python -m legnav_jax.discrepancy synth --effect NAME[:AXIS[:key=value,...]] ... --out LOG.csv
         [--seed S --episodes N --steps T --base coupled]
+    python -m legnav_jax.discrepancy collect --robot spot --controller raibert --out LOG.csv
+        [--episodes N --steps T --hold H --seed S]
     python -m legnav_jax.discrepancy bench [--batch B --steps T --out FILE]
 """
 
@@ -38,6 +40,19 @@ def _synth(args: argparse.Namespace) -> None:
     print(f"wrote {write_log(args.out, cmd, vel, args.dt)}")
 
 
+def _collect(args: argparse.Namespace) -> None:
+    from legnav_jax.discrepancy.collect import CollectConfig, collect_to_csv
+
+    cfg = CollectConfig(robot=args.robot, controller=args.controller, episodes=args.episodes,
+                        steps=args.steps, hold=args.hold, p_zero=args.p_zero,
+                        batch=min(args.batch, args.episodes), seed=args.seed)
+    path, summary = collect_to_csv(cfg, args.out)
+    print(f"{cfg.robot}/{cfg.controller}: {summary['episodes']} episodes, "
+          f"{summary['steps']} steps ({summary['episodes_ended_early']} ended early by a fall, "
+          f"{summary['dropped_episodes']} too short to keep) in {summary['wall_s']:.1f} s")
+    print(f"wrote {path}")
+
+
 def _bench(args: argparse.Namespace) -> None:
     from legnav_jax.discrepancy.bench import run
 
@@ -67,6 +82,18 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, default=1.0, help="control step, s")
     s.add_argument("--base", default="coupled", help="base noise: none, coupled, decoupled")
     s.set_defaults(run=_synth)
+    c = sub.add_parser("collect", help="log the MJX dynamic backend as the measured robot")
+    c.add_argument("--robot", default="spot")
+    c.add_argument("--controller", default="raibert")
+    c.add_argument("--out", required=True, help="output CSV")
+    c.add_argument("--episodes", type=int, default=64)
+    c.add_argument("--steps", type=int, default=30, help="1 s navigation steps per episode")
+    c.add_argument("--hold", type=int, default=3, help="steps each random command is held")
+    c.add_argument("--p-zero", type=float, default=0.25,
+                   help="probability that an axis of a command is zero")
+    c.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
+    c.add_argument("--seed", type=int, default=0)
+    c.set_defaults(run=_collect)
     b = sub.add_parser("bench", help="time the extended model under jit + vmap + scan")
     b.add_argument("--batch", type=int, default=1024)
     b.add_argument("--steps", type=int, default=100)

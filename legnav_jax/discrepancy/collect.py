@@ -1,0 +1,134 @@
+"""The MJX dynamic backend as the "measured" robot: rollouts logged in DESIGN.md's format.
+
+``python -m legnav_jax.discrepancy collect --robot spot --controller raibert --out LOG.csv``
+walks the robot on flat ground under random velocity commands and writes what the
+body actually did, one row per navigation step, ready for ``analyze``. Commands are
+piecewise constant: every ``hold`` steps a new command is drawn, uniform within the
+robot's Table 1 limits per axis, and with probability ``p_zero`` per axis that axis is
+commanded zero (so deadbands, couplings and single-axis gains are identifiable, as in a
+real robot's teleoperation log). Episodes that fall or go non-finite end at the step
+before (the log's episodes may be of different lengths); steps that hit nothing are
+all there is on flat ground.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from legnav_jax import robots
+from legnav_jax.discrepancy.log import MIN_STEPS, write_log
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    """What ``collect`` simulates.
+
+    Attributes:
+      robot: robot name.
+      controller: low-level controller of the dynamic backend (``raibert``, ``mpc``).
+      episodes: logged episodes.
+      steps: navigation steps per episode (1 s each by default).
+      hold: steps each command is held.
+      p_zero: probability that an axis of a new command is zero.
+      batch: episodes simulated at once.
+      seed: PRNG seed of the commands.
+    """
+
+    robot: str = "spot"
+    controller: str = "raibert"
+    episodes: int = 64
+    steps: int = 30
+    hold: int = 3
+    p_zero: float = 0.25
+    batch: int = 64
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.steps < MIN_STEPS:
+            raise ValueError(f"steps must be >= {MIN_STEPS} (the log's minimum), got {self.steps}")
+        if self.episodes < 1 or self.batch < 1 or self.hold < 1:
+            raise ValueError("episodes, batch and hold must be positive")
+        if not 0.0 <= self.p_zero <= 1.0:
+            raise ValueError(f"p_zero must be in [0, 1], got {self.p_zero}")
+
+
+def piecewise_commands(
+    key: jax.Array,
+    limits: tuple[float, float, float],
+    batch: int,
+    steps: int,
+    hold: int,
+    p_zero: float,
+) -> jax.Array:
+    """[B, S, 3] commands (m/s, m/s, rad/s), a new uniform draw every ``hold`` steps."""
+    segments = -(-steps // hold)
+    k_val, k_zero = jax.random.split(key)
+    cmd = jax.random.uniform(k_val, (batch, segments, 3), minval=-1.0, maxval=1.0)
+    zero = jax.random.bernoulli(k_zero, p_zero, (batch, segments, 3))
+    cmd = jnp.where(zero, 0.0, cmd) * jnp.asarray(limits, jnp.float32)
+    return jnp.repeat(cmd, hold, axis=1)[:, :steps].astype(jnp.float32)
+
+
+def valid_mask(fell: np.ndarray, invalid: np.ndarray) -> np.ndarray:
+    """[B, S] True on the steps before an episode's first fall or non-finite step."""
+    bad = np.cumsum(fell | invalid, axis=1) > 0
+    return ~bad
+
+
+def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Runs the rollouts; returns (cmd [E, S, 3], vel [E, S, 3], mask [E, S], dt)."""
+    from legnav_jax.control import tracking
+    from legnav_jax.envs import dynamic
+    from legnav_jax.scenes.types import PAD_BOX
+
+    robot = robots.load(cfg.robot)
+    backend = dynamic.make(cfg.robot, cfg.controller)
+    params = backend.default_params()
+    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
+    run = jax.jit(lambda c: tracking.rollout(backend, params, boxes, c))
+    chunks = -(-cfg.episodes // cfg.batch)
+    cmds, vels, masks = [], [], []
+    for key in jax.random.split(jax.random.key(cfg.seed), chunks):
+        c = piecewise_commands(key, robot.velocity_limits, cfg.batch, cfg.steps, cfg.hold,
+                               cfg.p_zero)
+        r = jax.device_get(run(c))
+        cmds.append(np.asarray(c))
+        vels.append(tracking.body_velocity(r.poses, backend.config.nav_dt))
+        masks.append(valid_mask(np.asarray(r.fell), np.asarray(r.invalid)))
+    cmd = np.concatenate(cmds)[: cfg.episodes]
+    vel = np.concatenate(vels)[: cfg.episodes]
+    mask = np.concatenate(masks)[: cfg.episodes]
+    return cmd, vel, mask, float(backend.config.nav_dt)
+
+
+def collect_to_csv(cfg: CollectConfig, out: str | Path) -> tuple[Path, dict[str, float]]:
+    """Collects and writes the log; returns (path, summary) with episode counts and time.
+
+    Episodes cut shorter than the log's minimum by an early fall are dropped (and
+    counted), since the analysis cannot use them.
+    """
+    t0 = time.perf_counter()
+    cmd, vel, mask, dt = collect(cfg)
+    wall = time.perf_counter() - t0
+    keep = mask.sum(1) >= MIN_STEPS
+    if not keep.any():
+        raise ValueError(
+            f"every episode of {cfg.robot}/{cfg.controller} fell within {MIN_STEPS} steps; "
+            "nothing to log (check the controller on flat ground first)"
+        )
+    episodes = [str(e) for e in np.flatnonzero(keep)]
+    path = write_log(out, cmd[keep], vel[keep], dt, mask[keep], episodes)
+    summary = {
+        "episodes": int(keep.sum()),
+        "dropped_episodes": int((~keep).sum()),
+        "episodes_ended_early": int((~mask[:, -1]).sum()),
+        "steps": int(mask[keep].sum()),
+        "wall_s": wall,
+    }
+    return path, summary
