@@ -2,7 +2,9 @@
 # The one-GPU measurements behind the README's numbers, in one call that fits in ten
 # minutes of an H100/H200:
 #
-#   experiments/gpu_runs.sh OUT
+#   experiments/gpu_runs.sh OUT [all|bench]
+#
+# ``bench`` runs only step 3 (about 4 minutes), for a short device budget.
 #
 # 1. tracking statistics of both controllers for the three robots (1,000 commands each;
 #    not timed, so they run in the background while the policy trains);
@@ -11,7 +13,8 @@
 #
 # OUT receives run directories, JSON results and logs; a short table is printed last.
 set -uo pipefail
-out=${1:?usage: gpu_runs.sh OUT}
+out=${1:?usage: gpu_runs.sh OUT [all|bench]}
+stage=${2:-all}
 train_minutes=${TRAIN_MINUTES:-2}
 mkdir -p "$out/tracking"
 py=${PYTHON:-python3}
@@ -26,6 +29,7 @@ step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never ab
   echo "$name rc=$rc $((SECONDS - t0)) s" >> "$out/steps.txt"
 }
 
+if [ "$stage" = all ]; then
 # 1. Tracking, in the background with a small share of GPU memory each.
 for robot in a1 aliengo spot; do
   for controller in raibert mpc; do
@@ -45,6 +49,7 @@ XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 step train_spot "$train_limit" \
 wait  # the tracking jobs, before anything is timed
 step eval_spot 60 "$py" -m legnav_jax.eval --checkpoint "$out/spot_kinematic" --seeds 3 \
   --out "$out/eval_spot_kinematic.json"
+fi
 
 # 3. Benchmarks, the issues' goals first.
 step bench_dynamic 100 "$py" -m legnav_jax.bench dynamic --robots spot --batch-sizes 4096 \
@@ -57,8 +62,8 @@ step bench_kinematic 40 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072
   --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
 
 echo "=== steps"; cat "$out/steps.txt"
-echo "=== train"; grep -v '^\[' "$out/train_spot.log" | tail -n 3
-grep '^\[' "$out/train_spot.log" | awk 'NR % 4 == 0' | tail -n 10
-echo "=== eval"; tail -n 8 "$out/eval_spot.log"
+[ "$stage" = all ] && echo "=== train" && grep -v '^\[' "$out/train_spot.log" | tail -n 3
+[ "$stage" = all ] && grep '^\[' "$out/train_spot.log" | awk 'NR % 4 == 0' | tail -n 10
+[ "$stage" = all ] && echo "=== eval" && tail -n 8 "$out/eval_spot.log"
 for b in dynamic mpc ppo kinematic; do echo "=== $b"; tail -n 6 "$out/bench_$b.log"; done
-for f in "$out"/tracking_*.log; do echo "=== $f"; tail -n 2 "$f"; done
+for f in "$out"/tracking_*.log; do [ -e "$f" ] || continue; echo "=== $f"; tail -n 2 "$f"; done
