@@ -4,7 +4,11 @@ Each ``act`` (every ``control_dt``, 0.02 s by default):
   1. the single-rigid-body state (attitude, CoM position, world angular and linear
      velocity) is read from ``mjx.Data`` and the feet are placed by forward kinematics;
   2. the trot clock of the Raibert controller gives the contact schedule over the MPC
-     horizon, and the reference trajectory integrates the velocity command;
+     horizon, and the reference trajectory integrates the velocity command from a
+     reference pose (x, y, yaw) that the controller holds and advances by the command
+     every tick, kept within a leash of the measured pose: drift from it is corrected
+     (re-basing it on the measured pose every tick would never undo drift), and a push
+     cannot wind it up;
   3. the condensed QP of :mod:`legnav_jax.control.srb` is solved by the fixed-iteration
      ADMM of :mod:`legnav_jax.control.qp`, warm-started from the previous solution shifted
      by one step;
@@ -41,13 +45,16 @@ class MpcParams:
 
     Attributes:
       body: mass properties of the single rigid body (whole robot about its CoM).
-      body_height: [] reference height of the CoM over the floor, m.
+      body_height: [] reference height of the CoM over the floor, m (the standing pose's
+        CoM, which the legs pull below the trunk: 5 cm on Spot).
+      leash: [2] how far the held reference pose may be from the measured one, (m, rad).
       stance_kd: [12] joint damping on stance legs, Nm s/rad (their kp is 0).
       swing: the Raibert controller's params (gait clock, swing placement, swing PD).
     """
 
     body: srb.Body
     body_height: jax.Array
+    leash: jax.Array
     stance_kd: jax.Array
     swing: raibert.RaibertParams
 
@@ -63,6 +70,9 @@ class MpcState:
       converged: [] the last QP met the solver's tolerances.
       solver_ok: [] the last QP's iterates stayed finite (else the equal split was used).
       torque_ok: [] the last torques were finite (else they were zeroed).
+      reference: [3] reference CoM (x, y) and yaw for the next tick (m, m, rad).
+      anchored: [] ``reference`` is set (false until the first tick, which takes the
+        measured pose).
     """
 
     swing: raibert.RaibertState
@@ -71,6 +81,8 @@ class MpcState:
     converged: jax.Array
     solver_ok: jax.Array
     torque_ok: jax.Array
+    reference: jax.Array
+    anchored: jax.Array
 
 
 def srb_config(name: str) -> srb.SrbConfig:
@@ -92,8 +104,9 @@ def srb_config(name: str) -> srb.SrbConfig:
     )
 
 
-def composite_body(mj_model: mujoco.MjModel, qpos: np.ndarray) -> tuple[float, np.ndarray]:
-    """Total mass and rotational inertia about the CoM of the whole robot at ``qpos``.
+def composite_body(mj_model: mujoco.MjModel,
+                   qpos: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Total mass, CoM and rotational inertia about the CoM of the whole robot at ``qpos``.
 
     Args:
       mj_model: the C MuJoCo model.
@@ -101,7 +114,7 @@ def composite_body(mj_model: mujoco.MjModel, qpos: np.ndarray) -> tuple[float, n
         is then the trunk frame).
 
     Returns:
-      (mass kg, [3, 3] inertia kg m^2).
+      (mass kg, [3] CoM in the world m, [3, 3] inertia kg m^2).
     """
     data = mujoco.MjData(mj_model)
     data.qpos[:] = qpos
@@ -114,7 +127,7 @@ def composite_body(mj_model: mujoco.MjModel, qpos: np.ndarray) -> tuple[float, n
         r = data.xipos[b] - com
         inertia += rot @ np.diag(mj_model.body_inertia[b]) @ rot.T
         inertia += mj_model.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
-    return float(mass.sum()), inertia
+    return float(mass.sum()), com, inertia
 
 
 def contact_schedule(params: raibert.RaibertParams, time: jax.Array, v_cmd: jax.Array,
@@ -137,6 +150,13 @@ def clip_forces(config: srb.SrbConfig, forces: jax.Array, stance: jax.Array,
     fz = jnp.clip(forces[:, 2], config.fz_min * mg, config.fz_max * mg) * stance
     limit = (config.mu * fz)[:, None]
     return jnp.concatenate([jnp.clip(forces[:, :2], -limit, limit), fz[:, None]], axis=-1)
+
+
+def advance_reference(pose: jax.Array, v_cmd: jax.Array, dt: float) -> jax.Array:
+    """[3] (x, y, yaw) moved for ``dt`` s at body-frame command ``v_cmd`` (m/s, rad/s)."""
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    step = jnp.stack([c * v_cmd[0] - s * v_cmd[1], s * v_cmd[0] + c * v_cmd[1], v_cmd[2]])
+    return pose + dt * step
 
 
 def _shift(x: jax.Array, block: int) -> jax.Array:
@@ -178,14 +198,18 @@ class Mpc:
         qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
         qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
         qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
-        mass, inertia = composite_body(mj_model, qpos)
+        mass, com, inertia = composite_body(mj_model, qpos)
         kd = [float(v) for v in table["stance_kd"]]
         if len(kd) != robot_model.JOINTS_PER_LEG:
             raise ValueError(f"robots/{self.robot}/params.toml [mpc] stance_kd needs "
                              f"{robot_model.JOINTS_PER_LEG} values (abduction, hip, knee)")
+        leash = [float(v) for v in table["leash"]]
+        if len(leash) != 2:
+            raise ValueError(f"robots/{self.robot}/params.toml [mpc] leash needs (m, rad)")
         return MpcParams(
             body=srb.Body(mass=jnp.float32(mass), inertia=jnp.asarray(inertia, jnp.float32)),
-            body_height=jnp.float32(pose.height),
+            body_height=jnp.float32(com[2]),
+            leash=jnp.asarray(leash, jnp.float32),
             stance_kd=jnp.tile(jnp.asarray(kd, jnp.float32), robot_model.NUM_LEGS),
             swing=self.swing_controller.default_params(),
         )
@@ -205,6 +229,8 @@ class Mpc:
             converged=false,
             solver_ok=~false,
             torque_ok=~false,
+            reference=jnp.zeros(3, jnp.float32),
+            anchored=false,
         )
 
     def srb_state(self, data) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -224,6 +250,23 @@ class Mpc:
         feet = trunk + feet_body @ rot.T - com
         return x0, feet, rot
 
+    def leashed_reference(self, params: MpcParams, cstate: MpcState,
+                          x0: jax.Array) -> jax.Array:
+        """[3] reference (x, y, yaw) of this tick: the held one, pulled within the leash.
+
+        The yaw is expressed next to the measured yaw (no 2 pi jumps in the QP).
+        """
+        measured = jnp.stack([x0[srb.POS.start], x0[srb.POS.start + 1], x0[srb.YAW]])
+        held = jnp.where(cstate.anchored, cstate.reference, measured)
+        dxy = held[:2] - measured[:2]
+        dist = jnp.linalg.norm(dxy)
+        dxy = dxy * jnp.minimum(1.0, params.leash[0] / jnp.maximum(dist, 1e-9))
+        dyaw = jnp.arctan2(jnp.sin(held[2] - measured[2]), jnp.cos(held[2] - measured[2]))
+        dyaw = jnp.clip(dyaw, -params.leash[1], params.leash[1])
+        start = measured + jnp.concatenate([dxy, dyaw[None]])
+        # A non-finite state must not poison the held reference.
+        return jnp.where(jnp.all(jnp.isfinite(start)), start, jnp.nan_to_num(held))
+
     def act(self, params: MpcParams, cstate: MpcState, data,
             v_cmd: jax.Array) -> tuple[MpcState, JointCommand]:
         """Joint command for body velocity ``v_cmd`` ([3] vx, vy m/s; wz rad/s)."""
@@ -231,7 +274,8 @@ class Mpc:
         contacts = contact_schedule(params.swing, cstate.swing.time, v_cmd, cfg.dt, cfg.horizon)
         stance = contacts[0].astype(jnp.float32)
         x0, feet, rot = self.srb_state(data)
-        x_ref = srb.reference_trajectory(cfg, x0, v_cmd, params.body_height)
+        start = self.leashed_reference(params, cstate, x0)
+        x_ref = srb.reference_trajectory(cfg, x0, v_cmd, params.body_height, start)
         problem = srb.build_qp(cfg, params.body, x0, feet, contacts, x_ref)
         sol = qp_lib.solve(self.solver, problem, cstate.warm)
 
@@ -264,7 +308,9 @@ class Mpc:
         warm = qp_lib.WarmStart(x=_shift(sol.x, srb.FORCE_SIZE), z=_shift(sol.z, rows),
                                 y=_shift(sol.y, rows))
         state = MpcState(swing=swing_state, warm=warm, forces=forces, converged=sol.converged,
-                         solver_ok=sol.finite, torque_ok=torque_ok)
+                         solver_ok=sol.finite, torque_ok=torque_ok,
+                         reference=advance_reference(start, v_cmd, self.control_dt),
+                         anchored=jnp.ones((), bool))
         return state, command
 
 

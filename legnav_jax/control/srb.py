@@ -200,30 +200,35 @@ def condense(ad: jax.Array, bd: jax.Array, horizon: int):
 
 
 def reference_trajectory(config: SrbConfig, x0: jax.Array, v_cmd: jax.Array,
-                         height: jax.Array) -> jax.Array:
+                         height: jax.Array, start: jax.Array | None = None) -> jax.Array:
     """Desired states over the horizon from a body-frame velocity command.
 
     Roll and pitch are levelled, the height is held at ``height``, the yaw advances at the
     commanded rate and the position integrates the commanded velocity rotated by the
-    reference yaw.
+    reference yaw, both from ``start``.
 
     Args:
       config: problem settings.
       x0: [13] current state.
       v_cmd: [3] body-frame (vx, vy, wz), m/s, m/s, rad/s.
-      height: scalar desired trunk height, m.
+      height: scalar desired CoM height, m.
+      start: [3] (x, y, yaw) the reference starts from (m, m, rad); default x0's. A
+        controller that holds its own reference passes it here, so that drift from it
+        is corrected rather than re-based every tick.
 
     Returns:
       [N, 13] reference states x_1 .. x_N.
     """
     n = config.horizon
+    if start is None:
+        start = jnp.stack([x0[POS.start], x0[POS.start + 1], x0[YAW]])
     t = config.dt * jnp.arange(1, n + 1, dtype=jnp.float32)
-    yaw = x0[YAW] + v_cmd[2] * t
+    yaw = start[2] + v_cmd[2] * t
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     vel = jnp.stack([c * v_cmd[0] - s * v_cmd[1], s * v_cmd[0] + c * v_cmd[1],
                      jnp.zeros(n)], axis=-1)
-    pos = x0[POS] + jnp.cumsum(vel, axis=0) * config.dt
-    pos = pos.at[:, 2].set(height)
+    xy = start[:2] + jnp.cumsum(vel[:, :2], axis=0) * config.dt
+    pos = jnp.concatenate([xy, jnp.full((n, 1), height)], axis=-1)
     zeros = jnp.zeros(n)
     rpy = jnp.stack([zeros, zeros, yaw], axis=-1)
     omega = jnp.stack([zeros, zeros, jnp.full(n, v_cmd[2])], axis=-1)
