@@ -1,10 +1,15 @@
 """The MPC controller in the MJX backend: the Raibert bars for every robot plus a push.
 
 One compiled rollout per robot: a zero command, three random commands within the Table 1
-limits and one walk at half the forward limit that gets a lateral push, 20 s each.
+limits and one walk at half the forward limit that gets a lateral push, 20 s each. Each
+1 s navigation step runs as SPLIT moves of the backend, so the push's effect can be seen
+right after the impulse: within the same second the MPC, which holds its reference pose,
+walks most of the sideways displacement back (A1: 5 cm after 0.2 s, 1 cm after 1 s), so
+the mean velocity of the whole step says little about the push.
 """
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,35 +26,60 @@ WALK_STEPS = 20  # navigation steps of 1 s
 NUM_RANDOM = 3
 PUSH_STEP = 3  # the push hits at the start of this navigation step
 PUSH_SPEED = 0.8  # m/s added to the trunk's lateral velocity
+SPLIT = 5  # backend moves per navigation step: poses every 0.2 s (10 MPC ticks)
+
+
+class Walk(NamedTuple):
+    """The batch of one robot.
+
+    Attributes:
+      commands: [B, S, 3] body-frame commands of every 1 s step.
+      run: the rollout at 1 s steps.
+      early: [B, S, 3] pose (x, y, yaw) a 1 / SPLIT of a step after each step's start.
+    """
+
+    commands: np.ndarray
+    run: tracking.Rollout
+    early: np.ndarray
 
 
 def rollout(backend, params, boxes, commands, pushes):
-    """Like ``tracking.rollout``, plus a lateral velocity impulse [B] m/s at PUSH_STEP."""
+    """Like ``tracking.rollout``, plus a lateral velocity impulse [B] m/s at PUSH_STEP.
+
+    Returns:
+      (Rollout at 1 s steps, [B, S, 3] poses 1 / SPLIT s into each step).
+    """
 
     def one(cmds, push):
         key = jax.random.key(0)
         state = backend.init(params, key, boxes, jnp.zeros(3, jnp.float32))
+
+        def part(state, v):
+            state, motion = backend.move(params, state, v, key)
+            return state, motion
 
         def step(state, inputs):
             i, v = inputs
             yaw = state.last_pose[2]
             lateral = jnp.stack([-jnp.sin(yaw), jnp.cos(yaw)]) * push * (i == PUSH_STEP)
             data = state.data.replace(qvel=state.data.qvel.at[0:2].add(lateral))
-            state, motion = backend.move(params, state.replace(data=data), v, key)
-            return state, motion
+            state, parts = jax.lax.scan(part, state.replace(data=data), jnp.stack([v] * SPLIT))
+            motion = parts.replace(pose=parts.pose[-1], fell=parts.fell.any(),
+                                   collided=parts.collided.any(), invalid=parts.invalid.any())
+            return state, (motion, parts.pose[0])
 
         steps = jnp.arange(cmds.shape[0])
-        _, motion = jax.lax.scan(step, state, (steps, cmds))
+        _, (motion, early) = jax.lax.scan(step, state, (steps, cmds))
         poses = jnp.concatenate([jnp.zeros((1, 3), jnp.float32), motion.pose], 0)
-        return tracking.Rollout(poses, motion.fell, motion.collided, motion.invalid)
+        return tracking.Rollout(poses, motion.fell, motion.collided, motion.invalid), early
 
     return jax.vmap(one)(commands, pushes)
 
 
 @functools.cache
-def walk(robot: str):
-    """(commands [B, S, 3], Rollout) of the batch described in the module docstring."""
-    backend = dynamic.make(robot, "mpc")
+def walk(robot: str) -> Walk:
+    """The batch described in the module docstring."""
+    backend = dynamic.make(robot, "mpc", dynamic.DynamicConfig(nav_dt=1.0 / SPLIT))
     params = backend.default_params()
     boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
     limits = robots.load(robot).velocity_limits
@@ -58,13 +88,14 @@ def walk(robot: str):
     commands = jnp.concatenate([jnp.zeros((1, WALK_STEPS, 3), jnp.float32), random, forward])
     pushes = jnp.zeros(commands.shape[0]).at[-1].set(PUSH_SPEED)
     run = jax.jit(lambda c, p: rollout(backend, params, boxes, c, p))
-    return np.asarray(commands), jax.device_get(run(commands, pushes))
+    rolled, early = jax.device_get(run(commands, pushes))
+    return Walk(np.asarray(commands), rolled, np.asarray(early))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_stands_still_for_5_s(robot):
-    _, run = walk(robot)
+    run = walk(robot).run
     poses = run.poses[0, : 5 + 1]
     assert not run.fell[0, :5].any() and not run.invalid[0, :5].any()
     drift = np.hypot(poses[:, 0], poses[:, 1]).max()
@@ -75,7 +106,7 @@ def test_stands_still_for_5_s(robot):
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_tracks_random_commands_within_limits(robot):
-    commands, run = walk(robot)
+    commands, run, _ = walk(robot)
     random = slice(1, 1 + NUM_RANDOM)
     velocity = tracking.body_velocity(run.poses[random], 1.0)
     err = np.abs(tracking.tracking_errors(commands[random], velocity, warmup=2)).mean(0)
@@ -87,7 +118,7 @@ def test_tracks_random_commands_within_limits(robot):
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_never_falls_on_flat_ground_in_20_s(robot):
-    _, run = walk(robot)
+    run = walk(robot).run
     unpushed = slice(0, 1 + NUM_RANDOM)
     assert run.poses.shape[1] == WALK_STEPS + 1
     assert not run.fell[unpushed].any(), f"{robot} fell"
@@ -98,11 +129,14 @@ def test_never_falls_on_flat_ground_in_20_s(robot):
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_survives_a_lateral_push_and_walks_on(robot):
-    commands, run = walk(robot)
+    commands, run, early = walk(robot)
     assert not run.fell[-1].any(), f"{robot} fell after a {PUSH_SPEED} m/s lateral push"
-    # The push moved it sideways, and it walks forward again afterwards.
+    # The push moved it sideways (mean lateral velocity over the first 1 / SPLIT s after
+    # the impulse), and it walks forward again afterwards.
+    window = np.stack([run.poses[-1, PUSH_STEP], early[-1, PUSH_STEP]])
+    sideways = tracking.body_velocity(window, 1.0 / SPLIT)[0, 1]
+    assert abs(sideways) > 0.05, f"{robot}: {sideways:.3f} m/s sideways after the push"
     velocity = tracking.body_velocity(run.poses[-1:], 1.0)[0]
-    assert abs(velocity[PUSH_STEP, 1]) > 0.05
     after = velocity[PUSH_STEP + 3 :, 0].mean()
     target = commands[-1, 0, 0]
     assert abs(after - target) < 0.25 * target + 0.02, f"{robot}: {after:.3f} m/s vs {target}"
