@@ -9,8 +9,9 @@ The recurrent core starts from zero. The simulator may differ
 from the one trained in (``--sim``, ``--noise``, ``--controller``), which is how the
 sim2sim transfer numbers are measured. Seeds change the sampled actions and the
 simulator's randomness (actuation noise, the MJX backend). The report holds means with
-95% confidence intervals over all (episode, seed) pairs (normal approximation) and
-per-seed means; it is printed as a table and written as JSON.
+95% confidence intervals over all (episode, seed) pairs (Wilson score intervals for 0/1
+metrics such as success, the normal approximation otherwise) and per-seed means; it is
+printed as a table and written as JSON.
 """
 
 from __future__ import annotations
@@ -34,6 +35,10 @@ from legnav_jax.agents import checkpoint, networks, normalize, ppo
 
 REPORTED = ("success", "spl", "collisions", "episode_length", "episode_return")
 """Episode metrics that the report summarises."""
+
+REPORTED_IF_PRESENT = ("fell", "sim_invalid")
+"""Failure metrics summarised too when the env has them (PointNav; the toy env does not):
+in the dynamic backend a policy can fail by falling or by a non-finite state."""
 
 Z_95 = 1.959964
 """Two-sided 95% quantile of the standard normal."""
@@ -142,17 +147,35 @@ def evaluate_episodes(
     return jax.tree_util.tree_map(fill, carry.env_state.metrics, carry.result)
 
 
+def wilson_interval(successes: float, n: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval of a proportion; stays inside [0, 1] and is not empty at 0 or n."""
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def summarize(per_seed: list[dict[str, np.ndarray]]) -> dict[str, Any]:
-    """Means, 95% CIs over (episode, seed) pairs and per-seed means of each metric."""
+    """Means, 95% CIs over (episode, seed) pairs and per-seed means of each metric.
+
+    0/1 metrics (success, fell, ...) get the Wilson score interval, which does not collapse
+    to a point at 0% or 100% as the normal approximation does; the others the normal
+    approximation of the mean.
+    """
     summary: dict[str, Any] = {}
     for name in per_seed[0]:
         values = np.concatenate([np.asarray(s[name], np.float64) for s in per_seed])
         n = values.size
         mean = float(values.mean())
-        half = Z_95 * float(values.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+        if np.isin(values, (0.0, 1.0)).all():
+            ci = list(wilson_interval(float(values.sum()), n))
+        else:
+            half = Z_95 * float(values.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+            ci = [mean - half, mean + half]
         summary[name] = {
             "mean": mean,
-            "ci95": [mean - half, mean + half],
+            "ci95": ci,
             "per_seed": [float(np.mean(s[name])) for s in per_seed],
             "n": n,
         }
@@ -217,7 +240,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             env_params, policy["params"], policy["obs_stats"], episodes,
             jax.random.PRNGKey(seed),
         )
-        per_seed.append({name: np.asarray(getattr(metrics, name)) for name in REPORTED})
+        names = REPORTED + tuple(n for n in REPORTED_IF_PRESENT if hasattr(metrics, n))
+        per_seed.append({name: np.asarray(getattr(metrics, name)) for name in names})
     summary = summarize(per_seed)
     return {
         "checkpoint": str(Path(args.checkpoint).resolve()),

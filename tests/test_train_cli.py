@@ -86,3 +86,25 @@ def test_config_round_trips_through_json():
 def test_bad_flags_give_clear_errors():
     with pytest.raises(SystemExit, match="multiple of num_minibatches"):
         train.main(["--env", "toy", "--num-envs", "7", "--run-dir", "/nonexistent/x"])
+
+
+def test_wilson_interval_against_known_values_and_at_the_bounds():
+    # 40/100 at 95%: the textbook Wilson interval is [0.3094, 0.4980].
+    low, high = eval_cli.wilson_interval(40.0, 100)
+    assert low == pytest.approx(0.3094, abs=1e-4) and high == pytest.approx(0.4980, abs=1e-4)
+    low, high = eval_cli.wilson_interval(0.0, 30)
+    assert low == 0.0 and 0.10 < high < 0.13  # not the empty [0, 0] of the normal rule
+    low, high = eval_cli.wilson_interval(30.0, 30)
+    assert high == 1.0 and 0.87 < low < 0.90
+
+
+def test_summarize_uses_wilson_for_binary_metrics_and_normal_otherwise():
+    import numpy as np
+
+    per_seed = [{"success": np.zeros(20), "collisions": np.arange(20.0)},
+                {"success": np.zeros(20), "collisions": np.arange(20.0)}]
+    summary = eval_cli.summarize(per_seed)
+    assert summary["success"]["ci95"][0] == 0.0 and summary["success"]["ci95"][1] > 0.05
+    low, high = summary["collisions"]["ci95"]
+    half = eval_cli.Z_95 * np.arange(20.0).repeat(2).std(ddof=1) / np.sqrt(40)
+    assert low == pytest.approx(9.5 - half) and high == pytest.approx(9.5 + half)
