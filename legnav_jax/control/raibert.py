@@ -70,17 +70,19 @@ class RaibertState:
     """Controller state: the gait clock and where each foot's current phase began.
 
     Attributes:
-      time: [] seconds since ``init``, s.
+      time: [] gait-clock time, s (runs from ``init``; held while standing, see ``act``).
       anchor: [4, 2] trunk-frame (x, y) of each foot when its current stance or swing
         began (measured by forward kinematics), m.
       anchor_time: [4] time at which that phase began, s.
       in_stance: [4] bool, the leg was in stance at the previous tick.
+      stand_time: [] seconds the robot has been standing under a zero command, s.
     """
 
     time: jax.Array
     anchor: jax.Array
     anchor_time: jax.Array
     in_stance: jax.Array
+    stand_time: jax.Array
 
 
 def _leg_gains(values: list[float], name: str, key: str) -> jax.Array:
@@ -143,6 +145,7 @@ class Raibert:
             anchor_time=jnp.zeros(robot_model.NUM_LEGS, jnp.float32),
             # "Not in stance" makes the first tick anchor the stance feet where they are.
             in_stance=jnp.zeros(robot_model.NUM_LEGS, bool),
+            stand_time=jnp.zeros((), jnp.float32),
         )
 
     def act(
@@ -171,9 +174,12 @@ class Raibert:
         stance = (phase < params.duty_factor) | ~walking
         swing_s = (phase - params.duty_factor) / (1.0 - params.duty_factor)
 
-        # A phase change re-anchors the foot where it is, so targets never jump.
+        # A phase change re-anchors the foot where it is, so targets never jump; so does the
+        # first walking tick after standing (else a stance foot anchored when standing began
+        # would sweep back by v_des times the whole standing time at once).
         feet = kinematics.legs_fk(q, sides, leg) + hips
-        changed = stance != cstate.in_stance
+        restart = walking & (cstate.stand_time > 0.0)
+        changed = (stance != cstate.in_stance) | restart
         anchor = jnp.where(changed[:, None], feet[:, :2], cstate.anchor)
         anchor_time = jnp.where(changed, t, cstate.anchor_time)
 
@@ -204,8 +210,16 @@ class Raibert:
             kd=params.kd,
             tau_ff=tau.reshape(-1),
         )
+        # After a full gait period of standing the clock is held where the {FR, RL} pair is
+        # about to lift off, so the gait restarts cleanly from stance; a free-running clock
+        # restarts it at a random phase, with a foot snapped to mid-swing (a jolt that tips
+        # the robots over). A brief zero crossing of the command keeps the clock running.
+        stand_time = jnp.where(walking, 0.0, cstate.stand_time + self.control_dt)
+        settled = stand_time >= period
+        next_time = jnp.where(settled, params.duty_factor * period, t + self.control_dt)
         next_state = RaibertState(
-            time=t + self.control_dt, anchor=anchor, anchor_time=anchor_time, in_stance=stance
+            time=next_time, anchor=anchor, anchor_time=anchor_time, in_stance=stance,
+            stand_time=stand_time,
         )
         return next_state, command
 

@@ -58,6 +58,13 @@ class DynamicConfig:
       terrain_size: side of the square height field, m; it covers [0, size]^2, where
         the scenes lie.
       terrain_max_height: height of a terrain value of 1, m.
+      max_accel: rate limit of the command the controller tracks, per axis (m/s^2, m/s^2,
+        rad/s^2): each controller tick moves it towards the policy's command by at most
+        this times the tick. A jump in command (the policy may go from full forward to
+        full reverse between two 1 s steps) otherwise asks a trotting controller for an
+        instant change of momentum, and Spot's Raibert trot tips over in about half of 30 s
+        episodes of piecewise-random commands; real robots' velocity interfaces ramp
+        commands the same way. With 1 m/s^2, Spot's full-range reversal takes 1 s.
     """
 
     nav_dt: float = 1.0
@@ -71,6 +78,7 @@ class DynamicConfig:
     terrain_cells: int = 0
     terrain_size: float = 12.0
     terrain_max_height: float = 0.1
+    max_accel: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @struct.dataclass
@@ -103,6 +111,7 @@ class DynamicState:
       boxes: [N, 4] the scene's boxes, m.
       start_height: [] trunk height at ``init``, m (the fall reference).
       last_pose: [3] last finite (x, y, yaw).
+      command: [3] the rate-limited command the controller tracks now (m/s, m/s, rad/s).
     """
 
     data: mjx.Data
@@ -110,6 +119,12 @@ class DynamicState:
     boxes: jax.Array
     start_height: jax.Array
     last_pose: jax.Array
+    command: jax.Array
+
+
+def ramp_command(v_now: jax.Array, v_cmd: jax.Array, max_change: jax.Array) -> jax.Array:
+    """[3] ``v_now`` moved towards ``v_cmd`` by at most ``max_change`` per axis ([3] each)."""
+    return v_now + jnp.clip(v_cmd - v_now, -max_change, max_change)
 
 
 def nearest_walls(
@@ -280,6 +295,7 @@ class DynamicBackend:
             boxes=boxes,
             start_height=data.qpos[robot_model.ROOT_POS][2],
             last_pose=pose,
+            command=jnp.zeros(3, jnp.float32),
         )
 
     def pose(self, bstate: DynamicState) -> jax.Array:
@@ -300,11 +316,15 @@ class DynamicBackend:
     def move(
         self, params: DynamicParams, bstate: DynamicState, v_cmd: jax.Array, key: jax.Array
     ) -> tuple[DynamicState, Motion]:
-        """Walks for ``nav_dt`` seconds under body velocity ``v_cmd`` ([3] vx, vy, wz)."""
+        """Walks for ``nav_dt`` seconds under body velocity ``v_cmd`` ([3] vx, vy, wz), which
+        the controller tracks through the ``max_accel`` rate limit."""
         del key
         v_cmd = jnp.asarray(v_cmd, jnp.float32)
         model = self._model(params, bstate.boxes, bstate.last_pose[:2])
         lo, hi = jnp.asarray(self.torque_limit[:, 0]), jnp.asarray(self.torque_limit[:, 1])
+        max_change = jnp.asarray(self.config.max_accel, jnp.float32) * (
+            self.config.nav_dt / self.ticks
+        )
 
         def physics_step(carry, _):
             data, command = carry
@@ -314,17 +334,21 @@ class DynamicBackend:
             return (data, command), self._wall_contact(data)
 
         def control_tick(carry, _):
-            data, cstate, collided, fell = carry
-            cstate, command = self.controller.act(params.controller, cstate, data, v_cmd)
+            data, cstate, v_now, collided, fell = carry
+            v_now = ramp_command(v_now, v_cmd, max_change)
+            cstate, command = self.controller.act(params.controller, cstate, data, v_now)
             (data, _), touched = jax.lax.scan(
                 physics_step, (data, command), None, length=self.substeps
             )
             fell = fell | self._fallen(data, bstate.start_height)
-            return (data, cstate, collided | jnp.any(touched), fell), None
+            return (data, cstate, v_now, collided | jnp.any(touched), fell), None
 
         false = jnp.zeros((), bool)
-        (data, cstate, collided, fell), _ = jax.lax.scan(
-            control_tick, (bstate.data, bstate.controller, false, false), None, length=self.ticks
+        (data, cstate, v_now, collided, fell), _ = jax.lax.scan(
+            control_tick,
+            (bstate.data, bstate.controller, bstate.command, false, false),
+            None,
+            length=self.ticks,
         )
         invalid = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # A diverged env restarts standing at its last valid pose, so its arrays stay
@@ -335,7 +359,8 @@ class DynamicBackend:
             lambda r, c: jnp.where(invalid, r, c), self.controller.init(params.controller), cstate
         )
         pose = jnp.where(invalid, bstate.last_pose, _pose(data.qpos))
-        state = bstate.replace(data=data, controller=cstate, last_pose=pose)
+        v_now = jnp.where(invalid, 0.0, v_now)
+        state = bstate.replace(data=data, controller=cstate, last_pose=pose, command=v_now)
         return state, Motion(
             pose=pose, collided=collided & ~invalid, fell=fell & ~invalid, invalid=invalid
         )

@@ -86,3 +86,41 @@ def test_act_is_jittable_vmappable_and_pure():
 def test_bad_gains_raise():
     with pytest.raises(ValueError, match="kp needs 3"):
         raibert._leg_gains([1.0, 2.0], "a1", "kp")
+
+
+def test_walking_restarts_cleanly_after_standing():
+    """After seconds of standing, the first walking tick keeps every foot where it is.
+
+    Two bugs this guards against, both of which tipped the robots over when a command
+    followed a stand: stance feet anchored when standing began swept back by v_des times
+    the whole standing time at once, and a free-running gait clock restarted a leg at
+    mid-swing. Held at lift-off after a standing period, the gait starts from stance.
+    """
+    from mujoco import mjx
+
+    from legnav_jax import robot_model
+
+    controller = registry.make("raibert", "a1")
+    params = controller.default_params()
+    data = mjx.make_data(mjx.put_model(robot_model.load_mj_model("a1")))
+    qpos = data.qpos.at[robot_model.ROOT_QUAT].set(jnp.array([1.0, 0, 0, 0]))
+    standing = robot_model.standing_pose("a1").joint_vector()
+    data = data.replace(qpos=qpos.at[robot_model.JOINT_QPOS].set(standing))
+    act = jax.jit(controller.act)
+
+    cstate = controller.init(params)
+    stand_ticks = round(3.0 / controller.control_dt)
+    for _ in range(stand_ticks):
+        cstate, _ = act(params, cstate, data, jnp.zeros(3))
+    period = float(params.stance_duration / params.duty_factor)
+    assert float(cstate.time) == pytest.approx(float(params.duty_factor) * period, rel=1e-5)
+
+    cstate, command = act(params, cstate, data, jnp.array([0.1, 0.05, 0.05]))
+    # Stance feet move by v_des * dt (a few mm) and the lifting pair starts at zero
+    # height: every joint target stays within 0.05 rad of the standing pose.
+    np.testing.assert_allclose(np.asarray(command.q_des), standing, atol=0.05)
+    assert float(cstate.stand_time) == 0.0
+    # A single zero tick while walking (a command crossing zero) keeps the clock running.
+    t = float(cstate.time)
+    cstate, _ = act(params, cstate, data, jnp.zeros(3))
+    assert float(cstate.time) == pytest.approx(t + controller.control_dt, rel=1e-5)

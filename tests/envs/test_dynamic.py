@@ -35,6 +35,18 @@ def spot():
     return backend, params, move, state, keys
 
 
+def test_ramp_command_limits_the_change_per_axis():
+    v = dynamic.ramp_command(jnp.array([0.5, 0.0, 0.1]), jnp.array([-0.5, 0.02, 0.1]),
+                             jnp.array([0.04, 0.04, 0.06]))
+    np.testing.assert_allclose(v, [0.46, 0.02, 0.1], atol=1e-7)
+    # Ticks of 0.02 s at 1 m/s^2: a full reversal of Spot's 0.5 m/s takes 50 ticks (1 s).
+    step = jax.jit(lambda v, _: (dynamic.ramp_command(v, -0.5 * jnp.ones(3), 0.02 * jnp.ones(3)),
+                                 v))
+    _, path = jax.lax.scan(step, 0.5 * jnp.ones(3), None, length=51)
+    assert np.all(np.diff(np.asarray(path[:, 0])) <= 0.0)
+    assert float(path[49, 0]) > -0.5 + 1e-3 and float(path[50, 0]) == pytest.approx(-0.5)
+
+
 def test_nearest_walls_clips_sorts_and_parks():
     boxes = _boxes((3.0, -1.0, 3.2, 1.0), (0.5, -10.0, 0.7, 10.0), (20.0, 0.0, 21.0, 1.0))
     pos, size = dynamic.nearest_walls(boxes, jnp.zeros(2), window=1.5, num_slots=4)
@@ -56,6 +68,8 @@ def test_motion_backend_shapes_under_jit_and_vmap(spot):
     for flag in (motion.collided, motion.fell, motion.invalid):
         assert flag.shape == (2,) and flag.dtype == jnp.bool_
     np.testing.assert_allclose(jax.vmap(backend.pose)(new_state), motion.pose, atol=1e-6)
+    # 1 s at the default rate limit reaches these commands; the state carries them on.
+    np.testing.assert_allclose(new_state.command, v, atol=1e-6)
     assert jax.tree_util.tree_structure(new_state) == jax.tree_util.tree_structure(state)
     # The input state is untouched (pure function).
     jax.tree_util.tree_map(np.testing.assert_array_equal, before, jax.device_get(state))
@@ -90,6 +104,7 @@ def test_nan_state_ends_invalid_with_finite_pose_and_state(spot):
     assert bool(motion.invalid[0]) and not bool(motion.invalid[1])
     assert not bool(motion.fell[0]) and not bool(motion.collided[0])
     np.testing.assert_array_equal(np.asarray(motion.pose[0]), np.asarray(state.last_pose[0]))
+    assert not np.asarray(new_state.command[0]).any(), "a restarted robot starts from rest"
     for leaf in jax.tree_util.tree_leaves(new_state):
         if jnp.issubdtype(leaf.dtype, jnp.floating):
             assert np.all(np.isfinite(np.asarray(leaf)))
