@@ -80,16 +80,18 @@ def test_motion_backend_shapes_under_jit_and_vmap(spot):
 def test_wall_stops_the_robot_and_counts_a_collision(spot):
     _, params, move, state, keys = spot
     v = jnp.array([[0.5, 0.0, 0.0], [0.5, 0.0, 0.0]])
-    collided = np.zeros(2, bool)
+    collided, fell = np.zeros(2, bool), np.zeros(2, bool)
     for _ in range(4):
         state, motion = move(params, state, v, keys)
         collided |= np.asarray(motion.collided)
+        fell |= np.asarray(motion.fell)
     x = np.asarray(motion.pose[:, 0])
     # Free robot walks about 2 m; the blocked one stops with its trunk (0.425 m ahead of
     # its centre) at the wall.
     assert x[1] > 1.5 and not collided[1]
     assert x[0] < WALL_X - 0.3, f"went through the wall: x = {x[0]:.2f}"
     assert collided[0]
+    assert not fell.any(), "pushing into a wall at full speed must not tip the robot over"
     assert not np.asarray(motion.invalid).any()
 
 
