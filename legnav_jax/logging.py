@@ -3,7 +3,8 @@
 Nothing here runs under jit; the training loop hands over one dict of scalars per
 iteration. ``metrics.jsonl`` gets one JSON object per logged iteration with ``step``
 (environment steps), ``iteration`` and ``time`` (seconds since the run started) plus
-every metric, which is what the sweep notebook plots.
+every metric, which is what the sweep notebook plots. Non-finite values are written as
+``null``; so are the ``episode/*`` means of an iteration in which no episode ended.
 """
 
 from __future__ import annotations
@@ -35,13 +36,32 @@ def _duration(seconds: float) -> str:
 def progress_line(step: int, total_steps: int, sps: float, metrics: dict[str, float]) -> str:
     """One terminal line: steps, steps/s, success, SPL, return, ETA."""
     eta = (total_steps - step) / sps if sps > 0 else math.inf
+
+    def value(key: str, width: int) -> str:
+        v = metrics.get(key, math.nan)
+        return f"{v:{width}.3f}" if math.isfinite(v) else "-".rjust(width)
+
     return (
         f"[{_human(step):>7}/{_human(total_steps)} {100 * step / max(total_steps, 1):3.0f}%] "
-        f"{_human(sps):>6} steps/s  success {metrics.get('episode/success', math.nan):.3f}  "
-        f"SPL {metrics.get('episode/spl', math.nan):.3f}  "
-        f"return {metrics.get('episode/return', math.nan):7.3f}  "
+        f"{_human(sps):>6} steps/s  success {value('episode/success', 5)}  "
+        f"SPL {value('episode/spl', 5)}  "
+        f"return {value('episode/return', 7)}  "
         f"episodes {metrics.get('episode/count', 0):.0f}  ETA {_duration(eta)}"
     )
+
+
+def without_empty_episode_means(values: dict[str, float]) -> dict[str, float]:
+    """``episode/*`` means set to NaN when no episode ended in the iteration.
+
+    The trainer's means are 0 then (a sum over no episodes); logged as they are, they
+    would draw false dips to zero into every learning curve.
+    """
+    if values.get("episode/count", 1.0) > 0:
+        return values
+    return {
+        k: (math.nan if k.startswith("episode/") and k != "episode/count" else v)
+        for k, v in values.items()
+    }
 
 
 class RunLogger:
@@ -74,7 +94,7 @@ class RunLogger:
 
     def log(self, iteration: int, step: int, metrics: dict[str, Any]) -> None:
         """Records the metrics of one iteration (values convertible to float)."""
-        values = {k: float(v) for k, v in metrics.items()}
+        values = without_empty_episode_means({k: float(v) for k, v in metrics.items()})
         record = {
             "iteration": int(iteration),
             "step": int(step),
@@ -85,7 +105,8 @@ class RunLogger:
         self._jsonl.flush()
         if self._tb is not None:
             for name, value in values.items():
-                self._tb.add_scalar(name, value, step)
+                if math.isfinite(value):
+                    self._tb.add_scalar(name, value, step)
         if iteration % self.print_every == 0:
             line = progress_line(step, self.total_steps, values.get("perf/sps", 0.0), values)
             self.message(line)
