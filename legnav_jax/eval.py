@@ -217,6 +217,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     ckpt = checkpoint.Checkpointer(args.checkpoint)
     meta = ckpt.read_meta(args.iteration)
     trained = train.config_from_dict(meta["config"])
+    kept_model = Path(args.checkpoint) / train.NOISE_MODEL_COPY
+    if trained.noise.endswith(".json") and not Path(trained.noise).exists() and kept_model.exists():
+        # The model file moved or was deleted: the run directory keeps a copy.
+        trained = dataclasses.replace(trained, noise=str(kept_model))
     overrides = {k: getattr(args, k) for k in ("sim", "noise", "controller")}
     config = dataclasses.replace(trained, **{k: v for k, v in overrides.items() if v})
     env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
@@ -268,7 +272,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         raise SystemExit(f"error: {e}") from e
     evaluated = report["evaluated_in"]
     out = Path(args.out) if args.out else Path(args.checkpoint) / (
-        f"eval_{args.split}_{evaluated['sim']}_{evaluated['noise']}.json"
+        f"eval_{args.split}_{evaluated['sim']}_{Path(evaluated['noise']).stem}.json"
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")

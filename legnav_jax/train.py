@@ -17,6 +17,7 @@ import dataclasses
 import functools
 import json
 import math
+import shutil
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,6 +37,11 @@ ENVS = ("pointnav", "toy")
 
 RESUME_MAY_CHANGE = frozenset({"total_steps", "checkpoint_every", "print_every"})
 """Config fields a resumed run may change; any other difference is refused."""
+
+NOISE_MODEL_COPY = "noise_model.json"
+"""A run trained with a fitted noise model (``--noise path.json``) keeps a copy of it
+under this name in its run directory, so that evaluation still finds it if the file
+moves."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -216,6 +222,9 @@ def run(
                 "continue it or choose a new --run-dir"
             )
 
+        if main and config.noise.endswith(".json") and Path(config.noise).exists():
+            run_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(config.noise, run_dir / NOISE_MODEL_COPY)
         mesh = parallel.make_mesh()
         env, env_params = make_env(config, num_scenes=config.num_scenes)
         env_params = jax.device_put(env_params, NamedSharding(mesh, P()))

@@ -108,3 +108,22 @@ def test_summarize_uses_wilson_for_binary_metrics_and_normal_otherwise():
     low, high = summary["collisions"]["ci95"]
     half = eval_cli.Z_95 * np.arange(20.0).repeat(2).std(ddof=1) / np.sqrt(40)
     assert low == pytest.approx(9.5 - half) and high == pytest.approx(9.5 + half)
+
+
+@pytest.mark.slow
+def test_run_keeps_its_noise_model_and_eval_finds_it_after_the_file_moves(tmp_path):
+    model = tmp_path / "fitted" / "model.json"
+    model.parent.mkdir()
+    model.write_text('{"kind": "extended_actuation", "note": "contents are copied verbatim"}')
+    run_dir = tmp_path / "run"
+    with contextlib.redirect_stdout(io.StringIO()):
+        train.main([*TINY_FLAGS, "--total-steps", "64", "--noise", str(model),
+                    "--run-dir", str(run_dir)])
+    kept = run_dir / train.NOISE_MODEL_COPY
+    assert kept.read_text() == model.read_text()
+    model.unlink()
+    with contextlib.redirect_stdout(io.StringIO()):
+        eval_cli.main(["--checkpoint", str(run_dir), "--seeds", "1"])
+    # The default report name uses the model's stem, not its path.
+    report = json.loads((run_dir / "eval_val_kinematic_noise_model.json").read_text())
+    assert report["trained_in"]["noise"] == str(kept)
