@@ -21,6 +21,7 @@ import csv
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +79,45 @@ def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) ->
         return Rollout(poses, motion.fell, motion.collided, motion.invalid)
 
     return jax.vmap(one)(commands)
+
+
+def flat_ground_boxes(count: int = 48) -> jax.Array:
+    """[count, 4] scene boxes that are all padding: flat ground, no walls."""
+    return jnp.asarray(np.tile(PAD_BOX, (count, 1)))
+
+
+def rollout_in_chunks(
+    backend: Any,
+    make_commands: Callable[[jax.Array], jax.Array],
+    num_episodes: int,
+    batch: int,
+    seed: int,
+) -> tuple[np.ndarray, Rollout]:
+    """Rolls out ``num_episodes`` on flat ground, one jitted batch of commands at a time.
+
+    Args:
+      backend: a MotionBackend; its default params are used.
+      make_commands: key -> [batch, S, 3] commands of one chunk.
+      num_episodes: episodes wanted; the last chunk's surplus is dropped.
+      batch: episodes per chunk.
+      seed: PRNG seed; chunk k draws its commands from the k-th split of it.
+
+    Returns:
+      (commands [E, S, 3], Rollout of [E, ...] host arrays), E = ``num_episodes``.
+    """
+    params = backend.default_params()
+    boxes = flat_ground_boxes()
+    run = jax.jit(lambda c: rollout(backend, params, boxes, c))
+    cmds, runs = [], []
+    for key in jax.random.split(jax.random.key(seed), -(-num_episodes // batch)):
+        c = make_commands(key)
+        cmds.append(np.asarray(c))
+        runs.append(jax.device_get(run(c)))
+
+    def first(*chunks: np.ndarray) -> np.ndarray:
+        return np.concatenate(chunks)[:num_episodes]
+
+    return first(*cmds), jax.tree_util.tree_map(first, *runs)
 
 
 def body_velocity(poses: np.ndarray, dt: float) -> np.ndarray:
@@ -217,23 +257,16 @@ def main(argv: list[str] | None = None) -> None:
     cfg = _parse(argv)
     robot = robots.load(cfg.robot)
     backend = dynamic.make(cfg.robot, cfg.controller)
-    params = backend.default_params()
-    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
-    run = jax.jit(lambda c: rollout(backend, params, boxes, c))
-    num_chunks = -(-cfg.num_commands // cfg.batch)
-    keys = jax.random.split(jax.random.key(cfg.seed), num_chunks)
-    cmds, poses, fell, invalid = [], [], [], []
     t0 = time.perf_counter()
-    for key in keys:
-        c = random_commands(key, robot.velocity_limits, cfg.batch, cfg.steps)
-        r = jax.device_get(run(c))
-        cmds.append(np.asarray(c))
-        poses.append(r.poses)
-        fell.append(r.fell)
-        invalid.append(r.invalid)
+    cmd, run = rollout_in_chunks(
+        backend,
+        lambda key: random_commands(key, robot.velocity_limits, cfg.batch, cfg.steps),
+        cfg.num_commands,
+        cfg.batch,
+        cfg.seed,
+    )
     wall_s = time.perf_counter() - t0
-    cmd = np.concatenate(cmds)[: cfg.num_commands]
-    pose = np.concatenate(poses)[: cfg.num_commands]
+    pose = run.poses
     dt = backend.config.nav_dt
     vel = body_velocity(pose, dt)
 
@@ -258,8 +291,8 @@ def main(argv: list[str] | None = None) -> None:
     payload = {
         "config": dataclasses.asdict(cfg),
         "velocity_limits": limits,
-        "fell_episodes": int(np.concatenate(fell)[: cfg.num_commands].any(-1).sum()),
-        "invalid_episodes": int(np.concatenate(invalid)[: cfg.num_commands].any(-1).sum()),
+        "fell_episodes": int(run.fell.any(-1).sum()),
+        "invalid_episodes": int(run.invalid.any(-1).sum()),
         "wall_s": wall_s,
         **summary,
     }

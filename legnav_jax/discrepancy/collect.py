@@ -85,26 +85,18 @@ def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
     """Runs the rollouts; returns (cmd [E, S, 3], vel [E, S, 3], mask [E, S], dt)."""
     from legnav_jax.control import tracking
     from legnav_jax.envs import dynamic
-    from legnav_jax.scenes.types import PAD_BOX
 
-    robot = robots.load(cfg.robot)
+    limits = robots.load(cfg.robot).velocity_limits
     backend = dynamic.make(cfg.robot, cfg.controller)
-    params = backend.default_params()
-    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
-    run = jax.jit(lambda c: tracking.rollout(backend, params, boxes, c))
-    chunks = -(-cfg.episodes // cfg.batch)
-    cmds, vels, masks = [], [], []
-    for key in jax.random.split(jax.random.key(cfg.seed), chunks):
-        c = piecewise_commands(key, robot.velocity_limits, cfg.batch, cfg.steps, cfg.hold,
-                               cfg.p_zero)
-        r = jax.device_get(run(c))
-        cmds.append(np.asarray(c))
-        vels.append(tracking.body_velocity(r.poses, backend.config.nav_dt))
-        masks.append(valid_mask(np.asarray(r.fell), np.asarray(r.invalid)))
-    cmd = np.concatenate(cmds)[: cfg.episodes]
-    vel = np.concatenate(vels)[: cfg.episodes]
-    mask = np.concatenate(masks)[: cfg.episodes]
-    return cmd, vel, mask, float(backend.config.nav_dt)
+    cmd, run = tracking.rollout_in_chunks(
+        backend,
+        lambda key: piecewise_commands(key, limits, cfg.batch, cfg.steps, cfg.hold, cfg.p_zero),
+        cfg.episodes,
+        cfg.batch,
+        cfg.seed,
+    )
+    dt = float(backend.config.nav_dt)
+    return cmd, tracking.body_velocity(run.poses, dt), valid_mask(run.fell, run.invalid), dt
 
 
 def collect_to_csv(cfg: CollectConfig, out: str | Path) -> tuple[Path, dict[str, float]]:
