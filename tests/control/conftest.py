@@ -10,7 +10,9 @@ import pytest
 from legnav_jax import robots
 from legnav_jax.control import tracking
 from legnav_jax.envs import dynamic
-from legnav_jax.scenes.types import PAD_BOX
+
+# The controller bars assert in a helper module; rewrite it so failures show values.
+pytest.register_assert_rewrite("controller_bars")
 
 WALK_STEPS = 20  # navigation steps of 1 s
 NUM_RANDOM = 3  # random commands next to one zero command
@@ -21,7 +23,7 @@ def walk(robot: str):
     """(commands [B, S, 3], Rollout) of a zero and NUM_RANDOM random commands on flat ground."""
     backend = dynamic.make(robot, "raibert")
     params = backend.default_params()
-    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
+    boxes = tracking.flat_ground_boxes()
     limits = robots.load(robot).velocity_limits
     random = tracking.random_commands(jax.random.key(7), limits, NUM_RANDOM, WALK_STEPS)
     commands = jnp.concatenate([jnp.zeros((1, WALK_STEPS, 3), jnp.float32), random], 0)
@@ -32,3 +34,4 @@ def walk(robot: str):
 @pytest.fixture(scope="session")
 def walks():
     return walk
+

@@ -15,11 +15,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from controller_bars import check_never_falls, check_stands_still, check_tracks
 
 from legnav_jax import robots
 from legnav_jax.control import tracking
 from legnav_jax.envs import dynamic
-from legnav_jax.scenes.types import PAD_BOX
 
 ROBOTS = ("a1", "aliengo", "spot")
 WALK_STEPS = 20  # navigation steps of 1 s
@@ -81,7 +81,7 @@ def walk(robot: str) -> Walk:
     """The batch described in the module docstring."""
     backend = dynamic.make(robot, "mpc", dynamic.DynamicConfig(nav_dt=1.0 / SPLIT))
     params = backend.default_params()
-    boxes = jnp.asarray(np.tile(PAD_BOX, (48, 1)))
+    boxes = tracking.flat_ground_boxes()
     limits = robots.load(robot).velocity_limits
     random = tracking.random_commands(jax.random.key(7), limits, NUM_RANDOM, WALK_STEPS)
     forward = jnp.zeros((1, WALK_STEPS, 3), jnp.float32).at[..., 0].set(0.5 * limits[0])
@@ -95,35 +95,20 @@ def walk(robot: str) -> Walk:
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_stands_still_for_5_s(robot):
-    run = walk(robot).run
-    poses = run.poses[0, : 5 + 1]
-    assert not run.fell[0, :5].any() and not run.invalid[0, :5].any()
-    drift = np.hypot(poses[:, 0], poses[:, 1]).max()
-    assert drift < 0.02, f"{robot} drifted {drift:.3f} m standing"
-    assert np.abs(poses[:, 2]).max() < 0.02
+    check_stands_still(robot, walk(robot).run)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_tracks_random_commands_within_limits(robot):
     commands, run, _ = walk(robot)
-    random = slice(1, 1 + NUM_RANDOM)
-    velocity = tracking.body_velocity(run.poses[random], 1.0)
-    err = np.abs(tracking.tracking_errors(commands[random], velocity, warmup=2)).mean(0)
-    limits = np.asarray(robots.load(robot).velocity_limits)
-    assert np.all(err < 0.25 * limits), f"{robot}: mean |error| {err} vs limits {limits}"
-    assert np.abs(velocity[:, 2:, :2]).mean() > 0.2 * limits[0]
+    check_tracks(robot, commands, run, slice(1, 1 + NUM_RANDOM))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_never_falls_on_flat_ground_in_20_s(robot):
-    run = walk(robot).run
-    unpushed = slice(0, 1 + NUM_RANDOM)
-    assert run.poses.shape[1] == WALK_STEPS + 1
-    assert not run.fell[unpushed].any(), f"{robot} fell"
-    assert not run.invalid.any()
-    assert not run.collided.any()
+    check_never_falls(robot, walk(robot).run, rows=slice(0, 1 + NUM_RANDOM))
 
 
 @pytest.mark.slow

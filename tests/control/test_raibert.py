@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from controller_bars import check_never_falls, check_stands_still, check_tracks
 
-from legnav_jax import robots
-from legnav_jax.control import raibert, registry, tracking
+from legnav_jax.control import raibert, registry
 from legnav_jax.control.base import JointCommand
 
 ROBOTS = ("a1", "aliengo", "spot")
@@ -15,34 +15,20 @@ ROBOTS = ("a1", "aliengo", "spot")
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_stands_still_for_5_s(walks, robot):
-    _, run = walks(robot)
-    poses = run.poses[0, : 5 + 1]
-    assert not run.fell[0, :5].any() and not run.invalid[0, :5].any()
-    drift = np.hypot(poses[:, 0], poses[:, 1]).max()
-    assert drift < 0.02, f"{robot} drifted {drift:.3f} m standing"
-    assert np.abs(poses[:, 2]).max() < 0.02
+    check_stands_still(robot, walks(robot)[1])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_tracks_random_commands_within_limits(walks, robot):
     commands, run = walks(robot)
-    velocity = tracking.body_velocity(run.poses[1:], 1.0)
-    err = np.abs(tracking.tracking_errors(commands[1:], velocity, warmup=2)).mean(0)
-    limits = np.asarray(robots.load(robot).velocity_limits)
-    assert np.all(err < 0.25 * limits), f"{robot}: mean |error| {err} vs limits {limits}"
-    # Not standing in place: the commands moved the robot (the planar ones are > 0.2 limit).
-    assert np.abs(velocity[:, 2:, :2]).mean() > 0.2 * limits[0]
+    check_tracks(robot, commands, run, slice(1, None))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_never_falls_on_flat_ground_in_20_s(walks, robot):
-    _, run = walks(robot)
-    assert run.poses.shape[1] == 21
-    assert not run.fell.any(), f"{robot} fell"
-    assert not run.invalid.any()
-    assert not run.collided.any()  # no walls
+    check_never_falls(robot, walks(robot)[1])
 
 
 def test_registry_makes_raibert_and_rejects_unknown():
