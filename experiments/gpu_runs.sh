@@ -1,24 +1,30 @@
 #!/usr/bin/env bash
-# The one-GPU measurements behind the README's numbers, in one call that fits in ten
-# minutes of an H100/H200:
+# The one-GPU measurements behind the README's numbers, in calls that fit in the ten
+# minutes a device command may run:
 #
-#   experiments/gpu_runs.sh OUT [all|bench]
+#   experiments/gpu_runs.sh OUT [STAGES]
 #
-# ``bench`` runs only step 3 (about 4 minutes), for a short device budget.
+# STAGES is a comma-separated list (default goals,train,eval,bench):
+#   goals  the MJX benchmarks with an issue goal: dynamic (Spot among val walls, Raibert,
+#          batch 4096 and 8192) and mpc (Spot, batch 4096 and 16384);
+#   train  Spot kinematic PPO (GPU preset), time-boxed to fill the time the call has left;
+#          it resumes when FROM (a run directory of an earlier call) is given;
+#   eval   the trained policy on the 1,100 val episodes, 3 seeds;
+#   bench  the other benchmarks: ppo (end-to-end training steps/s) and kinematic.
 #
-# 1. tracking statistics of both controllers for the three robots (1,000 commands each;
-#    not timed, so they run in the background while the policy trains);
-# 2. Spot kinematic PPO, time-boxed to TRAIN_MINUTES (default 2), then its val eval;
-# 3. benchmarks, each alone on the GPU: dynamic (Spot among val walls), mpc, ppo, kinematic.
-#
-# OUT receives run directories, JSON results and logs; a short table is printed last.
+# Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
+# stage gets what is left of it after the stages that follow it (eval 90 s, bench 120 s).
+# OUT receives the run directory, JSON results and logs; a short table is printed last.
+# (Tracking statistics need no GPU; their committed results come from the CPU.)
 set -uo pipefail
-out=${1:?usage: gpu_runs.sh OUT [all|bench]}
-stage=${2:-all}
-train_minutes=${TRAIN_MINUTES:-2}
-mkdir -p "$out/tracking"
+out=${1:?usage: gpu_runs.sh OUT [STAGES]}
+stages=",${2:-goals,train,eval,bench},"
+deadline=${DEADLINE_S:-560}
 py=${PYTHON:-python3}
+run_dir="$out/spot_kinematic"
+mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
+has() { [[ $stages == *",$1,"* ]]; }
 
 step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never aborts the run
   local name=$1 limit=$2
@@ -29,41 +35,53 @@ step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never ab
   echo "$name rc=$rc $((SECONDS - t0)) s" >> "$out/steps.txt"
 }
 
-if [ "$stage" = all ]; then
-# 1. Tracking, in the background with a small share of GPU memory each.
-for robot in a1 aliengo spot; do
-  for controller in raibert mpc; do
-    XLA_PYTHON_CLIENT_PREALLOCATE=false step "tracking_${robot}_${controller}" 200 \
-      "$py" -m legnav_jax.control.tracking --robot "$robot" --controller "$controller" \
-      --num-commands 1000 --batch 1000 --out "$out/tracking" &
-    sleep 1
-  done
-done
-
-# 2. Training and evaluation.
-train_limit=$(python3 -c "print(int(60 * $train_minutes) + 60)")
-XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 step train_spot "$train_limit" \
-  "$py" -m legnav_jax.train --robot spot --preset gpu --total-steps 3000000000 \
-  --max-minutes "$train_minutes" --run-dir "$out/spot_kinematic" --checkpoint-every 100 \
-  --print-every 10
-wait  # the tracking jobs, before anything is timed
-step eval_spot 60 "$py" -m legnav_jax.eval --checkpoint "$out/spot_kinematic" --seeds 3 \
-  --out "$out/eval_spot_kinematic.json"
+if has goals; then
+  step bench_dynamic 220 "$py" -m legnav_jax.bench dynamic --robots spot \
+    --batch-sizes 4096,8192 --out "$out/bench_dynamic.json"
+  step bench_mpc 90 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,16384 \
+    --out "$out/bench_mpc.json"
 fi
 
-# 3. Benchmarks, the issues' goals first.
-step bench_dynamic 100 "$py" -m legnav_jax.bench dynamic --robots spot --batch-sizes 4096 \
-  --out "$out/bench_dynamic.json"
-step bench_mpc 50 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096 \
-  --out "$out/bench_mpc.json"
-step bench_ppo 50 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 2 \
-  --out "$out/bench_ppo.json"
-step bench_kinematic 40 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
-  --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
+if has train; then
+  reserve=0
+  has eval && reserve=$((reserve + 90))
+  has bench && reserve=$((reserve + 120))
+  train_s=$((deadline - SECONDS - reserve))
+  resume=()
+  if [ -n "${FROM:-}" ]; then
+    cp -r "$FROM" "$run_dir" && resume=(--resume)
+  fi
+  if [ "$train_s" -gt 90 ]; then
+    minutes=$(python3 -c "print(round(($train_s - 45) / 60, 2))")
+    echo "train: $minutes min of training (${resume[*]:-new run})" >> "$out/steps.txt"
+    step train_spot "$train_s" "$py" -m legnav_jax.train --robot spot --preset gpu \
+      --total-steps 3000000000 --max-minutes "$minutes" --run-dir "$run_dir" \
+      --checkpoint-every 50 --print-every 5 "${resume[@]}"
+  else
+    echo "train: skipped, only $train_s s left" >> "$out/steps.txt"
+  fi
+fi
+
+if has eval; then
+  step eval_spot 90 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
+    --out "$out/eval_spot_kinematic.json"
+fi
+
+if has bench; then
+  step bench_ppo 60 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+    --out "$out/bench_ppo.json"
+  step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
+    --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
+fi
 
 echo "=== steps"; cat "$out/steps.txt"
-[ "$stage" = all ] && echo "=== train" && grep -v '^\[' "$out/train_spot.log" | tail -n 3
-[ "$stage" = all ] && grep '^\[' "$out/train_spot.log" | awk 'NR % 4 == 0' | tail -n 10
-[ "$stage" = all ] && echo "=== eval" && tail -n 8 "$out/eval_spot.log"
-for b in dynamic mpc ppo kinematic; do echo "=== $b"; tail -n 6 "$out/bench_$b.log"; done
-for f in "$out"/tracking_*.log; do [ -e "$f" ] || continue; echo "=== $f"; tail -n 2 "$f"; done
+for b in dynamic mpc ppo kinematic; do
+  [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
+done
+if [ -e "$out/train_spot.log" ]; then
+  echo "=== train"
+  grep '^\[' "$out/train_spot.log" | awk 'NR % 3 == 0' | tail -n 12
+  grep -v '^\[' "$out/train_spot.log" | tail -n 4 | cut -c1-400
+fi
+[ -e "$out/eval_spot.log" ] && echo "=== eval" && tail -n 8 "$out/eval_spot.log"
+exit 0
