@@ -147,6 +147,19 @@ def evaluate_episodes(
     return jax.tree_util.tree_map(fill, carry.env_state.metrics, carry.result)
 
 
+def episode_subset(total: int, count: int | None) -> jax.Array:
+    """[count] int32 episode indices spread evenly over ``range(total)`` (all if None).
+
+    Episodes are stored scene by scene, so an even spread keeps every scene in a subset.
+    """
+    if count is None:
+        return jnp.arange(total, dtype=jnp.int32)
+    if not 1 <= count <= total:
+        raise ValueError(f"--num-episodes must be in [1, {total}] (the split's episodes), "
+                         f"got {count}")
+    return jnp.asarray(np.linspace(0, total, count, endpoint=False).astype(np.int32))
+
+
 def wilson_interval(successes: float, n: int, z: float = Z_95) -> tuple[float, float]:
     """Wilson score interval of a proportion; stays inside [0, 1] and is not empty at 0 or n."""
     p = successes / n
@@ -202,6 +215,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", help="low-level controller (default: the training one)")
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
+    p.add_argument("--num-episodes", type=int,
+                   help="an evenly spaced subset of this many episodes (default all)")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--deterministic", action="store_true",
                    help="take the policy's mean action instead of sampling")
@@ -237,7 +252,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     evaluate = jax.jit(
         functools.partial(evaluate_episodes, config.ppo, env, args.deterministic)
     )
-    episodes = jnp.arange(num_episodes(env, env_params), dtype=jnp.int32)
+    episodes = episode_subset(num_episodes(env, env_params), args.num_episodes)
     per_seed = []
     for seed in range(args.seeds):
         metrics = evaluate(

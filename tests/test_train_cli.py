@@ -68,6 +68,26 @@ def test_eval_cli_reports_confidence_intervals(trained_run, tmp_path, capsys):
     assert "95% CI" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_eval_cli_evaluates_an_evenly_spaced_subset(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    out = tmp_path / "eval.json"
+    eval_cli.main(["--checkpoint", str(run_dir), "--seeds", "1", "--num-episodes", "20",
+                   "--out", str(out)])
+    report = json.loads(out.read_text())
+    assert report["num_episodes"] == 20 and report["metrics"]["success"]["n"] == 20
+
+
+def test_episode_subset_spreads_evenly_and_rejects_bad_counts():
+    assert eval_cli.episode_subset(400, 4).tolist() == [0, 100, 200, 300]
+    assert eval_cli.episode_subset(5, None).tolist() == [0, 1, 2, 3, 4]
+    assert sorted(set(eval_cli.episode_subset(400, 60).tolist())) == \
+        eval_cli.episode_subset(400, 60).tolist()
+    for bad in (0, 401):
+        with pytest.raises(ValueError, match="--num-episodes"):
+            eval_cli.episode_subset(400, bad)
+
+
 def test_resume_with_another_robot_is_refused(trained_run):
     run_dir, _ = trained_run
     with pytest.raises(SystemExit, match="robot 'spot'.*robot 'a1'"):
