@@ -1,12 +1,14 @@
-"""experiments/kin2dyn_summary.py pools the eval reports of a kin2dyn study correctly."""
+"""The kin2dyn study scripts: the seed-pooled summary and the fall/contact attribution."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "kin2dyn_summary.py"
@@ -46,3 +48,31 @@ def test_summary_names_missing_reports(tmp_path):
     out = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "1"],
                          capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode != 0 and "missing eval reports" in out.stderr
+
+
+def _fall_contact():
+    path = SCRIPT.parent / "fall_contact.py"
+    spec = importlib.util.spec_from_file_location("fall_contact", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_fall_attribution_counts_falls_after_recent_collisions():
+    # Two episodes, 6 steps: cumulative collision counts, fall flags, running masks.
+    collisions = np.array([[0, 1], [1, 1], [1, 1], [1, 2], [1, 2], [1, 2]])
+    fell = np.zeros((6, 2), int)
+    fell[2, 0] = 1  # episode 0 falls one step after its collision at step 1
+    fell[5, 1] = 1  # episode 1 falls two steps after its collision at step 3
+    active = np.ones((6, 2), bool)
+    active[3:, 0] = False  # episode 0 ended with its fall
+    attribute = _fall_contact().attribute
+    now = attribute(collisions, fell, active, window=1)
+    assert now["falls"] == 2 and now["falls_after_collision"] == 0
+    assert now["steps_with_recent_collision"] == 3  # (0, ep1), (1, ep0), (3, ep1)
+    two = attribute(collisions, fell, active, window=2)
+    assert two["falls_after_collision"] == 1
+    three = attribute(collisions, fell, active, window=3)
+    assert three["falls_after_collision"] == 2 and three["ratio"] is None
+    # Recent-collision steps: episode 0 steps 1-2, episode 1 all six.
+    assert three["fall_rate_per_step_after_collision"] == pytest.approx(2 / 8)

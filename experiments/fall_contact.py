@@ -1,0 +1,111 @@
+"""Do a kinematic policy's falls in the MJX backend follow wall contact?
+
+``python experiments/fall_contact.py CHECKPOINT [--controller raibert] [--split train
+--num-scenes 4] [--num-episodes 60] [--seed 0] [--window 2] [--out FILE.json]``
+
+Runs the policy in the dynamic backend like ``legnav_jax.eval`` does, but keeps every
+step's collision and fall flags, then compares the fall rate per step after a collision
+(within the last ``window`` steps, the current one included) with the fall rate
+otherwise, and reports how many falls had a collision just before them. A ratio well
+above 1 says falls follow contact; a ratio near 1 says they do not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from legnav_jax import eval as eval_lib
+from legnav_jax import train
+from legnav_jax.agents import checkpoint, networks, ppo
+
+
+def trace(config, env, env_params, policy, episodes, key):
+    """Per-step [T, E] collision counts, fall flags and 'still running' masks."""
+    reset_key, step_key = jax.random.split(key)
+    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
+    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
+    num = episodes.shape[0]
+    carry = eval_lib.EvalCarry(
+        env_state=state, core=networks.initial_core(config.ppo.network, num),
+        start=jnp.ones(num, bool), finished=jnp.zeros(num, bool), result=state.metrics,
+    )
+    step = functools.partial(eval_lib.eval_step, config.ppo, env, False, env_params,
+                             policy["params"], policy["obs_stats"])
+
+    def body(carry, k):
+        new, _ = step(carry, k)
+        m = new.env_state.metrics
+        return new, (m.collisions, m.fell, ~carry.finished)
+
+    _, out = jax.lax.scan(body, carry, jax.random.split(step_key, eval_lib.max_steps(env)))
+    return out
+
+
+def attribute(collisions: np.ndarray, fell: np.ndarray, active: np.ndarray, window: int):
+    """Fall rates per step with and without a collision in the last ``window`` steps."""
+    previous = np.concatenate([np.zeros_like(collisions[:1]), collisions[:-1]])
+    collided = (collisions - previous > 0) & active
+    recent = np.zeros_like(collided)
+    for lag in range(window):
+        recent[lag:] |= collided[: collided.shape[0] - lag]
+    falls = (fell > 0) & active
+    with_contact, without = active & recent, active & ~recent
+    rate_with = falls[with_contact].mean() if with_contact.any() else float("nan")
+    rate_without = falls[without].mean() if without.any() else float("nan")
+    return {
+        "window_steps": window,
+        "active_steps": int(active.sum()),
+        "steps_with_recent_collision": int(with_contact.sum()),
+        "falls": int(falls.sum()),
+        "falls_after_collision": int((falls & recent).sum()),
+        "fall_rate_per_step_after_collision": float(rate_with),
+        "fall_rate_per_step_otherwise": float(rate_without),
+        # None: no fall at all without a recent collision (the ratio is unbounded).
+        "ratio": float(rate_with / rate_without) if rate_without > 0 else None,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("checkpoint")
+    p.add_argument("--controller", default="raibert")
+    p.add_argument("--split", default="val")
+    p.add_argument("--num-scenes", type=int)
+    p.add_argument("--num-episodes", type=int)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--window", type=int, default=2)
+    p.add_argument("--out")
+    args = p.parse_args()
+
+    ckpt = checkpoint.Checkpointer(args.checkpoint)
+    trained = train.config_from_dict(ckpt.read_meta()["config"])
+    config = dataclasses.replace(trained, sim="dynamic", controller=args.controller)
+    env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
+    shapes = jax.eval_shape(functools.partial(ppo.init_train_state, config.ppo, env),
+                            env_params, jax.random.PRNGKey(0))
+    policy, _ = ckpt.restore_subset({"params": shapes.params, "obs_stats": shapes.obs_stats})
+    ckpt.close()
+    episodes = eval_lib.episode_subset(eval_lib.num_episodes(env, env_params),
+                                       args.num_episodes)
+    out = jax.jit(functools.partial(trace, config, env))(
+        env_params, policy, episodes, jax.random.PRNGKey(args.seed))
+    collisions, fell, active = (np.asarray(x) for x in out)
+    result = {"checkpoint": str(Path(args.checkpoint).resolve()), "split": args.split,
+              "num_episodes": int(episodes.shape[0]),
+              "by_window": [attribute(collisions, fell, active, w)
+                            for w in range(1, args.window + 1)]}
+    print(json.dumps(result, indent=2))
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
