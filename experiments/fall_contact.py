@@ -19,24 +19,15 @@ import json
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
-from legnav_jax.agents import checkpoint, networks, ppo
 
 
 def trace(config, env, env_params, policy, episodes, key):
     """Per-step [T, E] collision counts, fall flags and 'still running' masks."""
-    reset_key, step_key = jax.random.split(key)
-    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
-    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
-    num = episodes.shape[0]
-    carry = eval_lib.EvalCarry(
-        env_state=state, core=networks.initial_core(config.ppo.network, num),
-        start=jnp.ones(num, bool), finished=jnp.zeros(num, bool), result=state.metrics,
-    )
+    carry, step_key = eval_lib.start_episodes(config.ppo, env, env_params, episodes, key)
     step = functools.partial(eval_lib.eval_step, config.ppo, env, False, env_params,
                              policy["params"], policy["obs_stats"])
 
@@ -85,14 +76,10 @@ def main() -> None:
     p.add_argument("--out")
     args = p.parse_args()
 
-    ckpt = checkpoint.Checkpointer(args.checkpoint)
-    trained = train.config_from_dict(ckpt.read_meta()["config"])
+    trained = eval_lib.read_trained_config(args.checkpoint)
     config = dataclasses.replace(trained, sim="dynamic", controller=args.controller)
     env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
-    shapes = jax.eval_shape(functools.partial(ppo.init_train_state, config.ppo, env),
-                            env_params, jax.random.PRNGKey(0))
-    policy, _ = ckpt.restore_subset({"params": shapes.params, "obs_stats": shapes.obs_stats})
-    ckpt.close()
+    policy, _ = eval_lib.restore_policy(args.checkpoint, None, config.ppo, env, env_params)
     episodes = eval_lib.episode_subset(eval_lib.num_episodes(env, env_params),
                                        args.num_episodes)
     out = jax.jit(functools.partial(trace, config, env))(

@@ -108,6 +108,59 @@ def eval_step(
     ), None
 
 
+def read_trained_config(run_dir: str | Path, iteration: int | None = None) -> train.TrainConfig:
+    """The config a run was trained with (its newest checkpoint's, or ``iteration``'s).
+
+    A fitted noise model (``--noise path.json``) that has moved or been deleted since is
+    replaced by the copy the run directory keeps.
+    """
+    ckpt = checkpoint.Checkpointer(run_dir)
+    trained = train.config_from_dict(ckpt.read_meta(iteration)["config"])
+    ckpt.close()
+    kept_model = Path(run_dir) / train.NOISE_MODEL_COPY
+    if trained.noise.endswith(".json") and not Path(trained.noise).exists() and kept_model.exists():
+        trained = dataclasses.replace(trained, noise=str(kept_model))
+    return trained
+
+
+def restore_policy(
+    run_dir: str | Path, iteration: int | None, config: ppo.PPOConfig, env: Any, env_params: Any
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """({"params", "obs_stats"}, checkpoint meta) of a run, shaped for ``env``."""
+    shapes = jax.eval_shape(
+        functools.partial(ppo.init_train_state, config, env), env_params,
+        jax.random.PRNGKey(0),
+    )
+    ckpt = checkpoint.Checkpointer(run_dir)
+    policy, meta = ckpt.restore_subset(
+        {"params": shapes.params, "obs_stats": shapes.obs_stats}, iteration
+    )
+    ckpt.close()
+    return policy, meta
+
+
+def start_episodes(
+    config: ppo.PPOConfig, env: Any, env_params: Any, episodes: jax.Array, key: jax.Array
+) -> tuple[EvalCarry, jax.Array]:
+    """The evaluation carry at the start of ``episodes`` ([E] int32), and the key of the steps.
+
+    Each episode's reset key is folded from its index, so an episode starts the same
+    whichever subset it is evaluated in.
+    """
+    reset_key, step_key = jax.random.split(key)
+    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
+    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
+    num = episodes.shape[0]
+    carry = EvalCarry(
+        env_state=state,
+        core=networks.initial_core(config.network, num),
+        start=jnp.ones(num, bool),
+        finished=jnp.zeros(num, bool),
+        result=state.metrics,
+    )
+    return carry, step_key
+
+
 def evaluate_episodes(
     config: ppo.PPOConfig,
     env: Any,
@@ -123,17 +176,7 @@ def evaluate_episodes(
     An episode that has not ended after the robot's step limit (which ends every
     PointNav episode) reports its metrics at the limit.
     """
-    reset_key, step_key = jax.random.split(key)
-    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
-    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
-    num = episodes.shape[0]
-    carry = EvalCarry(
-        env_state=state,
-        core=networks.initial_core(config.network, num),
-        start=jnp.ones(num, bool),
-        finished=jnp.zeros(num, bool),
-        result=state.metrics,
-    )
+    carry, step_key = start_episodes(config, env, env_params, episodes, key)
     step = functools.partial(
         eval_step, config, env, deterministic, env_params, policy_params, obs_stats
     )
@@ -229,25 +272,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """Evaluates the checkpoint the arguments name; returns the JSON report."""
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-    ckpt = checkpoint.Checkpointer(args.checkpoint)
-    meta = ckpt.read_meta(args.iteration)
-    trained = train.config_from_dict(meta["config"])
-    kept_model = Path(args.checkpoint) / train.NOISE_MODEL_COPY
-    if trained.noise.endswith(".json") and not Path(trained.noise).exists() and kept_model.exists():
-        # The model file moved or was deleted: the run directory keeps a copy.
-        trained = dataclasses.replace(trained, noise=str(kept_model))
+    trained = read_trained_config(args.checkpoint, args.iteration)
     overrides = {k: getattr(args, k) for k in ("sim", "noise", "controller")}
     config = dataclasses.replace(trained, **{k: v for k, v in overrides.items() if v})
     env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
-
-    shapes = jax.eval_shape(
-        functools.partial(ppo.init_train_state, config.ppo, env), env_params,
-        jax.random.PRNGKey(0),
-    )
-    policy, meta = ckpt.restore_subset(
-        {"params": shapes.params, "obs_stats": shapes.obs_stats}, args.iteration
-    )
-    ckpt.close()
+    policy, meta = restore_policy(args.checkpoint, args.iteration, config.ppo, env, env_params)
 
     evaluate = jax.jit(
         functools.partial(evaluate_episodes, config.ppo, env, args.deterministic)
