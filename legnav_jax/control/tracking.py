@@ -17,7 +17,6 @@ writes:
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 import time
@@ -31,6 +30,7 @@ import numpy as np
 from flax import struct
 
 from legnav_jax import robots
+from legnav_jax.discrepancy.log import MIN_STEPS, write_log
 from legnav_jax.scenes.types import PAD_BOX
 
 AXES = ("vx", "vy", "wz")
@@ -183,6 +183,30 @@ def summarise(
     }
 
 
+def write_tracking_log(path: str | Path, cmd: np.ndarray, vel: np.ndarray, dt: float) -> Path:
+    """Writes commands and achieved velocities as a measured-data CSV (DESIGN.md's format).
+
+    An episode's rows end at its first non-finite command or velocity (a NaN state does not
+    recover); an episode left with fewer than ``MIN_STEPS`` rows is left out, the others
+    keep their index as episode id. The run's JSON counts such episodes.
+
+    Args:
+      path: CSV file, written atomically.
+      cmd: [B, T, 3] commanded (vx, vy, wz); m/s, m/s, rad/s.
+      vel: [B, T, 3] achieved body velocity over each step.
+      dt: navigation step, s.
+    """
+    finite = np.cumprod(np.isfinite(cmd).all(-1) & np.isfinite(vel).all(-1), axis=1) > 0
+    keep = np.flatnonzero(finite.sum(1) >= MIN_STEPS)
+    if keep.size == 0:
+        raise ValueError(f"no episode has {MIN_STEPS} finite steps to log; every rollout "
+                         "went non-finite (see the run's invalid_episodes)")
+    mask = finite[keep]
+    zero = ~mask[..., None]
+    return write_log(path, np.where(zero, 0.0, cmd[keep]), np.where(zero, 0.0, vel[keep]),
+                     dt, mask, [str(e) for e in keep])
+
+
 @dataclasses.dataclass(frozen=True)
 class TrackingConfig:
     """Command-line settings of the tracking run.
@@ -273,19 +297,7 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"tracking_{cfg.robot}_{cfg.controller}"
-    with open(out / f"{stem}.csv", "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(["episode", "t", "cmd_vx", "cmd_vy", "cmd_wz", "vx", "vy", "wz"])
-        for e in range(cmd.shape[0]):
-            for k in range(cfg.steps):
-                writer.writerow(
-                    [
-                        e,
-                        f"{k * dt:g}",
-                        *(f"{x:.5f}" for x in cmd[e, k]),
-                        *(f"{x:.5f}" for x in vel[e, k]),
-                    ]
-                )
+    write_tracking_log(out / f"{stem}.csv", cmd, vel, dt)
     limits = robot.velocity_limits
     summary = summarise(cmd, vel, cfg.warmup, cfg.num_bins, float(np.hypot(limits[0], limits[1])))
     payload = {
