@@ -10,7 +10,9 @@
 #   train  Spot kinematic PPO (GPU preset), time-boxed to fill the time the call has left;
 #          it resumes when FROM (a run directory of an earlier call) is given;
 #   eval   the trained policy on the 1,100 val episodes, 3 seeds;
-#   bench  the other benchmarks: ppo (end-to-end training steps/s) and kinematic.
+#   bench  the other benchmarks: ppo (end-to-end training steps/s) and kinematic;
+#   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
+#          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
 # stage gets what is left of it after the stages that follow it (eval 90 s, bench 120 s).
@@ -74,8 +76,13 @@ if has bench; then
     --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
 fi
 
+if has brax; then
+  step bench_brax 420 "$py" -m legnav_jax.bench brax_ppo --robot spot \
+    --total-steps "${BRAX_STEPS:-50000000}" --num-envs 4096 --out "$out/bench_brax.json"
+fi
+
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc ppo kinematic; do
+for b in dynamic mpc ppo kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
 done
 if [ -e "$out/train_spot.log" ]; then
