@@ -1,0 +1,83 @@
+"""Learning curves of training runs: success and SPL against wall-clock minutes and steps.
+
+``python experiments/plot_learning_curve.py OUT.png RUN_OR_METRICS [...] [--eval EVAL.json
+...]``
+
+Each positional argument after the output is a run directory (its ``metrics.jsonl``) or a
+metrics file; the label is its name. Each ``--eval`` report of ``legnav_jax.eval`` is
+drawn as a point with its 95% interval at the wall-clock time of the iteration it
+evaluated, taken from the run that ended at that iteration (else one that logged it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from legnav_jax.logging import read_jsonl
+
+METRICS = (("episode/success", "success", "success"), ("episode/spl", "spl", "SPL"))
+
+
+def curves(path: Path) -> dict[str, list[float]]:
+    """Step, minutes, success and SPL of every logged iteration of one run."""
+    rows = read_jsonl(path / "metrics.jsonl" if path.is_dir() else path)
+    rows = [r for r in rows if "episode/success" in r]
+    if not rows:
+        raise SystemExit(f"error: {path} has no iterations with finished episodes")
+    return {
+        "iteration": [r["iteration"] for r in rows],
+        "step": [r["step"] for r in rows],
+        "minutes": [r["time"] / 60.0 for r in rows],
+        **{key: [r[key] for r in rows] for key, _, _ in METRICS},
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("out")
+    p.add_argument("runs", nargs="+")
+    p.add_argument("--eval", action="append", default=[], help="eval report JSON")
+    args = p.parse_args(argv)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = {Path(r).stem if Path(r).is_file() else Path(r).name: curves(Path(r))
+            for r in args.runs}
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for label, c in runs.items():
+        for ax, (key, _, name) in zip(axes, METRICS, strict=True):
+            ax.plot(c["minutes"], c[key], label=f"{label} ({name}, training episodes)")
+    for path in args.eval:
+        report = json.loads(Path(path).read_text())
+        it = report["iteration"]
+        # The run that ended at that iteration (a final checkpoint), else one that logged it.
+        ended = [c for c in runs.values() if c["iteration"][-1] == it]
+        run = next(iter(ended or [c for c in runs.values() if it in c["iteration"]]), None)
+        if run is None:
+            raise SystemExit(f"error: no run logged iteration {it} of {path}")
+        minutes = run["minutes"][run["iteration"].index(it)]
+        for ax, (_, metric, name) in zip(axes, METRICS, strict=True):
+            m = report["metrics"][metric]
+            low, high = m["ci95"]
+            ax.errorbar([minutes], [m["mean"]], yerr=[[m["mean"] - low], [high - m["mean"]]],
+                        fmt="ko", capsize=3,
+                        label=f"{report['split']} eval, {report['num_episodes']} episodes x "
+                              f"{report['seeds']} seeds")
+    for ax, (_, _, name) in zip(axes, METRICS, strict=True):
+        ax.set_xlabel("wall-clock minutes (compilation included)")
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    axes[0].set_ylim(0, 1)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
