@@ -56,6 +56,8 @@ class TrainConfig:
         ``decoupled`` or a model .json).
       controller: low-level controller of the dynamic backend (``raibert``, ``mpc``).
       num_scenes: train on only the first scenes of the split (None: all).
+      collision_fall_prob: kinematic backend: probability that a step with a collision
+        ends in a fall (0: the paper's simulator; see ``experiments/fall_contact.py``).
       total_steps: environment steps to train for (rounded up to whole iterations).
       seed: seed of parameters, environments and actions.
       checkpoint_every: iterations between periodic checkpoints (a final one is always
@@ -71,6 +73,7 @@ class TrainConfig:
     noise: str = "none"
     controller: str = "raibert"
     num_scenes: int | None = None
+    collision_fall_prob: float = 0.0
     total_steps: int = 100_000_000
     seed: int = 0
     checkpoint_every: int = 50
@@ -84,6 +87,10 @@ class TrainConfig:
             raise ValueError(f"total_steps must be >= 1, got {self.total_steps}")
         if self.checkpoint_every < 1:
             raise ValueError(f"checkpoint_every must be >= 1, got {self.checkpoint_every}")
+        if not 0.0 <= self.collision_fall_prob <= 1.0:
+            raise ValueError(
+                f"collision_fall_prob is a probability in [0, 1], got {self.collision_fall_prob}"
+            )
 
     @property
     def num_iterations(self) -> int:
@@ -160,6 +167,7 @@ def make_env(config: TrainConfig, split: str = "train", num_scenes: int | None =
         split=split,
         num_scenes=num_scenes,
         scene_seed=config.seed if split == "train" else 0,
+        collision_fall_prob=config.collision_fall_prob,
     )
     return pointnav.make_env(env_config)
 
@@ -215,7 +223,14 @@ def run(
                     f"checkpoint in {run_dir} is for env {meta.get('env')!r}, this run is for "
                     f"env {config.env!r}"
                 )
-            checkpoint.check_compatible(meta, config.robot, config.to_dict(), RESUME_MAY_CHANGE)
+            # Fields added since the checkpoint was written take their defaults.
+            saved = meta.get("config", {})
+            try:
+                saved = config_from_dict(saved).to_dict()
+            except (TypeError, KeyError, ValueError):
+                pass  # not a config of this version: check_compatible names the differences
+            checkpoint.check_compatible({**meta, "config": saved}, config.robot,
+                                        config.to_dict(), RESUME_MAY_CHANGE)
         elif latest is not None:
             raise ValueError(
                 f"{run_dir} already holds a checkpoint (iteration {latest}); pass --resume to "
@@ -295,6 +310,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
     p.add_argument("--core-size", type=int, help="LSTM hidden size")
     p.add_argument("--num-scenes", type=int)
+    p.add_argument("--collision-fall-prob", type=float,
+                   help="kinematic sim: chance that a step with a collision ends in a fall")
     p.add_argument("--seed", type=int, default=TrainConfig.seed)
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--print-every", type=int)
@@ -330,7 +347,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     fields = {
         "robot": args.robot, "env": args.env, "sim": args.sim, "noise": args.noise,
         "controller": args.controller, "seed": args.seed, "total_steps": args.total_steps,
-        "num_scenes": args.num_scenes, "checkpoint_every": args.checkpoint_every,
+        "num_scenes": args.num_scenes, "collision_fall_prob": args.collision_fall_prob,
+        "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,
     }
     base.update({k: v for k, v in fields.items() if v is not None})

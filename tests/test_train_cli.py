@@ -147,3 +147,31 @@ def test_run_keeps_its_noise_model_and_eval_finds_it_after_the_file_moves(tmp_pa
     # The default report name uses the model's stem, not its path.
     report = json.loads((run_dir / "eval_val_kinematic_noise_model.json").read_text())
     assert report["trained_in"]["noise"] == str(kept)
+
+
+def test_collision_fall_prob_reaches_the_kinematic_backend_and_is_checked():
+    flags = ["--num-scenes", "1", "--collision-fall-prob", "0.25", "--preset", "none"]
+    config = train.config_from_args(train._parser().parse_args(flags))
+    env, _ = train.make_env(config, num_scenes=1)
+    assert env.backend.fall_on_collision == 0.25
+    assert train.make_env(train.TrainConfig(), num_scenes=1)[0].backend.fall_on_collision == 0.0
+    with pytest.raises(SystemExit, match=r"collision_fall_prob .*\[0, 1\]"):
+        train.main([*TINY_FLAGS, "--collision-fall-prob", "1.5", "--run-dir", "/nonexistent/x"])
+
+
+def test_resume_accepts_a_checkpoint_written_before_a_config_field_existed(trained_run,
+                                                                            tmp_path):
+    import glob
+    import shutil
+
+    run_dir = tmp_path / "old"
+    shutil.copytree(trained_run[0], run_dir)
+    metas = glob.glob(str(run_dir / "checkpoints" / "*" / "meta" / "metadata"))
+    assert metas, "checkpoint layout changed: update this test"
+    for path in metas:
+        with open(path) as f:
+            meta = json.load(f)
+        del meta["config"]["collision_fall_prob"]  # as written by an older version
+        with open(path, "w") as f:
+            json.dump(meta, f)
+    train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(run_dir), "--resume"])

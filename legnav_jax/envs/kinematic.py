@@ -6,6 +6,11 @@ One control step (1 s by default) integrates the achieved body twist exactly ove
 ``substeps`` poses along the arc against the scene's boxes, and on contact applies a
 collision response: by default it reverts to the previous pose and counts a collision
 (no sliding), as the paper's Habitat setup does.
+
+The paper's kinematic simulator never falls. ``fall_on_collision`` adds the one effect of
+contact that a legged robot shows and a navmesh does not: a step with a collision ends in
+a fall with that probability (``experiments/fall_contact.py`` measures it in the MJX
+backend, where every fall of a kinematic policy followed a wall contact).
 """
 
 from __future__ import annotations
@@ -115,6 +120,8 @@ class KinematicBackend:
       substeps: poses along the step at which the footprint is checked; at 0.5 m/s and
         8 substeps the body advances at most 6.25 cm between checks, less than any wall.
       response: what happens on contact (:func:`revert` or :func:`slide`).
+      fall_on_collision: probability in [0, 1] that a step with a collision ends in a fall
+        (0: the paper's simulator, which never falls).
     """
 
     footprint: Footprint
@@ -122,6 +129,13 @@ class KinematicBackend:
     control_dt: float = 1.0
     substeps: int = 8
     response: CollisionResponse = revert
+    fall_on_collision: float = 0.0
+
+    def __post_init__(self):
+        if not 0.0 <= self.fall_on_collision <= 1.0:
+            raise ValueError(
+                f"fall_on_collision is a probability in [0, 1], got {self.fall_on_collision}"
+            )
 
     def init(self, params, key, boxes, pose) -> KinematicState:
         del params, key
@@ -144,7 +158,10 @@ class KinematicBackend:
         collided = swept_overlaps(bstate.boxes, path, self.footprint)
         after_contact = self.response(bstate.boxes, bstate.pose, twist, self.footprint, times)
         pose = jnp.where(collided, after_contact, path[-1])
-        motion = Motion(
-            pose=pose, collided=collided, fell=jnp.zeros((), bool), invalid=invalid
-        )
+        fell = jnp.zeros((), bool)
+        if self.fall_on_collision > 0.0:
+            # A key of its own, so the actuation model's draws are those of a run without it.
+            draw = jax.random.uniform(jax.random.fold_in(key, 1))
+            fell = collided & (draw < self.fall_on_collision)
+        motion = Motion(pose=pose, collided=collided, fell=fell, invalid=invalid)
         return bstate.replace(pose=pose, actuation=actuation), motion

@@ -62,6 +62,9 @@ class PointNavConfig:
       depth_height: depth image height, pixels (the paper's code used 240).
       control_dt: seconds of motion per action (the paper: 1 s).
       collision_response: ``revert`` (the paper: no sliding) or ``slide``.
+      collision_fall_prob: kinematic backend only: probability that a step with a
+        collision ends in a fall (0, the paper's simulator, never falls; the dynamic
+        backend's falls are physical and ignore it).
       rewards: reward term scales.
     """
 
@@ -77,6 +80,7 @@ class PointNavConfig:
     depth_height: int = 24
     control_dt: float = 1.0
     collision_response: str = "revert"
+    collision_fall_prob: float = 0.0
     rewards: RewardScales = RewardScales()
 
 
@@ -326,6 +330,7 @@ def make_backend(config: PointNavConfig, robot: Robot) -> tuple[MotionBackend, A
             actuation=noise.load(config.noise),
             control_dt=config.control_dt,
             response=COLLISION_RESPONSES[config.collision_response],
+            fall_on_collision=config.collision_fall_prob,
         )
         return backend, None
     if config.sim == "dynamic":

@@ -81,6 +81,40 @@ def test_slide_keeps_the_free_component():
     assert motion.pose[1] > 1.2
 
 
+def test_collisions_fall_at_the_given_rate_and_free_steps_never():
+    backend = KinematicBackend(footprint=SPOT.footprint, fall_on_collision=0.3)
+    keys = jax.random.split(jax.random.key(3), 4000)
+
+    def fell(start, key):
+        st_ = backend.init(None, key, ROOM, start)
+        return backend.move(None, st_, jnp.array([0.5, 0.0, 0.0]), key)[1].fell
+
+    into_wall = jax.vmap(fell, (None, 0))(jnp.array([5.0, 1.0, 0.0]), keys)
+    free = jax.vmap(fell, (None, 0))(jnp.array([1.0, 1.0, 0.0]), keys)
+    assert abs(float(into_wall.mean()) - 0.3) < 0.03  # 4.4 binomial standard errors
+    assert not bool(free.any())
+
+
+def test_fall_on_collision_leaves_the_actuation_draws_alone():
+    # The fall draw has a key of its own: with the same key, the noisy motion is that of
+    # the paper's simulator, and probability 1 makes every collision a fall.
+    coupled = noise.PRESETS["coupled"]
+    plain = KinematicBackend(footprint=SPOT.footprint, actuation=coupled)
+    falling = KinematicBackend(footprint=SPOT.footprint, actuation=coupled, fall_on_collision=1.0)
+    for start in ([1.0, 1.0, 0.0], [5.0, 1.0, 0.0]):
+        key = jax.random.key(7)
+        moves = [b.move(None, b.init(None, key, ROOM, jnp.array(start)),
+                        jnp.array([0.5, 0.1, 0.2]), key)[1] for b in (plain, falling)]
+        np.testing.assert_array_equal(moves[0].pose, moves[1].pose)
+        assert bool(moves[1].collided) == (start[0] == 5.0)
+        assert bool(moves[1].fell) == bool(moves[1].collided) and not bool(moves[0].fell)
+
+
+def test_fall_on_collision_must_be_a_probability():
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        KinematicBackend(footprint=SPOT.footprint, fall_on_collision=1.5)
+
+
 def test_nan_command_is_invalid_and_does_not_move(move):
     backend, step = move
     start = jnp.array([1.0, 1.0, 0.0])
