@@ -8,6 +8,10 @@ step's collision and fall flags, then compares the fall rate per step after a co
 (within the last ``window`` steps, the current one included) with the fall rate
 otherwise, and reports how many falls had a collision just before them. A ratio well
 above 1 says falls follow contact; a ratio near 1 says they do not.
+
+``fall_per_collision`` (falls within ``window`` steps of a collision, per step with a
+collision, with a Wilson 95% interval) is the number the kinematic simulator's
+``--collision-fall-prob`` takes to model those falls.
 """
 
 from __future__ import annotations
@@ -51,12 +55,18 @@ def attribute(collisions: np.ndarray, fell: np.ndarray, active: np.ndarray, wind
     with_contact, without = active & recent, active & ~recent
     rate_with = falls[with_contact].mean() if with_contact.any() else float("nan")
     rate_without = falls[without].mean() if without.any() else float("nan")
+    after, n_collided = int((falls & recent).sum()), int(collided.sum())
+    per_collision = after / n_collided if n_collided else None
     return {
         "window_steps": window,
         "active_steps": int(active.sum()),
         "steps_with_recent_collision": int(with_contact.sum()),
         "falls": int(falls.sum()),
         "falls_after_collision": int((falls & recent).sum()),
+        "collision_steps": int(collided.sum()),
+        "fall_per_collision": per_collision,
+        "fall_per_collision_ci95": list(eval_lib.wilson_interval(after, n_collided))
+        if n_collided else None,
         "fall_rate_per_step_after_collision": float(rate_with),
         "fall_rate_per_step_otherwise": float(rate_without),
         # None: no fall at all without a recent collision (the ratio is unbounded).

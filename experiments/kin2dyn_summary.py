@@ -1,9 +1,10 @@
 """Summary of a kin2dyn study: base versus extended model, in both simulators.
 
-``python experiments/kin2dyn_summary.py OUT SEEDS`` reads
-``OUT/{base,extended}_s{seed}/eval_{kinematic,dynamic}.json`` (written by
-``experiments/kin2dyn.sh``), pools the episodes of all training seeds, and writes
-``OUT/summary.json``, a table on the terminal and ``OUT/summary.png``.
+``python experiments/kin2dyn_summary.py OUT SEEDS [VARIANT ...]`` reads
+``OUT/<variant>_s{seed}/eval_{kinematic,dynamic}.json`` (written by
+``experiments/kin2dyn.sh``; variants default to base and extended), pools the episodes of
+all training seeds, and writes ``OUT/summary.json``, a table on the terminal and
+``OUT/summary.png``.
 
 Success and fall rates get Wilson 95% intervals over the pooled episodes; ``seed_std`` is
 the spread of the per-training-seed means, the part of the variance a pooled interval
@@ -21,6 +22,7 @@ import numpy as np
 from legnav_jax import eval as eval_lib
 
 MODELS = ("base", "extended")
+"""Default variants: the plain kinematic model and the fitted extended one."""
 SIMS = ("kinematic", "dynamic")
 METRICS = ("success", "spl", "fell", "collisions")
 
@@ -37,9 +39,9 @@ def pooled(reports: list[dict], metric: str) -> dict:
     return entry
 
 
-def summarize(out: Path, seeds: int) -> dict:
+def summarize(out: Path, seeds: int, models: tuple[str, ...] = MODELS) -> dict:
     summary = {}
-    for name in MODELS:
+    for name in models:
         for sim in SIMS:
             paths = [out / f"{name}_s{s}" / f"eval_{sim}.json" for s in range(seeds)]
             missing = [str(p) for p in paths if not p.exists()]
@@ -65,7 +67,7 @@ def table(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(summary: dict, path: Path) -> None:
+def plot(summary: dict, path: Path, models: tuple[str, ...] = MODELS) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -74,7 +76,9 @@ def plot(summary: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
     x = np.arange(len(SIMS))
     for ax, metric in zip(axes, ("success", "spl", "fell"), strict=True):
-        for i, name in enumerate(MODELS):
+        width = 0.76 / len(models)
+        for i, name in enumerate(models):
+            shift = (i - (len(models) - 1) / 2) * width
             rows = [summary[f"{name}/{sim}"][metric] for sim in SIMS]
             mean = np.array([r["mean"] for r in rows])
             if metric == "spl":
@@ -83,9 +87,9 @@ def plot(summary: dict, path: Path) -> None:
             else:
                 yerr = np.stack([mean - [r["ci95"][0] for r in rows],
                                  [r["ci95"][1] for r in rows] - mean])
-            ax.bar(x + (i - 0.5) * 0.38, mean, 0.38, yerr=yerr, capsize=3, label=name)
+            ax.bar(x + shift, mean, width, yerr=yerr, capsize=3, label=name)
             for xi, r in zip(x, rows, strict=True):
-                ax.plot(xi + (i - 0.5) * 0.38 + np.zeros(len(r["per_training_seed"])),
+                ax.plot(xi + shift + np.zeros(len(r["per_training_seed"])),
                         r["per_training_seed"], "k.", ms=4)
         ax.set_xticks(x, [f"eval: {s}" for s in SIMS])
         ax.set_title(metric + (" (bars: seed std)" if metric == "spl" else " (Wilson 95%)"))
@@ -97,14 +101,15 @@ def plot(summary: dict, path: Path) -> None:
 
 
 def main(argv: list[str]) -> None:
-    if len(argv) != 2:
-        raise SystemExit("usage: python experiments/kin2dyn_summary.py OUT SEEDS")
+    if len(argv) < 2:
+        raise SystemExit("usage: python experiments/kin2dyn_summary.py OUT SEEDS [VARIANT ...]")
     out, seeds = Path(argv[0]), int(argv[1])
-    summary = summarize(out, seeds)
+    models = tuple(argv[2:]) or MODELS
+    summary = summarize(out, seeds, models)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(table(summary))
     try:
-        plot(summary, out / "summary.png")
+        plot(summary, out / "summary.png", models)
         print(f"wrote {out / 'summary.json'} and {out / 'summary.png'}")
     except ImportError:
         print(f"wrote {out / 'summary.json'} (no matplotlib: no plot)")

@@ -44,6 +44,22 @@ def test_summary_pools_training_seeds_with_wilson_intervals(tmp_path):
     assert "base/dynamic" in out.stdout
 
 
+def test_summary_takes_the_variants_named(tmp_path):
+    for name, rate in (("base", 0.5), ("contact", 0.75)):
+        run = tmp_path / f"{name}_s0"
+        run.mkdir()
+        for sim in ("kinematic", "dynamic"):
+            (run / f"eval_{sim}.json").write_text(json.dumps(_report(rate, 20, 0.1)))
+    out = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "1", "base", "contact"],
+                         capture_output=True, text=True, timeout=300, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == {f"{m}/{s}" for m in ("base", "contact")
+                            for s in ("kinematic", "dynamic")}
+    assert summary["contact/dynamic"]["success"]["mean"] == pytest.approx(0.75)
+    assert (tmp_path / "summary.png").exists()
+
+
 def test_summary_names_missing_reports(tmp_path):
     out = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "1"],
                          capture_output=True, text=True, timeout=300, check=False)
@@ -74,5 +90,10 @@ def test_fall_attribution_counts_falls_after_recent_collisions():
     assert two["falls_after_collision"] == 1
     three = attribute(collisions, fell, active, window=3)
     assert three["falls_after_collision"] == 2 and three["ratio"] is None
+    # Three collision steps, two of them followed by a fall within three steps.
+    assert three["collision_steps"] == 3
+    assert three["fall_per_collision"] == pytest.approx(2 / 3)
+    low, high = three["fall_per_collision_ci95"]
+    assert 0.2 < low < 2 / 3 < high < 0.95
     # Recent-collision steps: episode 0 steps 1-2, episode 1 all six.
     assert three["fall_rate_per_step_after_collision"] == pytest.approx(2 / 8)
