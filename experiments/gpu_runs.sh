@@ -15,7 +15,7 @@
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 90 s, bench 120 s).
+# stage gets what is left of it after the stages that follow it (eval 90 s, bench 200 s).
 # OUT receives the run directory, JSON results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
 set -uo pipefail
@@ -40,14 +40,14 @@ step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never ab
 if has goals; then
   step bench_dynamic 220 "$py" -m legnav_jax.bench dynamic --robots spot \
     --batch-sizes 4096,8192 --out "$out/bench_dynamic.json"
-  step bench_mpc 90 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,16384 \
+  step bench_mpc 240 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,16384 \
     --out "$out/bench_mpc.json"
 fi
 
 if has train; then
   reserve=0
   has eval && reserve=$((reserve + 90))
-  has bench && reserve=$((reserve + 120))
+  has bench && reserve=$((reserve + 200))
   train_s=$((deadline - SECONDS - reserve))
   resume=()
   if [ -n "${FROM:-}" ]; then
@@ -70,7 +70,7 @@ if has eval; then
 fi
 
 if has bench; then
-  step bench_ppo 60 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+  step bench_ppo 150 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
     --out "$out/bench_ppo.json"
   step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
     --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"

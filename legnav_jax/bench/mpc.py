@@ -48,6 +48,8 @@ class BenchConfig:
       compare_jaxopt: also time jaxopt's BoxOSQP on the QPs.
       jaxopt_maxiter: iteration cap of BoxOSQP.
       skip_controller: time only the QP parts (no MJX model needed at run time).
+      explicit_inverse: ``build_and_solve`` and ``controller`` use the explicit-inverse
+        solve instead of the default triangular solves (the ``qp`` entries time both).
       out: JSON path; empty writes to experiments/results/.
     """
 
@@ -60,6 +62,7 @@ class BenchConfig:
     compare_jaxopt: bool = False
     jaxopt_maxiter: int = 4000
     skip_controller: bool = False
+    explicit_inverse: bool = False
     out: str = ""
 
     def __post_init__(self):
@@ -159,7 +162,8 @@ def bench_qp(cfg: BenchConfig, problem: srb.SrbConfig, body: srb.Body, hips: jax
                                converged=float(jnp.mean(sol.converged)),
                                **_quality(qps, sol.x, None))
 
-    solver = qp_lib.ADMMConfig(iterations=cfg.iterations, rho_updates=cfg.rho_updates)
+    solver = qp_lib.ADMMConfig(iterations=cfg.iterations, rho_updates=cfg.rho_updates,
+                               explicit_inverse=cfg.explicit_inverse)
     build_solve = jax.jit(lambda i: qp_lib.solve_batch(solver, build_batch(problem, body, i)).x)
     compile_s, run_s = time_compiled(build_solve, inst, repeats=cfg.repeats)
     results["build_and_solve"] = _entry(batch, compile_s, run_s)
@@ -220,7 +224,8 @@ def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, params: mpc.MpcParam
 def run(cfg: BenchConfig) -> dict[str, Any]:
     """All entries for every batch size; returns the JSON payload."""
     controller = mpc.make(cfg.robot, solver=qp_lib.ADMMConfig(
-        iterations=cfg.iterations, rho_updates=cfg.rho_updates))
+        iterations=cfg.iterations, rho_updates=cfg.rho_updates,
+        explicit_inverse=cfg.explicit_inverse))
     params = controller.default_params()
     leg = controller.leg
     hips = jnp.asarray(leg.hip_positions()).at[:, 1].add(

@@ -66,8 +66,10 @@ class ADMMConfig:
       eps_abs: absolute tolerance of the convergence test.
       eps_rel: relative tolerance of the convergence test.
       explicit_inverse: apply the Cholesky factor as an explicit inverse (one matrix-vector
-        product per iteration instead of two triangular solves; faster on GPUs for small
-        ``n``, numerically the same factorisation).
+        product per iteration instead of two triangular solves). 1.4-1.7x faster on an
+        H100 at batch 4,096-32,768, but less accurate in float32: on the MPC reference
+        instances half do not converge in the default iterations (violation up to 3e-4),
+        so it is off by default.
     """
 
     iterations: int = 120
