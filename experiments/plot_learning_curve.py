@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> None:
         if run is None:
             raise SystemExit(f"error: no run logged iteration {it} of {path}")
         minutes = run["minutes"][run["iteration"].index(it)]
-        for ax, (_, metric, name) in zip(axes, METRICS, strict=True):
+        for ax, (_, metric, _name) in zip(axes, METRICS, strict=True):
             m = report["metrics"][metric]
             low, high = m["ci95"]
             ax.errorbar([minutes], [m["mean"]], yerr=[[m["mean"] - low], [high - m["mean"]]],
