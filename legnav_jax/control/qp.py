@@ -28,16 +28,38 @@ does not stop early when they hold; it reports them in :class:`Solution` (``conv
 ``primal_residual``, ``dual_residual``). An infeasible or non-convex instance never
 converges: ``converged`` is False and the iterates stay finite (non-finite values are
 replaced by zeros), so a caller can fall back safely.
+
+Every matrix product runs in full float32 (:func:`full_float32`): by default JAX computes
+float32 products on recent NVIDIA GPUs in TensorFloat32 (10-bit mantissa), and with it
+the solver stalls near 1e-3 residuals (on an H100: 44% of random MPC instances converged
+and violations reached 2e-3, where the CPU gave 100% and 7e-6).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 from jax.scipy.linalg import cho_factor, cho_solve
+
+MATMUL_PRECISION = "highest"
+"""``jax.default_matmul_precision`` of the solver's (and the MPC QP build's) products."""
+
+
+def full_float32(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` with its matrix products traced at full float32 precision, on every backend."""
+
+    @functools.wraps(fn)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        with jax.default_matmul_precision(MATMUL_PRECISION):
+            return fn(*args, **kwargs)
+
+    return wrapped
 
 _NORM_MIN = 1e-4
 _NORM_MAX = 1e4
@@ -126,6 +148,7 @@ class QP:
         """Scalar cost 0.5 x^T P x + q^T x at ``x`` [n]."""
         return 0.5 * x @ (self.P @ x) + self.q @ x
 
+    @full_float32
     def violation(self, x: jax.Array) -> jax.Array:
         """Scalar largest constraint violation max(l - A x, A x - u, 0) at ``x`` [n]."""
         ax = self.A @ x
@@ -314,6 +337,7 @@ def _check(qp: QP) -> None:
             )
 
 
+@full_float32
 def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution:
     """Solves one QP with a fixed number of ADMM iterations; ``jax.vmap`` it for a batch.
 
@@ -363,6 +387,7 @@ def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution
                     converged=converged, finite=ok)
 
 
+@full_float32
 def solve_batch(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution:
     """:func:`solve` vmapped over a leading batch axis of ``qp`` (and ``warm``).
 

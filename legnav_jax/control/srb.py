@@ -266,6 +266,7 @@ def force_scale(config: SrbConfig, body: Body) -> jax.Array:
     return body.mass * config.gravity
 
 
+@qp_lib.full_float32
 def build_qp(config: SrbConfig, body: Body, x0: jax.Array, feet: jax.Array,
              contacts: jax.Array, x_ref: jax.Array) -> qp_lib.QP:
     """The condensed MPC QP over the scaled forces U / (m g).

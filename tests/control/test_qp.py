@@ -144,3 +144,45 @@ def test_bad_input_raises():
     qp = qp_lib.QP(P=jnp.eye(3), q=jnp.zeros(3), A=jnp.eye(2, 4), l=jnp.zeros(2), u=jnp.ones(2))
     with pytest.raises(ValueError, match="QP.P|QP.A"):
         qp_lib.solve(qp_lib.ADMMConfig(), qp)
+
+
+def _dot_precisions(jaxpr):
+    """The precision of every dot_general in a jaxpr, sub-jaxprs (scan bodies) included."""
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            yield eqn.params["precision"]
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, (list, tuple)) else [value]:
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    yield from _dot_precisions(inner)
+
+
+def test_solver_and_qp_build_products_run_in_full_float32(instances):
+    # GPUs compute float32 products in TF32 unless told otherwise, which stalls ADMM near
+    # 1e-3 residuals; on the CPU both are the same, so the trace itself is checked, under
+    # an ambient TF32 setting (conftest.py sets "highest" for the whole suite).
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    qp = instances[0]
+    x0 = srb.make_state(jnp.zeros(3), jnp.array([0.0, 0.0, 0.27]), jnp.zeros(3), jnp.zeros(3),
+                        CONFIG.gravity)
+    feet = jnp.asarray(np.concatenate([HIP, np.full((4, 1), -0.27)], axis=1), jnp.float32)
+    config = qp_lib.ADMMConfig(iterations=8, rho_updates=1)
+    ambient = jax.default_matmul_precision("tensorfloat32")
+    with ambient:
+        traced = {
+            "solve": jax.make_jaxpr(lambda q: qp_lib.solve(config, q))(qp),
+            "solve_batch": jax.make_jaxpr(
+                lambda q: qp_lib.solve_batch(config, q))(stack([qp, qp])),
+            "violation": jax.make_jaxpr(lambda q: q.violation(q.q))(qp),
+            "build_qp": jax.make_jaxpr(lambda x: srb.build_qp(
+                CONFIG, BODY, x, feet, jnp.ones((CONFIG.horizon, 4)),
+                jnp.tile(x, (CONFIG.horizon, 1))))(x0),
+        }
+        # The walker does see the ambient precision elsewhere.
+        plain = list(_dot_precisions(jax.make_jaxpr(lambda q: q.A @ q.q)(qp).jaxpr))
+    for name, jaxpr in traced.items():
+        precisions = list(_dot_precisions(jaxpr.jaxpr))
+        assert precisions, f"{name}: no matrix products found"
+        assert all(p == highest for p in precisions), (name, set(map(str, precisions)))
+    assert len(plain) == 1 and plain[0] != highest
