@@ -62,8 +62,8 @@ def attribute(collisions: np.ndarray, fell: np.ndarray, active: np.ndarray, wind
         "active_steps": int(active.sum()),
         "steps_with_recent_collision": int(with_contact.sum()),
         "falls": int(falls.sum()),
-        "falls_after_collision": int((falls & recent).sum()),
-        "collision_steps": int(collided.sum()),
+        "falls_after_collision": after,
+        "collision_steps": n_collided,
         "fall_per_collision": per_collision,
         "fall_per_collision_ci95": list(eval_lib.wilson_interval(after, n_collided))
         if n_collided else None,

@@ -201,10 +201,8 @@ def write_tracking_log(path: str | Path, cmd: np.ndarray, vel: np.ndarray, dt: f
     if keep.size == 0:
         raise ValueError(f"no episode has {MIN_STEPS} finite steps to log; every rollout "
                          "went non-finite (see the run's invalid_episodes)")
-    mask = finite[keep]
-    zero = ~mask[..., None]
-    return write_log(path, np.where(zero, 0.0, cmd[keep]), np.where(zero, 0.0, vel[keep]),
-                     dt, mask, [str(e) for e in keep])
+    # write_log checks and writes only the masked-in steps; the NaNs after them stay out.
+    return write_log(path, cmd[keep], vel[keep], dt, finite[keep], [str(e) for e in keep])
 
 
 @dataclasses.dataclass(frozen=True)
