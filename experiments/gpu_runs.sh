@@ -7,9 +7,10 @@
 # STAGES is a comma-separated list (default goals,train,eval,bench):
 #   goals  the MJX benchmarks with an issue goal: dynamic (Spot among val walls, Raibert,
 #          batch 4096 and 8192) and mpc (Spot, batch 4096 and 16384);
-#   train  Spot kinematic PPO (GPU preset), time-boxed to fill the time the call has left;
-#          it resumes when FROM (a run directory of an earlier call) is given;
-#   eval   the trained policy on the 1,100 val episodes, 3 seeds;
+#   train  kinematic PPO (GPU preset) for each ROBOT:NOISE in TRAIN_RUNS (default spot:none),
+#          time-boxed to share out the time the call has left; the Spot run resumes when
+#          FROM (a run directory of an earlier call) is given;
+#   eval   each trained policy on the 1,100 val episodes, 3 seeds;
 #   bench  the other benchmarks: ppo (end-to-end training steps/s) and kinematic;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
@@ -23,7 +24,6 @@ out=${1:?usage: gpu_runs.sh OUT [STAGES]}
 stages=",${2:-goals,train,eval,bench},"
 deadline=${DEADLINE_S:-560}
 py=${PYTHON:-python3}
-run_dir="$out/spot_kinematic"
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 has() { [[ $stages == *",$1,"* ]]; }
@@ -44,29 +44,42 @@ if has goals; then
     --out "$out/bench_mpc.json"
 fi
 
-if has train; then
-  reserve=0
-  has eval && reserve=$((reserve + 90))
-  has bench && reserve=$((reserve + 200))
-  train_s=$((deadline - SECONDS - reserve))
-  resume=()
-  if [ -n "${FROM:-}" ]; then
-    cp -r "$FROM" "$run_dir" && resume=(--resume)
-  fi
-  if [ "$train_s" -gt 90 ]; then
-    minutes=$(python3 -c "print(round(($train_s - 45) / 60, 2))")
-    echo "train: $minutes min of training (${resume[*]:-new run})" >> "$out/steps.txt"
-    step train_spot "$train_s" "$py" -m legnav_jax.train --robot spot --preset gpu \
-      --total-steps 3000000000 --max-minutes "$minutes" --run-dir "$run_dir" \
-      --checkpoint-every 50 --print-every 5 "${resume[@]}"
-  else
-    echo "train: skipped, only $train_s s left" >> "$out/steps.txt"
-  fi
-fi
-
-if has eval; then
-  step eval_spot 90 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
-    --out "$out/eval_spot_kinematic.json"
+# TRAIN_RUNS lists the training runs, each ROBOT:NOISE (default spot:none); the time left
+# for training is shared out evenly, and each run is evaluated right after it.
+read -r -a runs <<< "${TRAIN_RUNS:-spot:none}"
+if has train || has eval; then
+  for i in "${!runs[@]}"; do
+    robot=${runs[$i]%%:*}
+    noise=${runs[$i]#*:}
+    name="${robot}_kinematic_${noise}"
+    [ "$robot:$noise" = "spot:none" ] && name=spot_kinematic  # where FROM-resumes expect it
+    run_dir="$out/$name"
+    if has train; then
+      reserve=0
+      left=$(( ${#runs[@]} - i ))
+      has eval && reserve=$((reserve + 90 * left))
+      has bench && reserve=$((reserve + 200))
+      has brax && reserve=$((reserve + 420))
+      train_s=$(( (deadline - SECONDS - reserve) / left ))
+      resume=()
+      if [ -n "${FROM:-}" ] && [ "$name" = spot_kinematic ]; then
+        cp -r "$FROM" "$run_dir" && resume=(--resume)
+      fi
+      if [ "$train_s" -gt 90 ]; then
+        minutes=$(python3 -c "print(round(($train_s - 45) / 60, 2))")
+        echo "train $name: $minutes min of training (${resume[*]:-new run})" >> "$out/steps.txt"
+        step "train_$name" "$train_s" "$py" -m legnav_jax.train --robot "$robot" \
+          --noise "$noise" --preset gpu --total-steps 3000000000 --max-minutes "$minutes" \
+          --run-dir "$run_dir" --checkpoint-every 50 --print-every 5 "${resume[@]}"
+      else
+        echo "train $name: skipped, only $train_s s left" >> "$out/steps.txt"
+      fi
+    fi
+    if has eval; then
+      step "eval_$name" 90 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
+        --out "$out/eval_$name.json"
+    fi
+  done
 fi
 
 if has bench; then
@@ -85,10 +98,13 @@ echo "=== steps"; cat "$out/steps.txt"
 for b in dynamic mpc ppo kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
 done
-if [ -e "$out/train_spot.log" ]; then
-  echo "=== train"
-  grep '^\[' "$out/train_spot.log" | awk 'NR % 3 == 0' | tail -n 12
-  grep -v '^\[' "$out/train_spot.log" | tail -n 4 | cut -c1-400
-fi
-[ -e "$out/eval_spot.log" ] && echo "=== eval" && tail -n 8 "$out/eval_spot.log"
+for log in "$out"/train_*.log; do
+  [ -e "$log" ] || continue
+  echo "=== $(basename "$log" .log)"
+  grep '^\[' "$log" | awk 'NR % 3 == 0' | tail -n 8
+  grep -v '^\[' "$log" | tail -n 3 | cut -c1-400
+done
+for log in "$out"/eval_*.log; do
+  [ -e "$log" ] && echo "=== $(basename "$log" .log)" && tail -n 8 "$log"
+done
 exit 0
