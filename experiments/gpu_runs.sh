@@ -16,7 +16,7 @@
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 90 s, bench 200 s).
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 200 s).
 # OUT receives the run directory, JSON results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
 set -uo pipefail
@@ -57,7 +57,7 @@ if has train || has eval; then
     if has train; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
-      has eval && reserve=$((reserve + 90 * left))
+      has eval && reserve=$((reserve + 45 * left))
       has bench && reserve=$((reserve + 200))
       has brax && reserve=$((reserve + 420))
       train_s=$(( (deadline - SECONDS - reserve) / left ))
@@ -76,7 +76,7 @@ if has train || has eval; then
       fi
     fi
     if has eval; then
-      step "eval_$name" 90 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
+      step "eval_$name" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
         --out "$out/eval_$name.json"
     fi
   done
