@@ -5,8 +5,9 @@
 #   experiments/gpu_runs.sh OUT [STAGES]
 #
 # STAGES is a comma-separated list (default goals,train,eval,bench):
-#   goals  the MJX benchmarks with an issue goal: dynamic (Spot among val walls, Raibert,
-#          batch 4096 and 8192) and mpc (Spot, batch 4096 and 16384);
+#   goals  the MJX benchmarks with an issue goal, the stages dynamic and mpc:
+#   dynamic  Spot among val walls, Raibert, batch 4096 and 8192;
+#   mpc    Spot, batch 4096 to 32768, at the controller's iteration budget and at 40;
 #   train  kinematic PPO (GPU preset) for each ROBOT:NOISE in TRAIN_RUNS (default spot:none),
 #          time-boxed to share out the time the call has left; the Spot run resumes when
 #          FROM (a run directory of an earlier call) is given;
@@ -37,11 +38,15 @@ step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never ab
   echo "$name rc=$rc $((SECONDS - t0)) s" >> "$out/steps.txt"
 }
 
-if has goals; then
+if has goals || has dynamic; then
   step bench_dynamic 220 "$py" -m legnav_jax.bench dynamic --robots spot \
     --batch-sizes 4096,8192 --out "$out/bench_dynamic.json"
-  step bench_mpc 240 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,16384 \
-    --out "$out/bench_mpc.json"
+fi
+if has goals || has mpc; then
+  step bench_mpc 240 "$py" -m legnav_jax.bench mpc --robot spot \
+    --batch-sizes 4096,16384,32768 --out "$out/bench_mpc.json"
+  step bench_mpc40 150 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,32768 \
+    --controller-iterations 40 --controller-rho-updates 1 --out "$out/bench_mpc40.json"
 fi
 
 # TRAIN_RUNS lists the training runs, each ROBOT:NOISE (default spot:none); the time left
@@ -95,7 +100,7 @@ if has brax; then
 fi
 
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc ppo kinematic brax; do
+for b in dynamic mpc mpc40 ppo kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do

@@ -6,7 +6,12 @@ For every batch size it times, on random but realistic instances of one robot:
   the explicit-inverse variants of :class:`legnav_jax.control.qp.ADMMConfig`;
 - ``build_and_solve``: building the condensed QP from SRB states plus the solve;
 - ``controller``: one full ``Mpc.act`` (state from ``mjx.Data``, QP build, solve, stance
-  torques, Raibert swing legs), i.e. full MPC solves per second;
+  torques, Raibert swing legs), i.e. full MPC solves per second, at the controller's
+  iteration budget (:data:`legnav_jax.control.mpc.WARM_SOLVER` unless overridden). As in
+  closed loop, the timed tick is warm-started: every robot first walks ``warmup_ticks``
+  ticks in MJX under a random command after a random push, and the tick after them is
+  timed (``converged``); ``converged_cold`` is the same tick from the controller's
+  initial state;
 - ``jaxopt`` (``--compare-jaxopt``): jaxopt's BoxOSQP (a ``while_loop`` ADMM) on the same
   QPs, to the same tolerance.
 
@@ -25,13 +30,12 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-from mujoco import mjx
 
 from legnav_jax import robot_model
 from legnav_jax.bench.common import time_compiled, write_result
-from legnav_jax.control import mpc, srb
+from legnav_jax.control import mpc, srb, tracking
 from legnav_jax.control import qp as qp_lib
+from legnav_jax.envs import dynamic
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,8 +45,11 @@ class BenchConfig:
     Attributes:
       robot: robot whose MPC problem and model are used.
       batch_sizes: comma-separated batch sizes.
-      iterations: ADMM iterations per solve.
-      rho_updates: rho adaptations (KKT refactorisations) per solve.
+      iterations: ADMM iterations per cold-started solve (``qp``, ``build_and_solve``).
+      rho_updates: rho adaptations (KKT refactorisations) per cold-started solve.
+      controller_iterations: ADMM iterations per controller tick (warm-started).
+      controller_rho_updates: rho adaptations per controller tick.
+      warmup_ticks: closed-loop controller ticks before the timed one.
       repeats: timed runs per entry (the median is reported).
       seed: PRNG seed of the random instances.
       compare_jaxopt: also time jaxopt's BoxOSQP on the QPs.
@@ -55,8 +62,11 @@ class BenchConfig:
 
     robot: str = "a1"
     batch_sizes: str = "1024,4096,16384"
-    iterations: int = 120
-    rho_updates: int = 3
+    iterations: int = qp_lib.ADMMConfig.iterations
+    rho_updates: int = qp_lib.ADMMConfig.rho_updates
+    controller_iterations: int = mpc.WARM_SOLVER.iterations
+    controller_rho_updates: int = mpc.WARM_SOLVER.rho_updates
+    warmup_ticks: int = 10
     repeats: int = 3
     seed: int = 0
     compare_jaxopt: bool = False
@@ -68,7 +78,11 @@ class BenchConfig:
     def __post_init__(self):
         if self.repeats < 1:
             raise ValueError(f"--repeats must be >= 1, got {self.repeats}")
+        if self.warmup_ticks < 1:
+            raise ValueError(f"--warmup-ticks must be >= 1, got {self.warmup_ticks}")
         qp_lib.ADMMConfig(iterations=self.iterations, rho_updates=self.rho_updates)
+        qp_lib.ADMMConfig(iterations=self.controller_iterations,
+                          rho_updates=self.controller_rho_updates)
         _ = self.sizes
 
     @property
@@ -191,40 +205,41 @@ def bench_jaxopt(cfg: BenchConfig, qps: qp_lib.QP, reference: jax.Array,
                   max_iterations=int(jnp.max(iters)), **_quality(qps, x, reference))
 
 
-def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, params: mpc.MpcParams,
-                     speed: float, batch: int) -> dict[str, Any]:
-    """Full MPC ticks (``Mpc.act``) on a batch of perturbed standing robots."""
-    mj_model = robot_model.load_mj_model(controller.robot)
-    model = mjx.put_model(mj_model)
-    pose = robot_model.standing_pose(controller.robot)
-    qpos = np.zeros(mj_model.nq, np.float32)
-    qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
-    qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
-    qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
-    key = jax.random.PRNGKey(cfg.seed + 1)
-    k_q, k_v, k_c = jax.random.split(key, 3)
+def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
+                     batch: int) -> dict[str, Any]:
+    """Full MPC ticks (``Mpc.act``), warm-started after a closed-loop walk (module docstring)."""
+    backend = dynamic.make(controller.robot, controller, dynamic.DynamicConfig(
+        nav_dt=cfg.warmup_ticks * controller.control_dt))
+    params = backend.default_params()
+    boxes = tracking.flat_ground_boxes()
+    k_push, k_cmd = jax.random.split(jax.random.PRNGKey(cfg.seed + 1))
+    pushes = 0.2 * jax.random.normal(k_push, (batch, 6))
+    v_cmd = jax.random.uniform(k_cmd, (batch, 3), minval=-speed, maxval=speed)
 
-    def make_data(kq, kv):
-        q = jnp.asarray(qpos).at[robot_model.JOINT_QPOS].add(
-            0.05 * jax.random.normal(kq, (robot_model.NUM_JOINTS,)))
-        v = 0.2 * jax.random.normal(kv, (mj_model.nv,))
-        return mjx.forward(model, mjx.make_data(model).replace(qpos=q, qvel=v))
+    def walk(push, v):
+        key = jax.random.PRNGKey(0)
+        state = backend.init(params, key, boxes, jnp.zeros(3, jnp.float32))
+        state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[:6].add(push)))
+        state, _ = backend.move(params, state, v, key)
+        return state.data, state.controller, state.command
 
-    data = jax.jit(jax.vmap(make_data))(jax.random.split(k_q, batch), jax.random.split(k_v, batch))
-    v_cmd = jax.random.uniform(k_c, (batch, 3), minval=-speed, maxval=speed)
-    cstate = jax.vmap(lambda _: controller.init(params))(jnp.arange(batch))
-    act = jax.jit(jax.vmap(lambda s, d, v: controller.act(params, s, d, v)))
-    compile_s, run_s = time_compiled(act, cstate, data, v_cmd, repeats=cfg.repeats)
-    state, command = act(cstate, data, v_cmd)
+    data, cstate, command = jax.jit(jax.vmap(walk))(pushes, v_cmd)
+    act = jax.jit(jax.vmap(lambda s, d, v: controller.act(params.controller, s, d, v)))
+    compile_s, run_s = time_compiled(act, cstate, data, command, repeats=cfg.repeats)
+    state, joint = act(cstate, data, command)
+    cold = jax.vmap(lambda _: controller.init(params.controller))(jnp.arange(batch))
+    cold_state, _ = act(cold, data, command)
     return _entry(batch, compile_s, run_s,
+                  iterations=controller.solver.iterations,
                   converged=float(jnp.mean(state.converged)),
-                  finite_torques=bool(jnp.all(jnp.isfinite(command.tau_ff))))
+                  converged_cold=float(jnp.mean(cold_state.converged)),
+                  finite_torques=bool(jnp.all(jnp.isfinite(joint.tau_ff))))
 
 
 def run(cfg: BenchConfig) -> dict[str, Any]:
     """All entries for every batch size; returns the JSON payload."""
     controller = mpc.make(cfg.robot, solver=qp_lib.ADMMConfig(
-        iterations=cfg.iterations, rho_updates=cfg.rho_updates,
+        iterations=cfg.controller_iterations, rho_updates=cfg.controller_rho_updates,
         explicit_inverse=cfg.explicit_inverse))
     params = controller.default_params()
     leg = controller.leg
@@ -236,7 +251,7 @@ def run(cfg: BenchConfig) -> dict[str, Any]:
     for batch in cfg.sizes:
         row = bench_qp(cfg, controller.problem, params.body, hips, height, speed, batch)
         if not cfg.skip_controller:
-            row["controller"] = bench_controller(cfg, controller, params, speed, batch)
+            row["controller"] = bench_controller(cfg, controller, speed, batch)
         rows.append(row)
         summary = ", ".join(f"{k} {v['per_s']:.3g}/s" for k, v in row.items())
         print(f"batch {batch}: {summary}", flush=True)

@@ -11,7 +11,8 @@ Each ``act`` (every ``control_dt``, 0.02 s by default):
      cannot wind it up;
   3. the condensed QP of :mod:`legnav_jax.control.srb` is solved by the fixed-iteration
      ADMM of :mod:`legnav_jax.control.qp`, warm-started from the previous solution shifted
-     by one step;
+     by one step, with the smaller iteration budget that warm starts allow
+     (:data:`WARM_SOLVER`);
   4. stance legs get the first step's ground reaction forces as torques
      tau = qfrc_bias - J^T f (``kp = 0``, a little joint damping; the bias term holds the
      legs' own weight); swing legs keep the Raibert controller's foot placement, IK and
@@ -172,7 +173,7 @@ class Mpc:
       robot: robot name, e.g. ``"a1"``.
       leg: the leg dimensions (from the MJCF model).
       problem: the MPC problem (horizon, weights, friction, force bounds).
-      solver: the ADMM settings.
+      solver: the ADMM settings (default :data:`WARM_SOLVER`).
       trunk_id: body id of the trunk (its subtree CoM is the robot's CoM).
       control_dt: seconds between two ``act`` calls (one QP solve each), s.
     """
@@ -314,6 +315,17 @@ class Mpc:
         return state, command
 
 
+WARM_SOLVER = qp_lib.ADMMConfig(iterations=60, rho_updates=2)
+"""The controller's ADMM budget, half the cold-start default of :class:`qp_lib.ADMMConfig`.
+
+Every tick starts from the last tick's solution shifted by one MPC step, so few iterations
+are left to do. In 20 s closed-loop walks on the CPU (all three robots; standing, three
+random commands, a lateral push: 500 ticks sampled each), every sampled tick converged at
+60 iterations with 2 rho updates, as at 120 with 3; at 40 with 1, 99.8% did (A1, Spot)
+and every controller bar was still met.
+"""
+
+
 def make(robot: str, solver: qp_lib.ADMMConfig | None = None,
          control_dt: float = 0.02) -> Mpc:
     """The MPC controller of robot ``robot`` (registry factory)."""
@@ -325,7 +337,7 @@ def make(robot: str, solver: qp_lib.ADMMConfig | None = None,
         robot=robot,
         leg=robot_model.leg_geometry(mj_model),
         problem=srb_config(robot),
-        solver=solver or qp_lib.ADMMConfig(),
+        solver=solver or WARM_SOLVER,
         trunk_id=int(trunk_id),
         control_dt=control_dt,
     )
