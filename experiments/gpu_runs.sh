@@ -43,9 +43,9 @@ if has goals || has dynamic; then
     --batch-sizes 4096,8192 --out "$out/bench_dynamic.json"
 fi
 if has goals || has mpc; then
-  step bench_mpc 240 "$py" -m legnav_jax.bench mpc --robot spot \
+  step bench_mpc 330 "$py" -m legnav_jax.bench mpc --robot spot \
     --batch-sizes 4096,16384,32768 --out "$out/bench_mpc.json"
-  step bench_mpc40 150 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,32768 \
+  step bench_mpc40 200 "$py" -m legnav_jax.bench mpc --robot spot --batch-sizes 4096,32768 \
     --controller-iterations 40 --controller-rho-updates 1 --out "$out/bench_mpc40.json"
 fi
 

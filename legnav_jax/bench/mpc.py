@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -236,8 +237,18 @@ def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
                   finite_torques=bool(jnp.all(jnp.isfinite(joint.tau_ff))))
 
 
-def run(cfg: BenchConfig) -> dict[str, Any]:
-    """All entries for every batch size; returns the JSON payload."""
+def _summary(entry: dict[str, Any]) -> str:
+    text = f"{entry['per_s']:.3g}/s"
+    return text + (f" ({entry['converged']:.1%} converged)" if "converged" in entry else "")
+
+
+def run(cfg: BenchConfig,
+        on_row: Callable[[dict[str, Any]], Any] | None = None) -> dict[str, Any]:
+    """All entries for every batch size; returns the JSON payload.
+
+    ``on_row`` gets the payload so far after every batch size (``main`` writes it, so a
+    run cut short keeps the sizes it finished).
+    """
     controller = mpc.make(cfg.robot, solver=qp_lib.ADMMConfig(
         iterations=cfg.controller_iterations, rho_updates=cfg.controller_rho_updates,
         explicit_inverse=cfg.explicit_inverse))
@@ -247,18 +258,21 @@ def run(cfg: BenchConfig) -> dict[str, Any]:
         jnp.asarray(robot_model.LEG_SIDE) * leg.abduction_offset)
     height = float(params.body_height)
     speed = 0.5
-    rows = []
+    rows: list[dict[str, Any]] = []
+    payload = {"config": dataclasses.asdict(cfg),
+               "problem": {"variables": controller.problem.num_variables,
+                           "constraints": controller.problem.num_constraints},
+               "results": rows}
     for batch in cfg.sizes:
         row = bench_qp(cfg, controller.problem, params.body, hips, height, speed, batch)
         if not cfg.skip_controller:
             row["controller"] = bench_controller(cfg, controller, speed, batch)
         rows.append(row)
-        summary = ", ".join(f"{k} {v['per_s']:.3g}/s" for k, v in row.items())
+        summary = ", ".join(f"{k} {_summary(v)}" for k, v in row.items())
         print(f"batch {batch}: {summary}", flush=True)
-    return {"config": dataclasses.asdict(cfg),
-            "problem": {"variables": controller.problem.num_variables,
-                        "constraints": controller.problem.num_constraints},
-            "results": rows}
+        if on_row is not None:
+            on_row(payload)
+    return payload
 
 
 def _parse(argv: list[str] | None) -> BenchConfig:
@@ -275,6 +289,6 @@ def _parse(argv: list[str] | None) -> BenchConfig:
 
 def main(argv: list[str] | None = None) -> None:
     cfg = _parse(argv)
-    payload = run(cfg)
-    path = write_result("mpc", payload, out=cfg.out or None)
-    print(f"wrote {path}")
+    paths = []
+    run(cfg, on_row=lambda payload: paths.append(write_result("mpc", payload, cfg.out or None)))
+    print(f"wrote {paths[-1]}")
