@@ -10,15 +10,18 @@
 #   mpc    Spot, batch 4096 to 32768, at the controller's iteration budget and at 40;
 #   train  kinematic PPO (GPU preset) for each ROBOT:NOISE in TRAIN_RUNS (default spot:none),
 #          time-boxed to share out the time the call has left; the Spot run resumes when
-#          FROM (a run directory of an earlier call) is given;
+#          FROM (a run directory of an earlier call) is given; TRAIN_ARGS adds flags of
+#          legnav_jax.train to every run (e.g. "--num-epochs 2");
 #   eval   each trained policy on the 1,100 val episodes, 3 seeds;
-#   bench  the other benchmarks: ppo (end-to-end training steps/s) and kinematic;
+#   bench  the other benchmarks: ppo (end-to-end training steps/s, 4 and 2 epochs) and
+#          kinematic;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 200 s).
-# OUT receives the run directory, JSON results and logs; a short table is printed last.
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 300 s).
+# OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
+# results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
 set -uo pipefail
 out=${1:?usage: gpu_runs.sh OUT [STAGES]}
@@ -63,7 +66,7 @@ if has train || has eval; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
       has eval && reserve=$((reserve + 45 * left))
-      has bench && reserve=$((reserve + 200))
+      has bench && reserve=$((reserve + 300))
       has brax && reserve=$((reserve + 420))
       train_s=$(( (deadline - SECONDS - reserve) / left ))
       resume=()
@@ -75,7 +78,8 @@ if has train || has eval; then
         echo "train $name: $minutes min of training (${resume[*]:-new run})" >> "$out/steps.txt"
         step "train_$name" "$train_s" "$py" -m legnav_jax.train --robot "$robot" \
           --noise "$noise" --preset gpu --total-steps 3000000000 --max-minutes "$minutes" \
-          --run-dir "$run_dir" --checkpoint-every 50 --print-every 5 "${resume[@]}"
+          --run-dir "$run_dir" --checkpoint-every 50 --print-every 5 "${resume[@]}" \
+          ${TRAIN_ARGS:-}
       else
         echo "train $name: skipped, only $train_s s left" >> "$out/steps.txt"
       fi
@@ -90,6 +94,8 @@ fi
 if has bench; then
   step bench_ppo 150 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
     --out "$out/bench_ppo.json"
+  step bench_ppo_2epochs 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+    --num-epochs 2 --out "$out/bench_ppo_2epochs.json"
   step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
     --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
 fi
@@ -99,8 +105,14 @@ if has brax; then
     --total-steps "${BRAX_STEPS:-50000000}" --num-envs 4096 --out "$out/bench_brax.json"
 fi
 
+# Checkpoints are deep folders of many files; a machine that returns only a limited number
+# of shallow files would drop the metrics with them. KEEP_CHECKPOINTS=1 keeps them.
+if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
+  find "$out" -type d -name checkpoints -prune -exec rm -rf {} +
+fi
+
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc mpc40 ppo kinematic brax; do
+for b in dynamic mpc mpc40 ppo ppo_2epochs kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do
