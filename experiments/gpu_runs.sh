@@ -13,13 +13,13 @@
 #          FROM (a run directory of an earlier call) is given; TRAIN_ARGS adds flags of
 #          legnav_jax.train to every run (e.g. "--num-epochs 2");
 #   eval   each trained policy on the 1,100 val episodes, 3 seeds;
-#   bench  the other benchmarks: ppo (end-to-end training steps/s, 4 and 2 epochs) and
-#          kinematic;
+#   bench  the other benchmarks: ppo (end-to-end training steps/s; also 2 epochs, and the
+#          LSTM scan unrolled 8 steps) and kinematic;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 300 s).
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 400 s).
 # OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
 # results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
@@ -66,7 +66,7 @@ if has train || has eval; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
       has eval && reserve=$((reserve + 45 * left))
-      has bench && reserve=$((reserve + 300))
+      has bench && reserve=$((reserve + 400))
       has brax && reserve=$((reserve + 420))
       train_s=$(( (deadline - SECONDS - reserve) / left ))
       resume=()
@@ -96,6 +96,8 @@ if has bench; then
     --out "$out/bench_ppo.json"
   step bench_ppo_2epochs 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
     --num-epochs 2 --out "$out/bench_ppo_2epochs.json"
+  step bench_ppo_unroll8 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+    --sequence-unroll 8 --out "$out/bench_ppo_unroll8.json"
   step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
     --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
 fi
@@ -112,7 +114,7 @@ if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
 fi
 
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc mpc40 ppo ppo_2epochs kinematic brax; do
+for b in dynamic mpc mpc40 ppo ppo_2epochs ppo_unroll8 kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do

@@ -306,6 +306,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rollout-length", type=int)
     p.add_argument("--num-minibatches", type=int)
     p.add_argument("--num-epochs", type=int)
+    p.add_argument("--sequence-unroll", type=int,
+                   help="LSTM time steps per scan iteration of the update (same result)")
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
     p.add_argument("--core-size", type=int, help="LSTM hidden size")
@@ -336,6 +338,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "rollout_length": args.rollout_length,
         "num_minibatches": args.num_minibatches,
         "num_epochs": args.num_epochs,
+        "sequence_unroll": args.sequence_unroll,
         "learning_rate": args.learning_rate,
         "desired_kl": args.desired_kl,
     }

@@ -72,6 +72,8 @@ class PPOConfig:
       lr_min: lower bound of the adaptive learning rate.
       lr_max: upper bound of the adaptive learning rate.
       network: actor-critic sizes.
+      sequence_unroll: time steps per iteration of the LSTM scan in the update
+        (``lax.scan(unroll=...)``); the same result, fewer loop iterations for XLA.
     """
 
     num_envs: int = 64
@@ -94,6 +96,7 @@ class PPOConfig:
     lr_min: float = 1e-5
     lr_max: float = 1e-2
     network: networks.NetworkConfig = networks.NetworkConfig()
+    sequence_unroll: int = 1
 
     def __post_init__(self):
         if self.num_envs < 1 or self.rollout_length < 1:
@@ -106,6 +109,8 @@ class PPOConfig:
                 f"PPOConfig num_envs ({self.num_envs}) must be a multiple of num_minibatches "
                 f"({self.num_minibatches}): minibatches split the rollout by environment"
             )
+        if self.sequence_unroll < 1:
+            raise ValueError(f"PPOConfig sequence_unroll must be >= 1, got {self.sequence_unroll}")
         if self.desired_kl is not None and self.desired_kl <= 0:
             raise ValueError(f"PPOConfig desired_kl must be > 0 or None, got {self.desired_kl}")
 
@@ -354,7 +359,8 @@ def gaussian_kl(
 
 
 def sequence_forward(
-    model: networks.ActorCritic, params: Any, core: networks.CoreState, obs: Any, start: Any
+    model: networks.ActorCritic, params: Any, core: networks.CoreState, obs: Any, start: Any,
+    unroll: int = 1,
 ) -> networks.PolicyOutput:
     """Runs the recurrent policy over sequences, resetting on episode starts.
 
@@ -367,6 +373,7 @@ def sequence_forward(
       core: recurrent state [L, n, F] before the first step.
       obs: observations [T, n, ...] (already normalised).
       start: [T, n] bool episode-start flags.
+      unroll: time steps per scan iteration (the result does not depend on it).
 
     Returns:
       PolicyOutput with mean [T, n, A], log_std [T, A], value [T, n].
@@ -379,7 +386,7 @@ def sequence_forward(
         return model.apply(params, carry, features_t, start_t,
                            method=networks.ActorCritic.core_step)
 
-    _, out = jax.lax.scan(step, core, (features, start))
+    _, out = jax.lax.scan(step, core, (features, start), unroll=unroll)
     return out
 
 
@@ -393,7 +400,7 @@ def ppo_loss(
 ) -> tuple[jax.Array, LossInfo]:
     """Total PPO loss of one sequence minibatch and its diagnostics (local means)."""
     obs = normalize.normalize(obs_stats, batch.obs, config.obs_clip)
-    out = sequence_forward(model, params, batch.core, obs, batch.start)
+    out = sequence_forward(model, params, batch.core, obs, batch.start, config.sequence_unroll)
     log_std = out.log_std[0]
     log_prob = networks.gaussian_log_prob(out.mean, log_std, batch.action)
     log_ratio = log_prob - batch.log_prob

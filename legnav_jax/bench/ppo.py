@@ -79,6 +79,7 @@ def measure(config: train.TrainConfig, iterations: int) -> dict:
         "num_epochs": config.ppo.num_epochs,
         "num_minibatches": config.ppo.num_minibatches,
         "core_size": config.ppo.network.core_size,
+        "sequence_unroll": config.ppo.sequence_unroll,
         "devices": len(mesh.devices.flat),
         "compile_s": round(compile_s, 3),
         "iteration_s": round(iteration_s, 4),
@@ -106,6 +107,8 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--num-minibatches", type=int, default=base_ppo.num_minibatches)
     parser.add_argument("--num-epochs", type=int, default=base_ppo.num_epochs)
     parser.add_argument("--core-size", type=int, default=base_ppo.network.core_size)
+    parser.add_argument("--sequence-unroll", type=int, default=base_ppo.sequence_unroll,
+                        help="LSTM time steps per scan iteration of the update")
     parser.add_argument("--num-scenes", type=int, default=defaults.get("num_scenes"))
     parser.add_argument("--iterations", type=int, default=5 if backend == "gpu" else 2)
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
@@ -119,6 +122,7 @@ def main(argv: list[str]) -> None:
             rollout_length=args.rollout_length,
             num_minibatches=args.num_minibatches,
             num_epochs=args.num_epochs,
+            sequence_unroll=args.sequence_unroll,
             network=dataclasses.replace(base_ppo.network, core_size=args.core_size),
         )
         config = train.TrainConfig(

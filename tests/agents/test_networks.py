@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from legnav_jax.agents import networks, ppo
 from legnav_jax.envs import toy
@@ -30,7 +31,8 @@ def _model_and_params(tiny_config):
     return model, params
 
 
-def test_sequence_forward_equals_step_by_step_rollout(tiny_config):
+@pytest.mark.parametrize("unroll", [1, 4])  # 4 does not divide the 6 steps
+def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll):
     model, params = _model_and_params(tiny_config)
     steps, batch = 6, 3
     obs = _obs(jax.random.PRNGKey(2), steps, batch)
@@ -39,7 +41,8 @@ def test_sequence_forward_equals_step_by_step_rollout(tiny_config):
         cell=jax.random.normal(jax.random.PRNGKey(3), (1, batch, 32)),
         hidden=jax.random.normal(jax.random.PRNGKey(4), (1, batch, 32)),
     )
-    seq = jax.jit(ppo.sequence_forward, static_argnums=0)(model, params, core0, obs, start)
+    seq = jax.jit(ppo.sequence_forward, static_argnums=(0, 5))(model, params, core0, obs,
+                                                              start, unroll)
 
     apply = jax.jit(model.apply)
     core = core0
