@@ -14,7 +14,7 @@ def payload():
     written = []
     payload = bench_mpc.run(cfg, on_row=lambda p: written.append(json.dumps(p)))
     # The payload so far is handed out after every batch size (main writes it then).
-    assert len(written) == 1 and json.loads(written[0])["results"][0]["batch"] == 2
+    assert len(written) == 1 and json.loads(written[0])["results"][0]["controller"]["batch"] == 2
     return payload
 
 
