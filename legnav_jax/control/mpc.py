@@ -320,7 +320,7 @@ WARM_SOLVER = qp_lib.ADMMConfig(iterations=60, rho_updates=2)
 
 Every tick starts from the last tick's solution shifted by one MPC step, so few iterations
 are left to do. In 20 s closed-loop walks on the CPU (all three robots; standing, three
-random commands, a lateral push: 500 ticks sampled each), every sampled tick converged at
+random commands, a lateral push: 475 ticks sampled each), every sampled tick converged at
 60 iterations with 2 rho updates, as at 120 with 3; at 40 with 1, 99.8% did (A1, Spot)
 and every controller bar was still met.
 """
