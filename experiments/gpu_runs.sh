@@ -13,13 +13,15 @@
 #          FROM (a run directory of an earlier call) is given; TRAIN_ARGS adds flags of
 #          legnav_jax.train to every run (e.g. "--num-epochs 2");
 #   eval   each trained policy on the 1,100 val episodes, 3 seeds;
-#   bench  the other benchmarks: ppo (end-to-end training steps/s; also 2 epochs, and the
-#          LSTM scan unrolled 8 steps) and kinematic;
+#   bench  the other benchmarks: the stage ppo, and kinematic;
+#   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
+#          2 minibatches, 2 epochs, and the LSTM scan unrolled 8 steps;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 400 s).
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 400 s,
+# ppo 350 s, brax 420 s).
 # OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
 # results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
@@ -66,7 +68,7 @@ if has train || has eval; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
       has eval && reserve=$((reserve + 45 * left))
-      has bench && reserve=$((reserve + 400))
+      if has bench; then reserve=$((reserve + 400)); elif has ppo; then reserve=$((reserve + 350)); fi
       has brax && reserve=$((reserve + 420))
       train_s=$(( (deadline - SECONDS - reserve) / left ))
       resume=()
@@ -91,13 +93,17 @@ if has train || has eval; then
   done
 fi
 
-if has bench; then
-  step bench_ppo 150 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
-    --out "$out/bench_ppo.json"
-  step bench_ppo_2epochs 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+if has bench || has ppo; then
+  step bench_ppo 120 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+    --breakdown --out "$out/bench_ppo.json"
+  step bench_ppo_2minibatches 90 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
+    --iterations 3 --num-minibatches 2 --breakdown --out "$out/bench_ppo_2minibatches.json"
+  step bench_ppo_2epochs 70 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
     --num-epochs 2 --out "$out/bench_ppo_2epochs.json"
-  step bench_ppo_unroll8 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+  step bench_ppo_unroll8 70 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
     --sequence-unroll 8 --out "$out/bench_ppo_unroll8.json"
+fi
+if has bench; then
   step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
     --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
 fi
@@ -114,8 +120,8 @@ if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
 fi
 
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc mpc40 ppo ppo_2epochs ppo_unroll8 kinematic brax; do
-  [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 5 "$out/bench_$b.log" | cut -c1-400
+for b in dynamic mpc mpc40 ppo ppo_2minibatches ppo_2epochs ppo_unroll8 kinematic brax; do
+  [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 6 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do
   [ -e "$log" ] || continue

@@ -17,8 +17,9 @@ from typing import Any
 import jax
 import orbax.checkpoint as ocp
 
-FORMAT_VERSION = 1
-"""Bumped when the checkpoint layout changes; older checkpoints are refused."""
+FORMAT_VERSION = 2
+"""Bumped when the checkpoint layout changes; older checkpoints are refused. 2: the LSTM
+layers hold one input kernel, one recurrent kernel and one bias (was flax's per-gate cells)."""
 
 
 class Checkpointer:

@@ -135,12 +135,59 @@ class ObsEncoder(nn.Module):
         return jnp.concatenate([visual, goal, prev], axis=-1)
 
 
+def _blockwise_orthogonal(key: jax.Array, shape: tuple[int, ...], dtype: Any = jnp.float32):
+    """[H, 4H] recurrent kernel: four independent orthogonal [H, H] blocks, one per gate."""
+    rows, cols = shape
+    blocks = [nn.initializers.orthogonal()(k, (rows, rows), dtype)
+              for k in jax.random.split(key, cols // rows)]
+    return jnp.concatenate(blocks, axis=-1)
+
+
+class LSTMLayer(nn.Module):
+    """One LSTM layer, with the input projection split from the recurrence.
+
+    i, f, g, o = split(x W_x + b + h W_h); c' = sigmoid(f) c + sigmoid(i) tanh(g);
+    h' = sigmoid(o) tanh(c'). :meth:`input_gates` is per time step and has no recurrence,
+    so a sequence forward computes it for all T x n inputs in one matmul and scans only
+    :meth:`recur` (one [n, H] x [H, 4H] matmul per step), as cuDNN's LSTM does.
+
+    Attributes:
+      input_size: width of the layer's input x.
+      features: H, the hidden size.
+    """
+
+    input_size: int
+    features: int
+
+    def setup(self):
+        gates = 4 * self.features
+        self.input_kernel = self.param(
+            "input_kernel", nn.initializers.lecun_normal(), (self.input_size, gates)
+        )
+        self.recurrent_kernel = self.param(
+            "recurrent_kernel", _blockwise_orthogonal, (self.features, gates)
+        )
+        self.bias = self.param("bias", nn.initializers.zeros_init(), (gates,))
+
+    def input_gates(self, x: jax.Array) -> jax.Array:
+        """[..., input_size] -> [..., 4H] input part of the gate pre-activations."""
+        return x @ self.input_kernel + self.bias
+
+    def recur(self, carry: tuple[jax.Array, jax.Array], gates_x: jax.Array):
+        """One step: ((c, h) [B, H] each, gates_x [B, 4H]) -> (c', h')."""
+        cell, hidden = carry
+        i, f, g, o = jnp.split(gates_x + hidden @ self.recurrent_kernel, 4, axis=-1)
+        cell = nn.sigmoid(f) * cell + nn.sigmoid(i) * jnp.tanh(g)
+        return cell, nn.sigmoid(o) * jnp.tanh(cell)
+
+
 class ActorCritic(nn.Module):
     """One recurrent step: (core, obs, start) -> (core, PolicyOutput).
 
-    The step is split into :meth:`encode` (per observation, no recurrence) and
-    :meth:`core_step` (LSTM and heads), so a sequence forward can encode all T x n
-    observations in one batched call and scan only the LSTM over time.
+    The step is split into :meth:`encode` (per observation, no recurrence), the LSTM
+    layers' :meth:`input_gates` (per step) and :meth:`recur` (the recurrence), and
+    :meth:`heads` (per step), so :func:`sequence_forward` runs everything but the
+    recurrence as batched calls over all T x n steps and scans only :meth:`recur`.
 
     Attributes:
       config: network sizes.
@@ -153,8 +200,10 @@ class ActorCritic(nn.Module):
     def setup(self):
         cfg = self.config
         self.encoder = ObsEncoder(cfg)
+        feature_size = cfg.visual_size + 2 * cfg.embed_size
         self.cells = [
-            nn.OptimizedLSTMCell(cfg.core_size, name=f"lstm_{layer}")
+            LSTMLayer(feature_size if layer == 0 else cfg.core_size, cfg.core_size,
+                      name=f"lstm_{layer}")
             for layer in range(cfg.core_layers)
         ]
         self.policy_head = nn.Dense(
@@ -172,6 +221,20 @@ class ActorCritic(nn.Module):
         features = self.encoder(flat)
         return features.reshape(lead + features.shape[-1:])
 
+    def input_gates(self, layer: int, x: jax.Array) -> jax.Array:
+        """Input part [..., 4 core_size] of LSTM layer ``layer``'s gates, any batch axes."""
+        return self.cells[layer].input_gates(x)
+
+    def recur(self, layer: int, carry: tuple[jax.Array, jax.Array], gates_x: jax.Array):
+        """One recurrent step of LSTM layer ``layer``: ((c, h), gates_x) -> (c', h')."""
+        return self.cells[layer].recur(carry, gates_x)
+
+    def heads(self, x: jax.Array) -> PolicyOutput:
+        """Top-layer hidden state [..., core_size] -> policy mean [..., A] and value [...]."""
+        mean = jnp.tanh(self.policy_head(x))
+        value = self.value_head(x)[..., 0]
+        return PolicyOutput(mean=mean, log_std=self.log_std, value=value)
+
     def core_step(self, core: CoreState, features: jax.Array, start: jax.Array):
         """Args:
           core: recurrent state, arrays [L, B, core_size].
@@ -186,14 +249,12 @@ class ActorCritic(nn.Module):
         cell, hidden = core.cell * keep, core.hidden * keep
         x = features
         new_cells, new_hiddens = [], []
-        for layer, lstm in enumerate(self.cells):
-            (c, h), x = lstm((cell[layer], hidden[layer]), x)
+        for layer in range(len(self.cells)):
+            c, x = self.recur(layer, (cell[layer], hidden[layer]), self.input_gates(layer, x))
             new_cells.append(c)
-            new_hiddens.append(h)
-        mean = jnp.tanh(self.policy_head(x))
-        value = self.value_head(x)[:, 0]
+            new_hiddens.append(x)
         new_core = CoreState(cell=jnp.stack(new_cells), hidden=jnp.stack(new_hiddens))
-        return new_core, PolicyOutput(mean=mean, log_std=self.log_std, value=value)
+        return new_core, self.heads(x)
 
     def __call__(self, core: CoreState, obs: Any, start: jax.Array):
         """Args:
@@ -205,6 +266,58 @@ class ActorCritic(nn.Module):
           (core, PolicyOutput) after this step.
         """
         return self.core_step(core, self.encode(obs), start)
+
+
+def sequence_forward(
+    model: ActorCritic, params: Any, core: CoreState, obs: Any, start: jax.Array,
+    unroll: int = 1,
+) -> PolicyOutput:
+    """Runs the recurrent policy over sequences, resetting on episode starts.
+
+    Equal to :meth:`ActorCritic.__call__` step by step, but only the recurrence is
+    sequential: the CNN (:meth:`ActorCritic.encode`) runs on all T x n observations in one
+    batched call, then :func:`recurrent_forward`.
+
+    Args:
+      model: the actor-critic.
+      params: its parameters.
+      core: recurrent state [L, n, core_size] before the first step.
+      obs: observations [T, n, ...] (already normalised).
+      start: [T, n] bool episode-start flags.
+      unroll: time steps per scan iteration (the result does not depend on it).
+
+    Returns:
+      PolicyOutput with mean [T, n, A], log_std [A], value [T, n].
+    """
+    features = model.apply(params, obs, method=ActorCritic.encode)
+    return recurrent_forward(model, params, core, features, start, unroll)
+
+
+def recurrent_forward(
+    model: ActorCritic, params: Any, core: CoreState, features: jax.Array, start: jax.Array,
+    unroll: int = 1,
+) -> PolicyOutput:
+    """The LSTM stack and heads over encoded sequences ``features`` [T, n, F].
+
+    Each layer's input projection is one matmul over all T x n steps; the layers are
+    scanned over time one after the other (``lax.scan``, ``unroll`` steps per iteration),
+    each step one [n, H] x [H, 4H] matmul; the heads run batched on the top layer's
+    hidden states. Arguments and result as in :func:`sequence_forward`.
+    """
+    x = features
+    keep = (~start)[..., None].astype(jnp.float32)
+    for layer in range(model.config.core_layers):
+        gates_x = model.apply(params, layer, x, method=ActorCritic.input_gates)
+
+        def step(carry, inputs, layer=layer):
+            gates_t, keep_t = inputs
+            carry = model.apply(params, layer, (carry[0] * keep_t, carry[1] * keep_t), gates_t,
+                                method=ActorCritic.recur)
+            return carry, carry[1]
+
+        _, x = jax.lax.scan(step, (core.cell[layer], core.hidden[layer]), (gates_x, keep),
+                            unroll=unroll)
+    return model.apply(params, x, method=ActorCritic.heads)
 
 
 def gaussian_log_prob(mean: jax.Array, log_std: jax.Array, action: jax.Array) -> jax.Array:

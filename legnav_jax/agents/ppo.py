@@ -358,38 +358,6 @@ def gaussian_kl(
     )
 
 
-def sequence_forward(
-    model: networks.ActorCritic, params: Any, core: networks.CoreState, obs: Any, start: Any,
-    unroll: int = 1,
-) -> networks.PolicyOutput:
-    """Runs the recurrent policy over sequences, resetting on episode starts.
-
-    All T x n observations are encoded in one batched call (the CNN has no recurrence);
-    only the LSTM and the heads are scanned over time.
-
-    Args:
-      model: the actor-critic.
-      params: its parameters.
-      core: recurrent state [L, n, F] before the first step.
-      obs: observations [T, n, ...] (already normalised).
-      start: [T, n] bool episode-start flags.
-      unroll: time steps per scan iteration (the result does not depend on it).
-
-    Returns:
-      PolicyOutput with mean [T, n, A], log_std [T, A], value [T, n].
-    """
-
-    features = model.apply(params, obs, method=networks.ActorCritic.encode)
-
-    def step(carry: networks.CoreState, inputs: tuple[jax.Array, jax.Array]):
-        features_t, start_t = inputs
-        return model.apply(params, carry, features_t, start_t,
-                           method=networks.ActorCritic.core_step)
-
-    _, out = jax.lax.scan(step, core, (features, start), unroll=unroll)
-    return out
-
-
 def ppo_loss(
     params: Any,
     config: PPOConfig,
@@ -400,8 +368,9 @@ def ppo_loss(
 ) -> tuple[jax.Array, LossInfo]:
     """Total PPO loss of one sequence minibatch and its diagnostics (local means)."""
     obs = normalize.normalize(obs_stats, batch.obs, config.obs_clip)
-    out = sequence_forward(model, params, batch.core, obs, batch.start, config.sequence_unroll)
-    log_std = out.log_std[0]
+    out = networks.sequence_forward(model, params, batch.core, obs, batch.start,
+                                   config.sequence_unroll)
+    log_std = out.log_std
     log_prob = networks.gaussian_log_prob(out.mean, log_std, batch.action)
     log_ratio = log_prob - batch.log_prob
     ratio = jnp.exp(log_ratio)

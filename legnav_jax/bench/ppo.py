@@ -7,6 +7,10 @@ Each row times whole training iterations (one jitted call: the rollout scan, GAE
 all epoch/minibatch updates), data parallel over every local device, after a first call
 that compiles. The same iteration's rollout alone is timed too, so the share of the
 update is visible. Sizes default to the train command's device preset.
+
+``--breakdown`` also times the parts of one gradient step on one real minibatch (one
+device): the whole step (loss, gradient, Adam), the depth CNN's forward + backward, and
+the LSTM recurrence + heads' forward + backward, so the update's cost can be placed.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
-from legnav_jax.agents import ppo
+from legnav_jax.agents import networks, normalize, ppo
 from legnav_jax.bench.common import block, device_info, write_result
 
 
@@ -37,7 +41,72 @@ def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState,
     return jax.lax.psum(total, ppo.AXIS)
 
 
-def measure(config: train.TrainConfig, iterations: int) -> dict:
+def _median_ms(fn, *args, repeats: int) -> float:
+    """Median wall time of ``fn(*args)`` in ms, after one call that compiles."""
+    block(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        block(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return 1e3 * sorted(times)[len(times) // 2]
+
+
+def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
+              repeats: int = 5) -> dict:
+    """Times of one gradient step and of its parts on the first minibatch of a rollout.
+
+    Returns ms for ``grad_step`` (loss + gradient + Adam), ``encoder`` (CNN and
+    embeddings, forward + backward) and ``recurrence`` (LSTM layers and heads, forward +
+    backward, including the gradient into the features), and the step's count per
+    iteration, ``grad_steps_per_iteration`` (epochs x minibatches).
+    """
+    cfg = config.ppo
+    model = ppo.make_model(cfg, env.action_size)
+    num_local = state.start.shape[0]
+    local = jax.device_get(state)  # one device: plain jit, no mesh
+    params, obs_stats = local.params, local.obs_stats
+
+    @jax.jit
+    def first_minibatch(state, key):
+        carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
+        _, tr, last_value = ppo.rollout(
+            cfg, ppo.batched_env(env), model, env_params, state.params, state.obs_stats, carry,
+            key,
+        )
+        advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
+                                    tr.bootstrap_value, cfg.gamma, cfg.gae_lambda)
+        indices = ppo.minibatch_indices(key, num_local, cfg.num_minibatches, None)
+        batches = ppo.make_minibatches(tr, advantage, target, state.core, indices)
+        return jax.tree_util.tree_map(lambda x: x[0], batches)
+
+    batch = block(first_minibatch(local, jax.random.PRNGKey(0)))
+    obs = normalize.normalize(obs_stats, batch.obs, cfg.obs_clip)
+    carry = ppo.UpdateCarry(params=params, opt_state=local.opt_state, lr=local.lr)
+    grad_step = jax.jit(functools.partial(ppo.update_minibatch, cfg, model, obs_stats, None))
+
+    def encoder_loss(params, obs):
+        return model.apply(params, obs, method=networks.ActorCritic.encode).sum()
+
+    def recurrence_loss(params, features):
+        out = networks.recurrent_forward(model, params, batch.core, features, batch.start,
+                                         cfg.sequence_unroll)
+        return out.value.sum() + out.mean.sum()
+
+    features = jax.jit(functools.partial(model.apply, method=networks.ActorCritic.encode))(
+        params, obs)
+    return {
+        "minibatch_envs": int(batch.start.shape[1]),
+        "grad_steps_per_iteration": cfg.num_epochs * cfg.num_minibatches,
+        "grad_step_ms": round(_median_ms(grad_step, carry, batch, repeats=repeats), 3),
+        "encoder_ms": round(_median_ms(jax.jit(jax.grad(encoder_loss)), params, obs,
+                                       repeats=repeats), 3),
+        "recurrence_ms": round(_median_ms(jax.jit(jax.grad(recurrence_loss, (0, 1))), params,
+                                          features, repeats=repeats), 3),
+    }
+
+
+def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = False) -> dict:
     """Compile time and steps/s of training iterations and of rollouts alone."""
     mesh = parallel.make_mesh()
     env, env_params = train.make_env(config, num_scenes=config.num_scenes)
@@ -70,6 +139,7 @@ def measure(config: train.TrainConfig, iterations: int) -> dict:
     rollout_s = time.perf_counter() - t0
 
     steps = config.ppo.steps_per_iteration
+    parts = breakdown(config, env, env_params, state) if with_breakdown else {}
     return {
         "env": config.env,
         "robot": config.robot,
@@ -87,6 +157,7 @@ def measure(config: train.TrainConfig, iterations: int) -> dict:
         "rollout_steps_per_s": steps / rollout_s,
         "update_share": max(0.0, 1.0 - rollout_s / iteration_s),
         "last_success": float(metrics["episode/success"]),
+        **parts,
     }
 
 
@@ -111,6 +182,8 @@ def main(argv: list[str]) -> None:
                         help="LSTM time steps per scan iteration of the update")
     parser.add_argument("--num-scenes", type=int, default=defaults.get("num_scenes"))
     parser.add_argument("--iterations", type=int, default=5 if backend == "gpu" else 2)
+    parser.add_argument("--breakdown", action="store_true",
+                        help="also time a gradient step and its CNN / LSTM parts")
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
 
@@ -129,7 +202,7 @@ def main(argv: list[str]) -> None:
             robot=args.robot, env=args.env, sim=args.sim, num_scenes=args.num_scenes,
             ppo=ppo_config,
         )
-        row = measure(config, args.iterations)
+        row = measure(config, args.iterations, args.breakdown)
         rows.append(row)
         print(json.dumps(row), flush=True)
     path = write_result(f"ppo_{args.env}", {"rows": rows}, args.out)
@@ -138,4 +211,9 @@ def main(argv: list[str]) -> None:
     for r in rows:
         print(f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['compile_s']:>10.2f} "
               f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}")
+        if "grad_step_ms" in r:
+            print(f"        gradient step {r['grad_step_ms']:.1f} ms x "
+                  f"{r['grad_steps_per_iteration']} per iteration ({r['minibatch_envs']} envs x "
+                  f"T): CNN fwd+bwd {r['encoder_ms']:.1f} ms, LSTM+heads fwd+bwd "
+                  f"{r['recurrence_ms']:.1f} ms")
     print(f"written to {path}")

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from legnav_jax.agents import networks, ppo
+from legnav_jax.agents import networks
 from legnav_jax.envs import toy
 
 
@@ -21,28 +24,28 @@ def _obs(key, steps, batch):
     )
 
 
-def _model_and_params(tiny_config):
-    model = networks.ActorCritic(tiny_config.network, 3)
+def _model_and_params(network):
+    model = networks.ActorCritic(network, 3)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(0), 1, 2))
     params = model.init(
-        jax.random.PRNGKey(1), networks.initial_core(tiny_config.network, 2), obs,
-        jnp.ones(2, bool),
+        jax.random.PRNGKey(1), networks.initial_core(network, 2), obs, jnp.ones(2, bool),
     )
     return model, params
 
 
-@pytest.mark.parametrize("unroll", [1, 4])  # 4 does not divide the 6 steps
-def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll):
-    model, params = _model_and_params(tiny_config)
+@pytest.mark.parametrize(("unroll", "layers"), [(1, 1), (4, 1), (1, 2)])  # 4 does not divide 6
+def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll, layers):
+    network = dataclasses.replace(tiny_config.network, core_layers=layers)
+    model, params = _model_and_params(network)
     steps, batch = 6, 3
     obs = _obs(jax.random.PRNGKey(2), steps, batch)
     start = jnp.zeros((steps, batch), bool).at[0, 0].set(True).at[3, 1].set(True)
     core0 = networks.CoreState(
-        cell=jax.random.normal(jax.random.PRNGKey(3), (1, batch, 32)),
-        hidden=jax.random.normal(jax.random.PRNGKey(4), (1, batch, 32)),
+        cell=jax.random.normal(jax.random.PRNGKey(3), (layers, batch, 32)),
+        hidden=jax.random.normal(jax.random.PRNGKey(4), (layers, batch, 32)),
     )
-    seq = jax.jit(ppo.sequence_forward, static_argnums=(0, 5))(model, params, core0, obs,
-                                                              start, unroll)
+    seq = jax.jit(networks.sequence_forward, static_argnums=(0, 5))(model, params, core0, obs,
+                                                                   start, unroll)
 
     apply = jax.jit(model.apply)
     core = core0
@@ -54,7 +57,7 @@ def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll):
 
 
 def test_episode_start_resets_the_core(tiny_config):
-    model, params = _model_and_params(tiny_config)
+    model, params = _model_and_params(tiny_config.network)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(5), 1, 2))
     zero = networks.initial_core(tiny_config.network, 2)
     noisy = networks.CoreState(cell=zero.cell + 3.0, hidden=zero.hidden - 2.0)
@@ -68,8 +71,40 @@ def test_episode_start_resets_the_core(tiny_config):
 
 
 def test_policy_mean_is_inside_the_action_box(tiny_config):
-    model, params = _model_and_params(tiny_config)
+    model, params = _model_and_params(tiny_config.network)
     obs = jax.tree_util.tree_map(lambda x: 100.0 * x[0], _obs(jax.random.PRNGKey(6), 1, 2))
     _, out = model.apply(params, networks.initial_core(tiny_config.network, 2), obs,
                          jnp.ones(2, bool))
     assert out.mean.shape == (2, 3) and np.all(np.abs(out.mean) <= 1.0)
+
+
+def test_lstm_layer_is_the_standard_lstm():
+    """Our split LSTM equals flax's LSTMCell given the same weights (gate order i, f, g, o)."""
+    size, features, batch = 5, 4, 3
+    layer = networks.LSTMLayer(size, features)
+    x = jax.random.normal(jax.random.PRNGKey(7), (batch, size))
+    carry = (jax.random.normal(jax.random.PRNGKey(8), (batch, features)),
+             jax.random.normal(jax.random.PRNGKey(9), (batch, features)))
+    params = layer.init(jax.random.PRNGKey(10), x, method=networks.LSTMLayer.input_gates)
+    params = jax.tree_util.tree_map(
+        lambda p: p + jax.random.uniform(jax.random.PRNGKey(11), p.shape), params
+    )  # non-zero bias
+    ours = layer.apply(params, carry, layer.apply(params, x, method=layer.input_gates),
+                       method=layer.recur)
+
+    p = params["params"]
+    blocks = lambda w: jnp.split(w, 4, axis=-1)  # noqa: E731
+    flax_params = {}
+    for name, wx, wh, b in zip("ifgo", blocks(p["input_kernel"]), blocks(p["recurrent_kernel"]),
+                               blocks(p["bias"]), strict=True):
+        flax_params["i" + name] = {"kernel": wx}
+        flax_params["h" + name] = {"kernel": wh, "bias": b}
+    reference, _ = nn.LSTMCell(features).apply({"params": flax_params}, carry, x)
+    for got, want in zip(ours, reference, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+
+
+def test_recurrent_kernel_blocks_are_orthogonal():
+    kernel = networks._blockwise_orthogonal(jax.random.PRNGKey(0), (6, 24))
+    for block in jnp.split(kernel, 4, axis=-1):
+        np.testing.assert_allclose(block.T @ block, np.eye(6), atol=1e-5)
