@@ -35,8 +35,11 @@ from legnav_jax.logging import RunLogger
 ENVS = ("pointnav", "toy")
 """Environments the command line trains on."""
 
-RESUME_MAY_CHANGE = frozenset({"total_steps", "checkpoint_every", "print_every"})
-"""Config fields a resumed run may change; any other difference is refused."""
+RESUME_MAY_CHANGE = frozenset({
+    "total_steps", "checkpoint_every", "print_every", "ppo.sequence_unroll", "ppo.update_unroll",
+})
+"""Config fields a resumed run may change (the loop unrolls change how XLA runs the update,
+not its result); any other difference is refused."""
 
 NOISE_MODEL_COPY = "noise_model.json"
 """A run trained with a fitted noise model (``--noise path.json``) keeps a copy of it
@@ -134,14 +137,15 @@ def preset(backend: str, env: str) -> dict[str, Any]:
     does for massively parallel PPO: a 524k-step batch gives few updates per sample, and
     a fixed 2.5e-4 (tuned for DD-PPO's 32k-step batches) learns slowly there.
     CPU: 32 environments, 32-step rollouts, a small network, a higher learning rate and
-    (PointNav) 4 scenes, so that learning shows within minutes on two cores.
+    (PointNav) 4 scenes, so that learning shows within minutes on two cores; the update's
+    loops unrolled (``update_unroll``: XLA:CPU runs convolutions in loops slowly).
     """
     if backend in ("gpu", "tpu", "cuda", "rocm"):
         return {"ppo": ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
                                          desired_kl=0.01)}
     cpu = ppo_lib.PPOConfig(
         num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
-        network=CPU_NETWORK,
+        network=CPU_NETWORK, update_unroll=True,
     )
     overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 300_000, "checkpoint_every": 20}
     if env == "pointnav":
@@ -308,6 +312,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--num-epochs", type=int)
     p.add_argument("--sequence-unroll", type=int,
                    help="LSTM time steps per scan iteration of the update (same result)")
+    p.add_argument("--update-unroll", action=argparse.BooleanOptionalAction,
+                   help="unroll the update's epoch/minibatch loops (same result; the CPU "
+                        "preset's default)")
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
     p.add_argument("--core-size", type=int, help="LSTM hidden size")
@@ -339,6 +346,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "num_minibatches": args.num_minibatches,
         "num_epochs": args.num_epochs,
         "sequence_unroll": args.sequence_unroll,
+        "update_unroll": args.update_unroll,
         "learning_rate": args.learning_rate,
         "desired_kl": args.desired_kl,
     }

@@ -170,7 +170,8 @@ def check_compatible(
       meta: the checkpoint's metadata (``robot`` and ``config``).
       robot: the robot of the run being resumed.
       config: the run's config as a JSON-like dict (nested dicts allowed).
-      may_change: top-level config keys allowed to differ (e.g. total_steps).
+      may_change: config keys allowed to differ: top-level (``total_steps``, with
+        everything below it) or dotted paths (``ppo.update_unroll``).
 
     Raises:
       ValueError: naming the differing values, the checkpoint's and the run's.
@@ -184,7 +185,7 @@ def check_compatible(
     differences = [
         f"{path}: checkpoint {a!r}, this run {b!r}"
         for path, a, b in _diff(saved, config, "")
-        if path.split(".")[0] not in may_change
+        if not any(path == key or path.startswith(key + ".") for key in may_change)
     ]
     if differences:
         raise ValueError(

@@ -74,6 +74,10 @@ class PPOConfig:
       network: actor-critic sizes.
       sequence_unroll: time steps per iteration of the LSTM scan in the update
         (``lax.scan(unroll=...)``); the same result, fewer loop iterations for XLA.
+      update_unroll: unroll the epoch and minibatch loops of the update (the same
+        result). It compiles longer, but XLA:CPU runs convolutions in a loop body many
+        times slower than outside one (jax-ml/jax#12868; about 8x for our CNN's
+        gradient), so the CPU preset turns it on.
     """
 
     num_envs: int = 64
@@ -97,6 +101,7 @@ class PPOConfig:
     lr_max: float = 1e-2
     network: networks.NetworkConfig = networks.NetworkConfig()
     sequence_unroll: int = 1
+    update_unroll: bool = False
 
     def __post_init__(self):
         if self.num_envs < 1 or self.rollout_length < 1:
@@ -607,7 +612,7 @@ def update_epoch(
     )
     batches = make_minibatches(transitions, advantage, target, core, indices)
     step = functools.partial(update_minibatch, config, model, obs_stats, axis_name)
-    return jax.lax.scan(step, carry, batches)
+    return jax.lax.scan(step, carry, batches, unroll=config.update_unroll)
 
 
 def explained_variance(value: jax.Array, target: jax.Array, axis_name: str | None) -> jax.Array:
@@ -672,7 +677,8 @@ def train_iteration(
         target, state.core,
     )
     update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
-    update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs))
+    update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs),
+                                 unroll=config.update_unroll)
     obs_stats = normalize.update_stats(state.obs_stats, transitions.obs, axis_name)
 
     metrics = {

@@ -150,6 +150,7 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
         "num_minibatches": config.ppo.num_minibatches,
         "core_size": config.ppo.network.core_size,
         "sequence_unroll": config.ppo.sequence_unroll,
+        "update_unroll": config.ppo.update_unroll,
         "devices": len(mesh.devices.flat),
         "compile_s": round(compile_s, 3),
         "iteration_s": round(iteration_s, 4),
@@ -180,6 +181,9 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--core-size", type=int, default=base_ppo.network.core_size)
     parser.add_argument("--sequence-unroll", type=int, default=base_ppo.sequence_unroll,
                         help="LSTM time steps per scan iteration of the update")
+    parser.add_argument("--update-unroll", action=argparse.BooleanOptionalAction,
+                        default=base_ppo.update_unroll,
+                        help="unroll the update's epoch and minibatch loops")
     parser.add_argument("--num-scenes", type=int, default=defaults.get("num_scenes"))
     parser.add_argument("--iterations", type=int, default=5 if backend == "gpu" else 2)
     parser.add_argument("--breakdown", action="store_true",
@@ -196,6 +200,7 @@ def main(argv: list[str]) -> None:
             num_minibatches=args.num_minibatches,
             num_epochs=args.num_epochs,
             sequence_unroll=args.sequence_unroll,
+            update_unroll=args.update_unroll,
             network=dataclasses.replace(base_ppo.network, core_size=args.core_size),
         )
         config = train.TrainConfig(

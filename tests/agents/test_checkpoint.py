@@ -71,6 +71,14 @@ def test_compatibility_check_allows_listed_changes_only():
         checkpoint.check_compatible(
             meta, "spot", {"total_steps": 10, "ppo": {"gamma": 0.9}}, frozenset()
         )
+    # A dotted key allows that field only, not its siblings or a prefix of its name.
+    checkpoint.check_compatible(
+        meta, "spot", {"total_steps": 10, "ppo": {"gamma": 0.9}}, frozenset({"ppo.gamma"})
+    )
+    with pytest.raises(ValueError, match="ppo.gamma"):
+        checkpoint.check_compatible(
+            meta, "spot", {"total_steps": 10, "ppo": {"gamma": 0.9}}, frozenset({"ppo.gam"})
+        )
 
 
 def test_missing_checkpoint_raises(tmp_path):

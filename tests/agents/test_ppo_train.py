@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import jax
 import numpy as np
 import pytest
@@ -48,3 +51,21 @@ def test_iteration_is_vmappable_over_seeds(toy_env, micro_config):
     assert metrics["loss/value"].shape == (2,)
     assert states.iteration.shape == (2,)
     assert states.env_state.obs.depth.shape[:2] == (2, micro_config.num_envs)
+
+
+def test_unrolled_update_gives_the_same_iteration(toy_env, micro_config):
+    """``update_unroll`` only changes how XLA runs the epochs: the same parameters after."""
+    env, params = toy_env
+    state = ppo.init_train_state(micro_config, env, params, jax.random.PRNGKey(4))
+    results = []
+    for unrolled in (False, True):
+        config = dataclasses.replace(micro_config, update_unroll=unrolled)
+        new, metrics = jax.jit(functools.partial(ppo.train_iteration, config, env))(
+            params, state, _key(0))
+        results.append((jax.tree_util.tree_leaves(new.params), float(metrics["loss/value"])))
+    (looped, loss_looped), (unrolled, loss_unrolled) = results
+    before = jax.tree_util.tree_leaves(state.params)
+    assert max(float(np.max(np.abs(a - b))) for a, b in zip(looped, before, strict=True)) > 1e-4
+    for a, b in zip(looped, unrolled, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-5)
+    assert abs(loss_looped - loss_unrolled) < 1e-5
