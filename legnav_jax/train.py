@@ -147,7 +147,7 @@ def preset(backend: str, env: str) -> dict[str, Any]:
         num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
         network=CPU_NETWORK, update_unroll=True,
     )
-    overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 300_000, "checkpoint_every": 20}
+    overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 1_000_000, "checkpoint_every": 50}
     if env == "pointnav":
         overrides["num_scenes"] = 4
     else:
