@@ -68,7 +68,7 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
     params, obs_stats = local.params, local.obs_stats
 
     @jax.jit
-    def first_minibatch(state, key):
+    def first_minibatch(env_params, state, key):
         carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
         _, tr, last_value = ppo.rollout(
             cfg, ppo.batched_env(env), model, env_params, state.params, state.obs_stats, carry,
@@ -80,7 +80,7 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
         batches = ppo.make_minibatches(tr, advantage, target, state.core, indices)
         return jax.tree_util.tree_map(lambda x: x[0], batches)
 
-    batch = block(first_minibatch(local, jax.random.PRNGKey(0)))
+    batch = block(first_minibatch(env_params, local, jax.random.PRNGKey(0)))
     obs = normalize.normalize(obs_stats, batch.obs, cfg.obs_clip)
     carry = ppo.UpdateCarry(params=params, opt_state=local.opt_state, lr=local.lr)
     grad_step = jax.jit(functools.partial(ppo.update_minibatch, cfg, model, obs_stats, None))
