@@ -312,6 +312,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--num-epochs", type=int)
     p.add_argument("--sequence-unroll", type=int,
                    help="LSTM time steps per scan iteration of the update (same result)")
+    p.add_argument("--sequence-length", type=int,
+                   help="time steps of the update's training sequences (truncated BPTT; "
+                        "default the whole rollout)")
     p.add_argument("--update-unroll", action=argparse.BooleanOptionalAction,
                    help="unroll the update's epoch/minibatch loops (same result; the CPU "
                         "preset's default)")
@@ -347,6 +350,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "num_epochs": args.num_epochs,
         "sequence_unroll": args.sequence_unroll,
         "update_unroll": args.update_unroll,
+        "sequence_length": args.sequence_length,
         "learning_rate": args.learning_rate,
         "desired_kl": args.desired_kl,
     }

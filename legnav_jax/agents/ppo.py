@@ -74,6 +74,12 @@ class PPOConfig:
       network: actor-critic sizes.
       sequence_unroll: time steps per iteration of the LSTM scan in the update
         (``lax.scan(unroll=...)``); the same result, fewer loop iterations for XLA.
+      sequence_length: time steps of the update's training sequences (truncated
+        backpropagation through time); None: the whole rollout. Shorter sequences cut
+        each rollout into rollout_length / sequence_length chunks that start from the
+        recurrent state the rollout had there, so the LSTM scan runs that many times
+        fewer sequential steps over proportionally more sequences. A minibatch holds the
+        same environments (all of their chunks) either way.
       update_unroll: unroll the epoch and minibatch loops of the update (the same
         result). It compiles longer, but XLA:CPU runs convolutions in a loop body many
         times slower than outside one (jax-ml/jax#12868; about 8x for our CNN's
@@ -101,6 +107,7 @@ class PPOConfig:
     lr_max: float = 1e-2
     network: networks.NetworkConfig = networks.NetworkConfig()
     sequence_unroll: int = 1
+    sequence_length: int | None = None
     update_unroll: bool = False
 
     def __post_init__(self):
@@ -116,6 +123,13 @@ class PPOConfig:
             )
         if self.sequence_unroll < 1:
             raise ValueError(f"PPOConfig sequence_unroll must be >= 1, got {self.sequence_unroll}")
+        if self.sequence_length is not None and (
+            self.sequence_length < 1 or self.rollout_length % self.sequence_length
+        ):
+            raise ValueError(
+                f"PPOConfig sequence_length ({self.sequence_length}) must divide "
+                f"rollout_length ({self.rollout_length}), or be None for whole rollouts"
+            )
         if self.desired_kl is not None and self.desired_kl <= 0:
             raise ValueError(f"PPOConfig desired_kl must be > 0 or None, got {self.desired_kl}")
 
@@ -123,6 +137,11 @@ class PPOConfig:
     def steps_per_iteration(self) -> int:
         """Environment steps per training iteration (all devices)."""
         return self.num_envs * self.rollout_length
+
+    @property
+    def chunk_length(self) -> int:
+        """Time steps per training sequence (``sequence_length`` or the whole rollout)."""
+        return self.sequence_length or self.rollout_length
 
     @property
     def envs_per_minibatch(self) -> int:
@@ -172,6 +191,8 @@ class Transition:
       truncated: [B] bool, it ended by the time limit.
       bootstrap_value: [B] V(final_obs) with the recurrent state before any reset.
       metrics: env metrics pytree after the step ([B] leaves; the finished episode's when done).
+      core: recurrent state [L, B, core_size] the policy acted from (before the reset
+        that ``start`` applies); training sequences start from it.
     """
 
     obs: Any
@@ -186,6 +207,7 @@ class Transition:
     truncated: jax.Array
     bootstrap_value: jax.Array
     metrics: Any
+    core: networks.CoreState
 
 
 @struct.dataclass
@@ -199,19 +221,19 @@ class RolloutCarry:
 
 @struct.dataclass
 class Minibatch:
-    """Sequences of n environments over T steps, the unit of one gradient step.
+    """m sequences of c steps, the unit of one gradient step (see :func:`make_minibatches`).
 
     Attributes:
-      obs: raw observations [T, n, ...].
-      start: [T, n] episode-start flags.
-      action: [T, n, A].
-      log_prob: [T, n] rollout log-probabilities.
-      mean: [T, n, A] rollout policy means.
-      log_std: [T, n, A] rollout policy log stds.
-      value: [T, n] rollout values.
-      advantage: [T, n] GAE advantages.
-      target: [T, n] value targets (advantage + value).
-      core: recurrent state [L, n, core_size] at the start of the sequences.
+      obs: raw observations [c, m, ...].
+      start: [c, m] episode-start flags.
+      action: [c, m, A].
+      log_prob: [c, m] rollout log-probabilities.
+      mean: [c, m, A] rollout policy means.
+      log_std: [c, m, A] rollout policy log stds.
+      value: [c, m] rollout values.
+      advantage: [c, m] GAE advantages.
+      target: [c, m] value targets (advantage + value).
+      core: recurrent state [L, m, core_size] at the start of the sequences.
     """
 
     obs: Any
@@ -461,6 +483,7 @@ def rollout_step(
         truncated=next_state.truncated,
         bootstrap_value=final_out.value,
         metrics=next_state.metrics,
+        core=carry.core,
     )
     return RolloutCarry(env_state=next_state, core=core, start=next_state.done), transition
 
@@ -544,13 +567,32 @@ def make_minibatches(
     transitions: Transition,
     advantage: jax.Array,
     target: jax.Array,
-    core: networks.CoreState,
     indices: jax.Array,
+    chunk_length: int,
 ) -> Minibatch:
-    """Gathers sequence minibatches: leaves [K, T, n, ...] (core [K, L, n, F])."""
+    """Gathers sequence minibatches: leaves [K, c, m, ...] (core [K, L, m, core_size]).
+
+    Minibatch k holds the environments ``indices[k]`` (n of them), each cut into T / c
+    chunks of c = ``chunk_length`` steps: m = (T / c) n sequences, sequence
+    ``j * n + i`` being chunk j of environment ``indices[k, i]``, starting from the
+    recurrent state the rollout had at its first step.
+    """
+    steps = transitions.start.shape[0]
+    chunks = steps // chunk_length
 
     def by_env(x: jax.Array) -> jax.Array:
-        return jnp.swapaxes(x[:, indices], 0, 1)
+        x = x[:, indices]  # [T, K, n, ...]
+        k, n = x.shape[1:3]
+        x = x.reshape((chunks, chunk_length, k, n) + x.shape[3:])
+        x = jnp.moveaxis(x, 2, 0)  # [K, T / c, c, n, ...]
+        x = jnp.swapaxes(x, 1, 2)  # [K, c, T / c, n, ...]
+        return x.reshape((k, chunk_length, chunks * n) + x.shape[4:])
+
+    def core_by_env(x: jax.Array) -> jax.Array:
+        x = x[::chunk_length][:, :, indices]  # [T / c, L, K, n, F]
+        x = jnp.moveaxis(x, 2, 0)  # [K, T / c, L, n, F]
+        x = jnp.swapaxes(x, 1, 2)  # [K, L, T / c, n, F]
+        return x.reshape(x.shape[:2] + (chunks * x.shape[3], x.shape[4]))
 
     return Minibatch(
         obs=jax.tree_util.tree_map(by_env, transitions.obs),
@@ -562,7 +604,7 @@ def make_minibatches(
         value=by_env(transitions.value),
         advantage=by_env(advantage),
         target=by_env(target),
-        core=jax.tree_util.tree_map(by_env, core),
+        core=jax.tree_util.tree_map(core_by_env, transitions.core),
     )
 
 
@@ -602,7 +644,6 @@ def update_epoch(
     transitions: Transition,
     advantage: jax.Array,
     target: jax.Array,
-    core: networks.CoreState,
     carry: UpdateCarry,
     key: jax.Array,
 ) -> tuple[UpdateCarry, LossInfo]:
@@ -610,7 +651,7 @@ def update_epoch(
     indices = minibatch_indices(
         key, transitions.start.shape[1], config.num_minibatches, axis_name
     )
-    batches = make_minibatches(transitions, advantage, target, core, indices)
+    batches = make_minibatches(transitions, advantage, target, indices, config.chunk_length)
     step = functools.partial(update_minibatch, config, model, obs_stats, axis_name)
     return jax.lax.scan(step, carry, batches, unroll=config.update_unroll)
 
@@ -674,7 +715,7 @@ def train_iteration(
     )
     epoch = functools.partial(
         update_epoch, config, model, state.obs_stats, axis_name, transitions, advantage,
-        target, state.core,
+        target,
     )
     update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
     update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs),

@@ -77,7 +77,7 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
         advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
                                     tr.bootstrap_value, cfg.gamma, cfg.gae_lambda)
         indices = ppo.minibatch_indices(key, num_local, cfg.num_minibatches, None)
-        batches = ppo.make_minibatches(tr, advantage, target, state.core, indices)
+        batches = ppo.make_minibatches(tr, advantage, target, indices, cfg.chunk_length)
         return jax.tree_util.tree_map(lambda x: x[0], batches)
 
     batch = block(first_minibatch(env_params, local, jax.random.PRNGKey(0)))
@@ -96,7 +96,7 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
     features = jax.jit(functools.partial(model.apply, method=networks.ActorCritic.encode))(
         params, obs)
     return {
-        "minibatch_envs": int(batch.start.shape[1]),
+        "minibatch_sequences": int(batch.start.shape[1]),
         "grad_steps_per_iteration": cfg.num_epochs * cfg.num_minibatches,
         "grad_step_ms": round(_median_ms(grad_step, carry, batch, repeats=repeats), 3),
         "encoder_ms": round(_median_ms(jax.jit(jax.grad(encoder_loss)), params, obs,
@@ -151,6 +151,7 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
         "core_size": config.ppo.network.core_size,
         "sequence_unroll": config.ppo.sequence_unroll,
         "update_unroll": config.ppo.update_unroll,
+        "sequence_length": config.ppo.chunk_length,
         "devices": len(mesh.devices.flat),
         "compile_s": round(compile_s, 3),
         "iteration_s": round(iteration_s, 4),
@@ -181,6 +182,8 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--core-size", type=int, default=base_ppo.network.core_size)
     parser.add_argument("--sequence-unroll", type=int, default=base_ppo.sequence_unroll,
                         help="LSTM time steps per scan iteration of the update")
+    parser.add_argument("--sequence-length", type=int, default=base_ppo.sequence_length,
+                        help="time steps of the update's training sequences (truncated BPTT)")
     parser.add_argument("--update-unroll", action=argparse.BooleanOptionalAction,
                         default=base_ppo.update_unroll,
                         help="unroll the update's epoch and minibatch loops")
@@ -201,6 +204,7 @@ def main(argv: list[str]) -> None:
             num_epochs=args.num_epochs,
             sequence_unroll=args.sequence_unroll,
             update_unroll=args.update_unroll,
+            sequence_length=args.sequence_length,
             network=dataclasses.replace(base_ppo.network, core_size=args.core_size),
         )
         config = train.TrainConfig(
@@ -218,7 +222,8 @@ def main(argv: list[str]) -> None:
               f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}")
         if "grad_step_ms" in r:
             print(f"        gradient step {r['grad_step_ms']:.1f} ms x "
-                  f"{r['grad_steps_per_iteration']} per iteration ({r['minibatch_envs']} envs x "
-                  f"T): CNN fwd+bwd {r['encoder_ms']:.1f} ms, LSTM+heads fwd+bwd "
-                  f"{r['recurrence_ms']:.1f} ms")
+                  f"{r['grad_steps_per_iteration']} per iteration "
+                  f"({r['minibatch_sequences']} sequences x {r['sequence_length']} steps): "
+                  f"CNN fwd+bwd {r['encoder_ms']:.1f} ms, "
+                  f"LSTM+heads fwd+bwd {r['recurrence_ms']:.1f} ms")
     print(f"written to {path}")

@@ -22,7 +22,7 @@ def test_bench_ppo_reports_throughput_and_the_gradient_step_breakdown(tmp_path, 
     assert row["train_steps_per_s"] > 0 and row["rollout_steps_per_s"] > row["train_steps_per_s"]
     assert 0.0 <= row["update_share"] <= 1.0
     assert row["grad_steps_per_iteration"] == 2 * 2  # epochs x minibatches
-    assert row["minibatch_envs"] == 4
+    assert row["minibatch_sequences"] == 4 and row["sequence_length"] == 8
     for part in ("grad_step_ms", "encoder_ms", "recurrence_ms"):
         assert row[part] > 0, part
     assert "gradient step" in capsys.readouterr().out
