@@ -15,7 +15,7 @@
 #   eval   each trained policy on the 1,100 val episodes, 3 seeds;
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
-#          2 minibatches, the epoch/minibatch loops unrolled, and the LSTM scan unrolled 8;
+#          32-step training sequences, 2 minibatches, and the epoch/minibatch loops unrolled;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
@@ -94,14 +94,14 @@ if has train || has eval; then
 fi
 
 if has bench || has ppo; then
-  step bench_ppo 120 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+  step bench_ppo 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
     --breakdown --out "$out/bench_ppo.json"
-  step bench_ppo_2minibatches 90 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
+  step bench_ppo_seq32 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+    --sequence-length 32 --breakdown --out "$out/bench_ppo_seq32.json"
+  step bench_ppo_2minibatches 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
     --iterations 3 --num-minibatches 2 --breakdown --out "$out/bench_ppo_2minibatches.json"
-  step bench_ppo_update_unroll 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
+  step bench_ppo_update_unroll 90 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
     --iterations 3 --update-unroll --out "$out/bench_ppo_update_unroll.json"
-  step bench_ppo_unroll8 70 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
-    --sequence-unroll 8 --out "$out/bench_ppo_unroll8.json"
 fi
 if has bench; then
   step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
@@ -120,7 +120,7 @@ if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
 fi
 
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc mpc40 ppo ppo_2minibatches ppo_update_unroll ppo_unroll8 kinematic brax; do
+for b in dynamic mpc mpc40 ppo ppo_seq32 ppo_2minibatches ppo_update_unroll kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 6 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do
