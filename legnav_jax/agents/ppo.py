@@ -191,8 +191,6 @@ class Transition:
       truncated: [B] bool, it ended by the time limit.
       bootstrap_value: [B] V(final_obs) with the recurrent state before any reset.
       metrics: env metrics pytree after the step ([B] leaves; the finished episode's when done).
-      core: recurrent state [L, B, core_size] the policy acted from (before the reset
-        that ``start`` applies); training sequences start from it.
     """
 
     obs: Any
@@ -207,7 +205,6 @@ class Transition:
     truncated: jax.Array
     bootstrap_value: jax.Array
     metrics: Any
-    core: networks.CoreState
 
 
 @struct.dataclass
@@ -483,7 +480,6 @@ def rollout_step(
         truncated=next_state.truncated,
         bootstrap_value=final_out.value,
         metrics=next_state.metrics,
-        core=carry.core,
     )
     return RolloutCarry(env_state=next_state, core=core, start=next_state.done), transition
 
@@ -498,21 +494,37 @@ def rollout(
     carry: RolloutCarry,
     key: jax.Array,
     axis_name: str | None = None,
-) -> tuple[RolloutCarry, Transition, jax.Array]:
+) -> tuple[RolloutCarry, Transition, jax.Array, networks.CoreState]:
     """Rolls the batch out for ``config.rollout_length`` steps.
 
+    The steps are scanned in chunks of ``config.chunk_length`` (one chunk unless
+    ``sequence_length`` is set), keeping the recurrent state at each chunk's start, where
+    the update's training sequences begin.
+
     Returns:
-      (carry, transitions, last_value): the carry after the last step, the stacked
-      transitions [T, B, ...], and V(obs_T) [B].
+      (carry, transitions, last_value, chunk_core): the carry after the last step, the
+      stacked transitions [T, B, ...], V(obs_T) [B], and the recurrent state each chunk
+      started from (before the reset its first ``start`` applies), [T / c, L, B, F].
     """
     step = functools.partial(
         rollout_step, config, env, model, env_params, params, obs_stats, axis_name
     )
+    chunks = config.rollout_length // config.chunk_length
     keys = jax.random.split(key, config.rollout_length)
-    carry, transitions = jax.lax.scan(step, carry, keys)
+    keys = keys.reshape((chunks, config.chunk_length) + keys.shape[1:])
+
+    def chunk(carry: RolloutCarry, chunk_keys: jax.Array):
+        first_core = carry.core
+        carry, transitions = jax.lax.scan(step, carry, chunk_keys)
+        return carry, (first_core, transitions)
+
+    carry, (chunk_core, transitions) = jax.lax.scan(chunk, carry, keys)
+    transitions = jax.tree_util.tree_map(
+        lambda x: x.reshape((config.rollout_length,) + x.shape[2:]), transitions
+    )
     obs = normalize.normalize(obs_stats, carry.env_state.obs, config.obs_clip)
     _, out = model.apply(params, carry.core, obs, carry.start)
-    return carry, transitions, out.value
+    return carry, transitions, out.value, chunk_core
 
 
 def episode_metrics(
@@ -567,18 +579,20 @@ def make_minibatches(
     transitions: Transition,
     advantage: jax.Array,
     target: jax.Array,
+    chunk_core: networks.CoreState,
     indices: jax.Array,
-    chunk_length: int,
 ) -> Minibatch:
     """Gathers sequence minibatches: leaves [K, c, m, ...] (core [K, L, m, core_size]).
 
     Minibatch k holds the environments ``indices[k]`` (n of them), each cut into T / c
-    chunks of c = ``chunk_length`` steps: m = (T / c) n sequences, sequence
-    ``j * n + i`` being chunk j of environment ``indices[k, i]``, starting from the
-    recurrent state the rollout had at its first step.
+    chunks of c steps (``chunk_core`` [T / c, L, B, F], from :func:`rollout`, gives the
+    chunk count): m = (T / c) n sequences, sequence ``j * n + i`` being chunk j of
+    environment ``indices[k, i]``, starting from the recurrent state
+    ``chunk_core[j]`` of that environment.
     """
     steps = transitions.start.shape[0]
-    chunks = steps // chunk_length
+    chunks = chunk_core.cell.shape[0]
+    chunk_length = steps // chunks
 
     def by_env(x: jax.Array) -> jax.Array:
         x = x[:, indices]  # [T, K, n, ...]
@@ -589,7 +603,7 @@ def make_minibatches(
         return x.reshape((k, chunk_length, chunks * n) + x.shape[4:])
 
     def core_by_env(x: jax.Array) -> jax.Array:
-        x = x[::chunk_length][:, :, indices]  # [T / c, L, K, n, F]
+        x = x[:, :, indices]  # [T / c, L, K, n, F]
         x = jnp.moveaxis(x, 2, 0)  # [K, T / c, L, n, F]
         x = jnp.swapaxes(x, 1, 2)  # [K, L, T / c, n, F]
         return x.reshape(x.shape[:2] + (chunks * x.shape[3], x.shape[4]))
@@ -604,7 +618,7 @@ def make_minibatches(
         value=by_env(transitions.value),
         advantage=by_env(advantage),
         target=by_env(target),
-        core=jax.tree_util.tree_map(core_by_env, transitions.core),
+        core=jax.tree_util.tree_map(core_by_env, chunk_core),
     )
 
 
@@ -644,6 +658,7 @@ def update_epoch(
     transitions: Transition,
     advantage: jax.Array,
     target: jax.Array,
+    chunk_core: networks.CoreState,
     carry: UpdateCarry,
     key: jax.Array,
 ) -> tuple[UpdateCarry, LossInfo]:
@@ -651,7 +666,7 @@ def update_epoch(
     indices = minibatch_indices(
         key, transitions.start.shape[1], config.num_minibatches, axis_name
     )
-    batches = make_minibatches(transitions, advantage, target, indices, config.chunk_length)
+    batches = make_minibatches(transitions, advantage, target, chunk_core, indices)
     step = functools.partial(update_minibatch, config, model, obs_stats, axis_name)
     return jax.lax.scan(step, carry, batches, unroll=config.update_unroll)
 
@@ -699,7 +714,7 @@ def train_iteration(
     benv = batched_env(env)
     k_rollout, k_update = jax.random.split(key)
     carry = RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    carry, transitions, last_value = rollout(
+    carry, transitions, last_value, chunk_core = rollout(
         config, benv, model, env_params, state.params, state.obs_stats, carry, k_rollout,
         axis_name,
     )
@@ -715,7 +730,7 @@ def train_iteration(
     )
     epoch = functools.partial(
         update_epoch, config, model, state.obs_stats, axis_name, transitions, advantage,
-        target,
+        target, chunk_core,
     )
     update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
     update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs),

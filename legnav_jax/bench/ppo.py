@@ -33,7 +33,7 @@ from legnav_jax.bench.common import block, device_info, write_result
 def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
     """The rollout of one iteration, with a checksum so XLA keeps all of it."""
     carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    carry, transitions, last_value = ppo.rollout(
+    carry, transitions, last_value, _ = ppo.rollout(
         config, ppo.batched_env(env), ppo.make_model(config, env.action_size), env_params,
         state.params, state.obs_stats, carry, key, ppo.AXIS,
     )
@@ -70,14 +70,14 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
     @jax.jit
     def first_minibatch(env_params, state, key):
         carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-        _, tr, last_value = ppo.rollout(
+        _, tr, last_value, chunk_core = ppo.rollout(
             cfg, ppo.batched_env(env), model, env_params, state.params, state.obs_stats, carry,
             key,
         )
         advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
                                     tr.bootstrap_value, cfg.gamma, cfg.gae_lambda)
         indices = ppo.minibatch_indices(key, num_local, cfg.num_minibatches, None)
-        batches = ppo.make_minibatches(tr, advantage, target, indices, cfg.chunk_length)
+        batches = ppo.make_minibatches(tr, advantage, target, chunk_core, indices)
         return jax.tree_util.tree_map(lambda x: x[0], batches)
 
     batch = block(first_minibatch(env_params, local, jax.random.PRNGKey(0)))

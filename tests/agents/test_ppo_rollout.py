@@ -26,7 +26,7 @@ def test_bootstrap_value_comes_from_the_finished_episode(micro_config):
     rollout = jax.jit(functools.partial(
         ppo.rollout, config, ppo.batched_env(env), ppo.make_model(config, env.action_size),
     ))
-    _, tr, last_value = rollout(params, state.params, state.obs_stats, carry,
+    _, tr, last_value, _ = rollout(params, state.params, state.obs_stats, carry,
                                 jax.random.PRNGKey(1))
     truncated, done = np.asarray(tr.truncated), np.asarray(tr.done)
     assert truncated[2].all() and truncated[5].all() and (done == truncated).all()

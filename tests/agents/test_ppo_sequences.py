@@ -13,24 +13,24 @@ import pytest
 from legnav_jax.agents import networks, ppo
 
 
-def _labelled_transitions(steps: int, envs: int, layers: int = 1, size: int = 2):
-    """Transitions whose every leaf holds 1000 t + env, so positions can be read back."""
+def _labelled(steps: int, envs: int, chunk: int, layers: int = 1, size: int = 2):
+    """Transitions whose leaves hold 1000 t + env, and chunk-start cores 1000 (j c) + env."""
     label = (1000 * jnp.arange(steps)[:, None] + jnp.arange(envs)[None, :]).astype(jnp.float32)
-    core = jnp.broadcast_to(label[:, None, :, None], (steps, layers, envs, size))
-    return ppo.Transition(
+    tr = ppo.Transition(
         obs={"x": label[..., None]}, start=label, action=label[..., None], log_prob=label,
         mean=label[..., None], log_std=label[..., None], value=label, reward=label,
         done=label, truncated=label, bootstrap_value=label, metrics={},
-        core=networks.CoreState(cell=core, hidden=core + 0.5),
-    ), label
+    )
+    core = jnp.broadcast_to(label[::chunk, None, :, None], (steps // chunk, layers, envs, size))
+    return tr, label, networks.CoreState(cell=core, hidden=core + 0.5)
 
 
 @pytest.mark.parametrize("chunk", [8, 4, 2])
 def test_minibatch_sequence_j_n_plus_i_is_chunk_j_of_env_i(chunk):
     steps, envs, k = 8, 6, 2
-    tr, label = _labelled_transitions(steps, envs)
+    tr, label, chunk_core = _labelled(steps, envs, chunk)
     indices = jnp.array([[4, 0, 2], [1, 5, 3]])
-    mb = ppo.make_minibatches(tr, label, label, indices, chunk)
+    mb = ppo.make_minibatches(tr, label, label, chunk_core, indices)
     n = indices.shape[1]
     m = (steps // chunk) * n
     assert mb.value.shape == (k, chunk, m) and mb.obs["x"].shape == (k, chunk, m, 1)
@@ -47,32 +47,36 @@ def test_minibatch_sequence_j_n_plus_i_is_chunk_j_of_env_i(chunk):
                 assert float(mb.core.hidden[b, 0, j * n + i, 1]) == 1000 * j * chunk + env + 0.5
 
 
-def test_first_gradient_step_is_the_same_with_chunks(toy_env, micro_config):
-    """Before any update the chunk-start states are what the whole sequence reaches, so
-    the first minibatch's loss is the same for whole rollouts and for chunks."""
+def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(toy_env, micro_config):
+    """Chunking changes neither the rollout nor, before any update, the loss: each chunk
+    starts from the state the whole sequence reaches there."""
     env, params = toy_env
-    config = dataclasses.replace(micro_config, rollout_length=8)
-    state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
-    model = ppo.make_model(config, env.action_size)
-    carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    _, tr, last_value = jax.jit(functools.partial(ppo.rollout, config, ppo.batched_env(env),
-                                                  model))(
-        params, state.params, state.obs_stats, carry, jax.random.PRNGKey(1))
-    # Start mid-way through an episode: a non-zero core before the first step.
-    assert float(jnp.abs(tr.core.hidden[4]).max()) > 0
-    advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
-                                tr.bootstrap_value, config.gamma, config.gae_lambda)
-    indices = ppo.minibatch_indices(jax.random.PRNGKey(2), config.num_envs,
-                                    config.num_minibatches, None)
-    losses = []
+    results = []
     for chunk in (8, 4, 2):
-        mb = ppo.make_minibatches(tr, advantage, target, indices, chunk)
+        config = dataclasses.replace(micro_config, rollout_length=8, sequence_length=chunk)
+        state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
+        model = ppo.make_model(config, env.action_size)
+        carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
+        _, tr, last_value, chunk_core = jax.jit(functools.partial(
+            ppo.rollout, config, ppo.batched_env(env), model))(
+            params, state.params, state.obs_stats, carry, jax.random.PRNGKey(1))
+        assert chunk_core.hidden.shape[0] == 8 // chunk
+        if chunk == 2:  # mid-episode chunk starts carry a non-zero state
+            assert float(jnp.abs(chunk_core.hidden[2]).max()) > 0
+        advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
+                                    tr.bootstrap_value, config.gamma, config.gae_lambda)
+        indices = ppo.minibatch_indices(jax.random.PRNGKey(2), config.num_envs,
+                                        config.num_minibatches, None)
+        mb = ppo.make_minibatches(tr, advantage, target, chunk_core, indices)
         first = jax.tree_util.tree_map(lambda x: x[0], mb)
         total, info = ppo.ppo_loss(state.params, config, model, state.obs_stats, first, None)
-        losses.append((float(total), float(info.value), float(info.approx_kl)))
-    for other in losses[1:]:
-        np.testing.assert_allclose(other, losses[0], rtol=1e-5, atol=1e-6)
-    assert abs(losses[0][2]) < 1e-6  # ratio 1: the rollout's own policy
+        results.append((tr, (float(total), float(info.value), float(info.approx_kl))))
+    (tr0, loss0), rest = results[0], results[1:]
+    for tr, loss in rest:
+        jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(
+            np.asarray(a, np.float64), np.asarray(b, np.float64), rtol=1e-6, atol=1e-6), tr0, tr)
+        np.testing.assert_allclose(loss, loss0, rtol=1e-5, atol=1e-6)
+    assert abs(loss0[2]) < 1e-6  # ratio 1: the rollout's own policy
 
 
 def test_sequence_length_must_divide_the_rollout():
