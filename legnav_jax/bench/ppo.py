@@ -27,7 +27,7 @@ from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
 from legnav_jax.agents import networks, normalize, ppo
-from legnav_jax.bench.common import block, device_info, write_result
+from legnav_jax.bench.common import block, device_info, time_compiled, write_result
 
 
 def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
@@ -39,17 +39,6 @@ def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState,
     )
     total = transitions.reward.sum() + transitions.value.sum() + last_value.sum()
     return jax.lax.psum(total, ppo.AXIS)
-
-
-def _median_ms(fn, *args, repeats: int) -> float:
-    """Median wall time of ``fn(*args)`` in ms, after one call that compiles."""
-    block(fn(*args))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        block(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return 1e3 * sorted(times)[len(times) // 2]
 
 
 def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
@@ -95,14 +84,16 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
 
     features = jax.jit(functools.partial(model.apply, method=networks.ActorCritic.encode))(
         params, obs)
+
+    def ms(fn, *args) -> float:  # median of ``repeats`` runs after the compiling one
+        return round(1e3 * time_compiled(fn, *args, repeats=repeats)[1], 3)
+
     return {
         "minibatch_sequences": int(batch.start.shape[1]),
         "grad_steps_per_iteration": cfg.num_epochs * cfg.num_minibatches,
-        "grad_step_ms": round(_median_ms(grad_step, carry, batch, repeats=repeats), 3),
-        "encoder_ms": round(_median_ms(jax.jit(jax.grad(encoder_loss)), params, obs,
-                                       repeats=repeats), 3),
-        "recurrence_ms": round(_median_ms(jax.jit(jax.grad(recurrence_loss, (0, 1))), params,
-                                          features, repeats=repeats), 3),
+        "grad_step_ms": ms(grad_step, carry, batch),
+        "encoder_ms": ms(jax.jit(jax.grad(encoder_loss)), params, obs),
+        "recurrence_ms": ms(jax.jit(jax.grad(recurrence_loss, (0, 1))), params, features),
     }
 
 
