@@ -15,13 +15,14 @@
 #   eval   each trained policy on the 1,100 val episodes, 3 seeds;
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
-#          32-step training sequences, 2 minibatches, and the epoch/minibatch loops unrolled;
+#          32-step training sequences, 2 minibatches, 2 epochs, and the epoch/minibatch loops
+#          unrolled;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 400 s,
-# ppo 350 s, brax 420 s).
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 480 s,
+# ppo 430 s, brax 420 s).
 # OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
 # results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
@@ -68,7 +69,7 @@ if has train || has eval; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
       has eval && reserve=$((reserve + 45 * left))
-      if has bench; then reserve=$((reserve + 400)); elif has ppo; then reserve=$((reserve + 350)); fi
+      if has bench; then reserve=$((reserve + 480)); elif has ppo; then reserve=$((reserve + 430)); fi
       has brax && reserve=$((reserve + 420))
       train_s=$(( (deadline - SECONDS - reserve) / left ))
       resume=()
@@ -100,6 +101,8 @@ if has bench || has ppo; then
     --sequence-length 32 --breakdown --out "$out/bench_ppo_seq32.json"
   step bench_ppo_2minibatches 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
     --iterations 3 --num-minibatches 2 --breakdown --out "$out/bench_ppo_2minibatches.json"
+  step bench_ppo_2epochs 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+    --num-epochs 2 --out "$out/bench_ppo_2epochs.json"
   step bench_ppo_update_unroll 90 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
     --iterations 3 --update-unroll --out "$out/bench_ppo_update_unroll.json"
 fi
@@ -120,7 +123,7 @@ if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
 fi
 
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc mpc40 ppo ppo_seq32 ppo_2minibatches ppo_update_unroll kinematic brax; do
+for b in dynamic mpc mpc40 ppo ppo_seq32 ppo_2minibatches ppo_2epochs ppo_update_unroll kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 6 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do
