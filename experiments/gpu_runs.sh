@@ -35,6 +35,20 @@ mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 has() { [[ $stages == *",$1,"* ]]; }
 
+# The ppo stage's variants of `bench ppo --num-envs 4096 --iterations 3`, each
+# "NAME TIMEOUT_S FLAGS..."; the train stage reserves the sum of their timeouts.
+ppo_variants=(
+  "ppo 100 --breakdown"
+  "ppo_seq32 80 --sequence-length 32 --breakdown"
+  "ppo_2minibatches 80 --num-minibatches 2 --breakdown"
+  "ppo_2epochs 80 --num-epochs 2"
+  "ppo_update_unroll 90 --update-unroll"
+)
+ppo_s=0
+for v in "${ppo_variants[@]}"; do read -r _ limit _ <<< "$v"; ppo_s=$((ppo_s + limit)); done
+kinematic_s=50
+brax_s=420
+
 step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never aborts the run
   local name=$1 limit=$2
   shift 2
@@ -69,8 +83,12 @@ if has train || has eval; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
       has eval && reserve=$((reserve + 45 * left))
-      if has bench; then reserve=$((reserve + 480)); elif has ppo; then reserve=$((reserve + 430)); fi
-      has brax && reserve=$((reserve + 420))
+      if has bench; then
+        reserve=$((reserve + ppo_s + kinematic_s))
+      elif has ppo; then
+        reserve=$((reserve + ppo_s))
+      fi
+      has brax && reserve=$((reserve + brax_s))
       train_s=$(( (deadline - SECONDS - reserve) / left ))
       resume=()
       if [ -n "${FROM:-}" ] && [ "$name" = spot_kinematic ]; then
@@ -95,24 +113,20 @@ if has train || has eval; then
 fi
 
 if has bench || has ppo; then
-  step bench_ppo 100 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
-    --breakdown --out "$out/bench_ppo.json"
-  step bench_ppo_seq32 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
-    --sequence-length 32 --breakdown --out "$out/bench_ppo_seq32.json"
-  step bench_ppo_2minibatches 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
-    --iterations 3 --num-minibatches 2 --breakdown --out "$out/bench_ppo_2minibatches.json"
-  step bench_ppo_2epochs 80 "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
-    --num-epochs 2 --out "$out/bench_ppo_2epochs.json"
-  step bench_ppo_update_unroll 90 "$py" -m legnav_jax.bench ppo --num-envs 4096 \
-    --iterations 3 --update-unroll --out "$out/bench_ppo_update_unroll.json"
+  for v in "${ppo_variants[@]}"; do
+    read -r name limit flags <<< "$v"
+    # shellcheck disable=SC2086  # flags: several words
+    step "bench_$name" "$limit" "$py" -m legnav_jax.bench ppo --num-envs 4096 --iterations 3 \
+      $flags --out "$out/bench_$name.json"
+  done
 fi
 if has bench; then
-  step bench_kinematic 50 "$py" -m legnav_jax.bench kinematic --batch-sizes 131072,524288 \
-    --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
+  step bench_kinematic "$kinematic_s" "$py" -m legnav_jax.bench kinematic \
+    --batch-sizes 131072,524288 --resolutions 32x24,64x48 --out "$out/bench_kinematic.json"
 fi
 
 if has brax; then
-  step bench_brax 420 "$py" -m legnav_jax.bench brax_ppo --robot spot \
+  step bench_brax "$brax_s" "$py" -m legnav_jax.bench brax_ppo --robot spot \
     --total-steps "${BRAX_STEPS:-50000000}" --num-envs 4096 --out "$out/bench_brax.json"
 fi
 
@@ -123,7 +137,9 @@ if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
 fi
 
 echo "=== steps"; cat "$out/steps.txt"
-for b in dynamic mpc mpc40 ppo ppo_seq32 ppo_2minibatches ppo_2epochs ppo_update_unroll kinematic brax; do
+ppo_names=()
+for v in "${ppo_variants[@]}"; do ppo_names+=("${v%% *}"); done
+for b in dynamic mpc mpc40 "${ppo_names[@]}" kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 6 "$out/bench_$b.log" | cut -c1-400
 done
 for log in "$out"/train_*.log; do
