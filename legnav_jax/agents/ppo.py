@@ -246,6 +246,24 @@ class Minibatch:
 
 
 @struct.dataclass
+class Experience:
+    """An iteration's rollout with its GAE: what every epoch of the update reads.
+
+    Attributes:
+      transitions: the stacked transitions [T, B, ...].
+      advantage: [T, B] GAE advantages.
+      target: [T, B] value targets (advantage + value).
+      chunk_core: the recurrent state each rollout chunk (training sequence) started
+        from, [T / c, L, B, F] (see :func:`rollout`).
+    """
+
+    transitions: Transition
+    advantage: jax.Array
+    target: jax.Array
+    chunk_core: networks.CoreState
+
+
+@struct.dataclass
 class LossInfo:
     """Scalar diagnostics of one minibatch step."""
 
@@ -527,6 +545,34 @@ def rollout(
     return carry, transitions, out.value, chunk_core
 
 
+def collect_experience(
+    config: PPOConfig,
+    env: Env,
+    model: networks.ActorCritic,
+    env_params: Any,
+    state: TrainState,
+    key: jax.Array,
+    axis_name: str | None = None,
+) -> tuple[RolloutCarry, Experience]:
+    """Rolls ``state``'s environments out with its policy (see :func:`rollout`) and runs GAE.
+
+    Args:
+      env: a single environment; it is auto-reset and batched here.
+
+    Returns:
+      (carry, experience): the rollout carry after the last step, and the experience.
+    """
+    carry = RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
+    carry, tr, last_value, chunk_core = rollout(
+        config, batched_env(env), model, env_params, state.params, state.obs_stats, carry,
+        key, axis_name,
+    )
+    advantage, target = gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
+                            tr.bootstrap_value, config.gamma, config.gae_lambda)
+    return carry, Experience(transitions=tr, advantage=advantage, target=target,
+                             chunk_core=chunk_core)
+
+
 def episode_metrics(
     metrics: Any, done: jax.Array, axis_name: str | None = None
 ) -> dict[str, jax.Array]:
@@ -575,21 +621,16 @@ def minibatch_indices(
     return local.T
 
 
-def make_minibatches(
-    transitions: Transition,
-    advantage: jax.Array,
-    target: jax.Array,
-    chunk_core: networks.CoreState,
-    indices: jax.Array,
-) -> Minibatch:
+def make_minibatches(experience: Experience, indices: jax.Array) -> Minibatch:
     """Gathers sequence minibatches: leaves [K, c, m, ...] (core [K, L, m, core_size]).
 
     Minibatch k holds the environments ``indices[k]`` (n of them), each cut into T / c
-    chunks of c steps (``chunk_core`` [T / c, L, B, F], from :func:`rollout`, gives the
-    chunk count): m = (T / c) n sequences, sequence ``j * n + i`` being chunk j of
+    chunks of c steps (``experience.chunk_core`` [T / c, L, B, F] gives the chunk
+    count): m = (T / c) n sequences, sequence ``j * n + i`` being chunk j of
     environment ``indices[k, i]``, starting from the recurrent state
     ``chunk_core[j]`` of that environment.
     """
+    transitions, chunk_core = experience.transitions, experience.chunk_core
     steps = transitions.start.shape[0]
     chunks = chunk_core.cell.shape[0]
     chunk_length = steps // chunks
@@ -616,8 +657,8 @@ def make_minibatches(
         mean=by_env(transitions.mean),
         log_std=by_env(transitions.log_std),
         value=by_env(transitions.value),
-        advantage=by_env(advantage),
-        target=by_env(target),
+        advantage=by_env(experience.advantage),
+        target=by_env(experience.target),
         core=jax.tree_util.tree_map(core_by_env, chunk_core),
     )
 
@@ -655,18 +696,14 @@ def update_epoch(
     model: networks.ActorCritic,
     obs_stats: normalize.RunningStats,
     axis_name: str | None,
-    transitions: Transition,
-    advantage: jax.Array,
-    target: jax.Array,
-    chunk_core: networks.CoreState,
+    experience: Experience,
     carry: UpdateCarry,
     key: jax.Array,
 ) -> tuple[UpdateCarry, LossInfo]:
     """One pass over the rollout in ``num_minibatches`` sequence minibatches."""
-    indices = minibatch_indices(
-        key, transitions.start.shape[1], config.num_minibatches, axis_name
-    )
-    batches = make_minibatches(transitions, advantage, target, chunk_core, indices)
+    num_local = experience.transitions.start.shape[1]
+    indices = minibatch_indices(key, num_local, config.num_minibatches, axis_name)
+    batches = make_minibatches(experience, indices)
     step = functools.partial(update_minibatch, config, model, obs_stats, axis_name)
     return jax.lax.scan(step, carry, batches, unroll=config.update_unroll)
 
@@ -711,27 +748,12 @@ def train_iteration(
       (state, metrics): the next state and scalar metrics (identical on all devices).
     """
     model = make_model(config, env.action_size)
-    benv = batched_env(env)
     k_rollout, k_update = jax.random.split(key)
-    carry = RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    carry, transitions, last_value, chunk_core = rollout(
-        config, benv, model, env_params, state.params, state.obs_stats, carry, k_rollout,
-        axis_name,
-    )
-    advantage, target = gae(
-        transitions.reward,
-        transitions.value,
-        last_value,
-        transitions.done,
-        transitions.truncated,
-        transitions.bootstrap_value,
-        config.gamma,
-        config.gae_lambda,
-    )
-    epoch = functools.partial(
-        update_epoch, config, model, state.obs_stats, axis_name, transitions, advantage,
-        target, chunk_core,
-    )
+    carry, experience = collect_experience(config, env, model, env_params, state, k_rollout,
+                                           axis_name)
+    transitions = experience.transitions
+    epoch = functools.partial(update_epoch, config, model, state.obs_stats, axis_name,
+                              experience)
     update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
     update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs),
                                  unroll=config.update_unroll)
@@ -744,7 +766,8 @@ def train_iteration(
         "ppo/approx_kl": jnp.mean(infos.approx_kl),
         "ppo/kl": jnp.mean(infos.kl),
         "ppo/clipfrac": jnp.mean(infos.clipfrac),
-        "ppo/explained_variance": explained_variance(transitions.value, target, axis_name),
+        "ppo/explained_variance": explained_variance(transitions.value, experience.target,
+                                                      axis_name),
         "ppo/lr": update.lr,
         "rollout/reward": _pmean(jnp.mean(transitions.reward), axis_name),
         **episode_metrics(transitions.metrics, transitions.done, axis_name),

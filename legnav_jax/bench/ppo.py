@@ -58,15 +58,9 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
 
     @jax.jit
     def first_minibatch(env_params, state, key):
-        carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-        _, tr, last_value, chunk_core = ppo.rollout(
-            cfg, ppo.batched_env(env), model, env_params, state.params, state.obs_stats, carry,
-            key,
-        )
-        advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
-                                    tr.bootstrap_value, cfg.gamma, cfg.gae_lambda)
+        _, experience = ppo.collect_experience(cfg, env, model, env_params, state, key)
         indices = ppo.minibatch_indices(key, num_local, cfg.num_minibatches, None)
-        batches = ppo.make_minibatches(tr, advantage, target, chunk_core, indices)
+        batches = ppo.make_minibatches(experience, indices)
         return jax.tree_util.tree_map(lambda x: x[0], batches)
 
     batch = block(first_minibatch(env_params, local, jax.random.PRNGKey(0)))

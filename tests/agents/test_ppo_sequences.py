@@ -30,7 +30,7 @@ def test_minibatch_sequence_j_n_plus_i_is_chunk_j_of_env_i(chunk):
     steps, envs, k = 8, 6, 2
     tr, label, chunk_core = _labelled(steps, envs, chunk)
     indices = jnp.array([[4, 0, 2], [1, 5, 3]])
-    mb = ppo.make_minibatches(tr, label, label, chunk_core, indices)
+    mb = ppo.make_minibatches(ppo.Experience(tr, label, label, chunk_core), indices)
     n = indices.shape[1]
     m = (steps // chunk) * n
     assert mb.value.shape == (k, chunk, m) and mb.obs["x"].shape == (k, chunk, m, 1)
@@ -56,18 +56,15 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(toy_env, mi
         config = dataclasses.replace(micro_config, rollout_length=8, sequence_length=chunk)
         state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
         model = ppo.make_model(config, env.action_size)
-        carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-        _, tr, last_value, chunk_core = jax.jit(functools.partial(
-            ppo.rollout, config, ppo.batched_env(env), model))(
-            params, state.params, state.obs_stats, carry, jax.random.PRNGKey(1))
+        _, experience = jax.jit(functools.partial(
+            ppo.collect_experience, config, env, model))(params, state, jax.random.PRNGKey(1))
+        tr, chunk_core = experience.transitions, experience.chunk_core
         assert chunk_core.hidden.shape[0] == 8 // chunk
         if chunk == 2:  # mid-episode chunk starts carry a non-zero state
             assert float(jnp.abs(chunk_core.hidden[2]).max()) > 0
-        advantage, target = ppo.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
-                                    tr.bootstrap_value, config.gamma, config.gae_lambda)
         indices = ppo.minibatch_indices(jax.random.PRNGKey(2), config.num_envs,
                                         config.num_minibatches, None)
-        mb = ppo.make_minibatches(tr, advantage, target, chunk_core, indices)
+        mb = ppo.make_minibatches(experience, indices)
         first = jax.tree_util.tree_map(lambda x: x[0], mb)
         total, info = ppo.ppo_loss(state.params, config, model, state.obs_stats, first, None)
         results.append((tr, (float(total), float(info.value), float(info.approx_kl))))
