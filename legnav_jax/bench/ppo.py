@@ -11,6 +11,10 @@ update is visible. Sizes default to the train command's device preset.
 ``--breakdown`` also times the parts of one gradient step on one real minibatch (one
 device): the whole step (loss, gradient, Adam), the depth CNN's forward + backward, and
 the LSTM recurrence + heads' forward + backward, so the update's cost can be placed.
+
+``--flops`` adds XLA's FLOP count of the update and of the rollout's policy, and the
+TFLOP/s the update achieved; ``--count-only`` only counts, so a CPU can count a GPU
+preset (``--preset gpu --count-only``).
 """
 
 from __future__ import annotations
@@ -91,8 +95,105 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
     }
 
 
-def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = False) -> dict:
-    """Compile time and steps/s of training iterations and of rollouts alone."""
+def _flops(fn, *args) -> float:
+    """XLA's FLOP count of ``fn`` compiled for ``args`` (arrays or ShapeDtypeStructs).
+
+    XLA counts the body of a loop once, whatever its trip count.
+    """
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost  # a list of one dict in older jax
+    return float(cost["flops"])
+
+
+def count_flops(config: train.TrainConfig, env, env_params) -> dict:
+    """FLOPs of the update and of the rollout's policy, from XLA's count (compiled only).
+
+    Nothing runs and no state is allocated: the shapes come from ``jax.eval_shape``, so a
+    CPU can count a GPU preset. One gradient step's count (loss, gradient, Adam on one
+    minibatch, one device) is exact although its LSTM is a loop: XLA counts a loop body
+    once, so with ``u`` steps per scan iteration the count is ``outside + u * step``; two
+    values of ``u`` give ``step``, and the step runs ``sequence_length`` times.
+
+    Returns:
+      ``grad_step_gflop``; ``update_tflop`` per iteration (x epochs x minibatches);
+      ``update_mflop_per_env_step`` (update / (num_envs x rollout_length)); and
+      ``policy_mflop_per_env_step``, the rollout's forward pass (CNN, embeddings, LSTM
+      step, heads) per environment step, without the environment's own work.
+    """
+    cfg = config.ppo
+    model = ppo.make_model(cfg, env.action_size)
+    state = jax.eval_shape(functools.partial(ppo.init_train_state, cfg, env, env_params),
+                           jax.random.PRNGKey(0))
+
+    def first_minibatch(state, key):
+        _, experience = ppo.collect_experience(cfg, env, model, env_params, state, key)
+        indices = ppo.minibatch_indices(key, cfg.num_envs, cfg.num_minibatches, None)
+        return jax.tree_util.tree_map(lambda x: x[0], ppo.make_minibatches(experience, indices))
+
+    batch = jax.eval_shape(first_minibatch, state, jax.random.PRNGKey(1))
+    carry = ppo.UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
+
+    def grad_step_flops(unroll: int) -> float:
+        step_cfg = dataclasses.replace(cfg, sequence_unroll=unroll)
+        return _flops(lambda stats, carry, batch: ppo.update_minibatch(
+            step_cfg, model, stats, None, carry, batch), state.obs_stats, carry, batch)
+
+    length = cfg.chunk_length
+    once = grad_step_flops(1)
+    grad_step = once
+    if length > 1:
+        unroll = next(u for u in range(2, length + 1) if length % u == 0)
+        per_step = (grad_step_flops(unroll) - once) / (unroll - 1)
+        grad_step = once + (length - 1) * per_step
+    update = grad_step * cfg.num_epochs * cfg.num_minibatches
+
+    def policy_step(params, stats, core, obs, start):
+        obs = normalize.normalize(stats, obs, cfg.obs_clip)
+        return model.apply(params, core, obs, start)
+
+    env_state = state.env_state
+    policy = _flops(policy_step, state.params, state.obs_stats, state.core, env_state.obs,
+                    state.start)
+    steps = cfg.steps_per_iteration
+    return {
+        "grad_step_gflop": grad_step / 1e9,
+        "update_tflop": update / 1e12,
+        "update_mflop_per_env_step": update / steps / 1e6,
+        "policy_mflop_per_env_step": policy / cfg.num_envs / 1e6,
+    }
+
+
+def describe(config: train.TrainConfig) -> dict:
+    """The fields of a row that say what was measured."""
+    cfg = config.ppo
+    return {
+        "env": config.env,
+        "robot": config.robot,
+        "sim": config.sim,
+        "num_envs": cfg.num_envs,
+        "rollout_length": cfg.rollout_length,
+        "num_epochs": cfg.num_epochs,
+        "num_minibatches": cfg.num_minibatches,
+        "core_size": cfg.network.core_size,
+        "sequence_unroll": cfg.sequence_unroll,
+        "update_unroll": cfg.update_unroll,
+        "sequence_length": cfg.chunk_length,
+    }
+
+
+def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = False,
+            with_flops: bool = False, timed: bool = True) -> dict:
+    """Compile time and steps/s of training iterations and of rollouts alone.
+
+    ``with_flops`` adds :func:`count_flops` and, when timed, the TFLOP/s that the update
+    (and, with the breakdown, one gradient step) achieved; ``timed=False`` only counts.
+    """
+    row = describe(config)
+    if with_flops:
+        env, env_params = train.make_env(config, num_scenes=config.num_scenes)
+        row.update(count_flops(config, env, env_params))
+    if not timed:
+        return row
     mesh = parallel.make_mesh()
     env, env_params = train.make_env(config, num_scenes=config.num_scenes)
     env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
@@ -124,19 +225,7 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
     rollout_s = time.perf_counter() - t0
 
     steps = config.ppo.steps_per_iteration
-    parts = breakdown(config, env, env_params, state) if with_breakdown else {}
-    return {
-        "env": config.env,
-        "robot": config.robot,
-        "sim": config.sim,
-        "num_envs": config.ppo.num_envs,
-        "rollout_length": config.ppo.rollout_length,
-        "num_epochs": config.ppo.num_epochs,
-        "num_minibatches": config.ppo.num_minibatches,
-        "core_size": config.ppo.network.core_size,
-        "sequence_unroll": config.ppo.sequence_unroll,
-        "update_unroll": config.ppo.update_unroll,
-        "sequence_length": config.ppo.chunk_length,
+    row.update({
         "devices": len(mesh.devices.flat),
         "compile_s": round(compile_s, 3),
         "iteration_s": round(iteration_s, 4),
@@ -144,8 +233,14 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
         "rollout_steps_per_s": steps / rollout_s,
         "update_share": max(0.0, 1.0 - rollout_s / iteration_s),
         "last_success": float(metrics["episode/success"]),
-        **parts,
-    }
+    })
+    if with_breakdown:
+        row.update(breakdown(config, env, env_params, state))
+    if with_flops and iteration_s > rollout_s:
+        row["update_tflops_achieved"] = row["update_tflop"] / (iteration_s - rollout_s)
+        if with_breakdown:
+            row["grad_step_tflops_achieved"] = row["grad_step_gflop"] / row["grad_step_ms"]
+    return row
 
 
 def _ints(text: str) -> list[int]:
@@ -153,10 +248,14 @@ def _ints(text: str) -> list[int]:
 
 
 def main(argv: list[str]) -> None:
-    backend = jax.default_backend()
-    defaults = train.preset(backend, "pointnav")
-    base_ppo = defaults.pop("ppo")
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench ppo")
+    parser.add_argument("--preset", choices=("cpu", "gpu"), default=None,
+                        help="the train command's preset that sizes the defaults "
+                             "(default: the device's)")
+    preset, _ = parser.parse_known_args(argv)
+    backend = jax.default_backend()
+    defaults = train.preset(preset.preset or backend, "pointnav")
+    base_ppo = defaults.pop("ppo")
     parser.add_argument("--env", default="pointnav", choices=train.ENVS)
     parser.add_argument("--robot", default="spot")
     parser.add_argument("--sim", default="kinematic")
@@ -176,6 +275,11 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--iterations", type=int, default=5 if backend == "gpu" else 2)
     parser.add_argument("--breakdown", action="store_true",
                         help="also time a gradient step and its CNN / LSTM parts")
+    parser.add_argument("--flops", action="store_true",
+                        help="also count the update's and the policy's FLOPs (XLA's count) "
+                             "and the TFLOP/s achieved")
+    parser.add_argument("--count-only", action="store_true",
+                        help="only count FLOPs, run nothing (e.g. a GPU preset on a CPU)")
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
 
@@ -196,19 +300,35 @@ def main(argv: list[str]) -> None:
             robot=args.robot, env=args.env, sim=args.sim, num_scenes=args.num_scenes,
             ppo=ppo_config,
         )
-        row = measure(config, args.iterations, args.breakdown)
+        row = measure(config, args.iterations, args.breakdown,
+                      with_flops=args.flops or args.count_only, timed=not args.count_only)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    path = write_result(f"ppo_{args.env}", {"rows": rows}, args.out)
+    name = f"ppo_{args.env}"
+    if args.count_only:  # counts of a preset, whatever device counted them
+        name += f"_flops_{args.preset or backend}"
+    path = write_result(name, {"rows": rows}, args.out)
     print(f"\n{device_info()['device_kind']}: PPO training ({args.env}, {args.robot}, {args.sim})")
-    print(f"{'envs':>7} {'T':>5} {'compile s':>10} {'train steps/s':>15} {'rollout steps/s':>16}")
+    if not args.count_only:
+        print(f"{'envs':>7} {'T':>5} {'compile s':>10} {'train steps/s':>15} "
+              f"{'rollout steps/s':>16}")
     for r in rows:
-        print(f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['compile_s']:>10.2f} "
-              f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}")
+        if not args.count_only:
+            print(f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['compile_s']:>10.2f} "
+                  f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}")
         if "grad_step_ms" in r:
             print(f"        gradient step {r['grad_step_ms']:.1f} ms x "
                   f"{r['grad_steps_per_iteration']} per iteration "
                   f"({r['minibatch_sequences']} sequences x {r['sequence_length']} steps): "
                   f"CNN fwd+bwd {r['encoder_ms']:.1f} ms, "
                   f"LSTM+heads fwd+bwd {r['recurrence_ms']:.1f} ms")
+        if "update_tflop" in r:
+            achieved = r.get("update_tflops_achieved")
+            print(f"{r['num_envs']:>7} envs x {r['rollout_length']} steps, "
+                  f"{r['num_epochs']} epochs x {r['num_minibatches']} minibatches: update "
+                  f"{r['update_tflop']:.2f} TFLOP per iteration "
+                  f"({r['update_mflop_per_env_step']:.1f} MFLOP per env step, one gradient "
+                  f"step {r['grad_step_gflop']:.0f} GFLOP); rollout policy "
+                  f"{r['policy_mflop_per_env_step']:.2f} MFLOP per env step"
+                  + (f"; update ran at {achieved:.1f} TFLOP/s" if achieved else ""))
     print(f"written to {path}")
