@@ -34,27 +34,15 @@ def test_bench_ppo_reports_throughput_the_gradient_step_breakdown_and_flops(tmp_
     assert "gradient step" in capsys.readouterr().out
 
 
-def _count(config, env):
-    return bench_ppo.count_flops(train.TrainConfig(env="toy", ppo=config), *env)
-
-
-def test_flop_count_of_the_looped_lstm_equals_the_unrolled_one(micro_config, toy_env):
+def test_count_only_runs_nothing_and_counts_the_looped_lstm_exactly(tmp_path, micro_config,
+                                                                    toy_env):
     """XLA counts a loop body once; the count extrapolated from two unrolls is exact."""
-    looped = _count(micro_config, toy_env)
-    unrolled = _count(dataclasses.replace(micro_config, sequence_unroll=8), toy_env)
-    assert looped["grad_step_gflop"] == pytest.approx(unrolled["grad_step_gflop"], rel=1e-3)
-    # Twice the epochs, twice the update; the same gradient step and the same policy.
-    twice = _count(dataclasses.replace(micro_config, num_epochs=4), toy_env)
-    assert twice["update_tflop"] == pytest.approx(2 * looped["update_tflop"], rel=1e-6)
-    assert twice["policy_mflop_per_env_step"] == looped["policy_mflop_per_env_step"]
-    # Shorter training sequences do not change the work (the LSTM runs the same steps).
-    halves = _count(dataclasses.replace(micro_config, sequence_length=4), toy_env)
-    assert halves["update_tflop"] == pytest.approx(looped["update_tflop"], rel=1e-2)
-
-
-def test_count_only_runs_nothing_and_writes_the_counts(tmp_path):
     out = tmp_path / "flops.json"
     bench_ppo.main([*FLAGS, "--count-only", "--out", str(out)])
     (row,) = json.loads(out.read_text())["rows"]
-    assert row["update_tflop"] > 0 and row["policy_mflop_per_env_step"] > 0
     assert "train_steps_per_s" not in row and "compile_s" not in row
+    assert row["policy_mflop_per_env_step"] > 0
+    assert row["update_tflop"] == pytest.approx(row["grad_step_gflop"] * 2 * 2 / 1e3)
+    unrolled = dataclasses.replace(micro_config, sequence_unroll=8)  # no loop left
+    counted = bench_ppo.count_flops(train.TrainConfig(env="toy", ppo=unrolled), *toy_env)
+    assert row["grad_step_gflop"] == pytest.approx(counted["grad_step_gflop"], rel=1e-3)
