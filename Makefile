@@ -8,6 +8,8 @@ NOISE ?= none
 STEPS ?=
 CONTROLLER ?= raibert
 TRAIN_ARGS ?=
+# pytest workers; a test file runs whole in one worker, so its cached rollouts are shared.
+TEST_WORKERS ?= 2
 
 .PHONY: venv test lint train eval bench clean
 
@@ -23,7 +25,7 @@ lint: venv
 	$(VENV)/bin/ruff check legnav_jax tests
 
 test: venv lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 train: venv
 	$(PY) -m legnav_jax.train --robot $(ROBOT) --sim $(SIM) --noise $(NOISE) \
