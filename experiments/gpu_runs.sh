@@ -16,7 +16,7 @@
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
 #          32-step training sequences, 2 minibatches, 2 epochs, and the epoch/minibatch loops
-#          unrolled;
+#          unrolled; the table gives each one's update TFLOP/s (FLOPs counted on a CPU);
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
@@ -142,6 +142,27 @@ for v in "${ppo_variants[@]}"; do ppo_names+=("${v%% *}"); done
 for b in dynamic mpc mpc40 "${ppo_names[@]}" kinematic brax; do
   [ -e "$out/bench_$b.log" ] && echo "=== $b" && tail -n 6 "$out/bench_$b.log" | cut -c1-400
 done
+# The update's TFLOP/s of each ppo variant, from the FLOPs that `bench ppo --preset gpu
+# --count-only` counted on a CPU (minibatches and sequence length change them by < 0.01%).
+counts=experiments/results/bench_ppo_pointnav_flops_gpu_cpu_cpu.json
+if compgen -G "$out/bench_ppo*.json" > /dev/null && [ -e "$counts" ]; then
+  echo "=== update TFLOP/s (FLOPs from $counts)"
+  python3 - "$counts" "$out"/bench_ppo*.json <<'EOF'
+import json
+import sys
+
+count = json.load(open(sys.argv[1]))["rows"][0]
+same = ("num_envs", "rollout_length", "core_size")
+for path in sys.argv[2:]:
+    for r in json.load(open(path))["rows"]:
+        if any(r[k] != count[k] for k in same):
+            continue
+        update_s = r["iteration_s"] - r["num_envs"] * r["rollout_length"] / r["rollout_steps_per_s"]
+        tflop = count["update_tflop"] / count["num_epochs"] * r["num_epochs"]
+        print(f"{path.rsplit('/', 1)[-1]}: {r['train_steps_per_s']:,.0f} steps/s, update "
+              f"{update_s:.3f} s at {tflop / update_s:.1f} TFLOP/s")
+EOF
+fi
 for log in "$out"/train_*.log; do
   [ -e "$log" ] || continue
   echo "=== $(basename "$log" .log)"
