@@ -136,7 +136,7 @@ if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
   find "$out" -type d -name checkpoints -prune -exec rm -rf {} +
 fi
 
-echo "=== steps"; cat "$out/steps.txt"
+echo "=== steps"; cat "$out/steps.txt" 2> /dev/null
 ppo_names=()
 for v in "${ppo_variants[@]}"; do ppo_names+=("${v%% *}"); done
 for b in dynamic mpc mpc40 "${ppo_names[@]}" kinematic brax; do
