@@ -45,6 +45,14 @@ def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState,
     return jax.lax.psum(total, ppo.AXIS)
 
 
+def _first_minibatch(config: ppo.PPOConfig, env, model, env_params, state: ppo.TrainState,
+                     key) -> ppo.Minibatch:
+    """The first minibatch of one iteration's rollout of ``state`` (one device)."""
+    _, experience = ppo.collect_experience(config, env, model, env_params, state, key)
+    indices = ppo.minibatch_indices(key, state.start.shape[0], config.num_minibatches, None)
+    return jax.tree_util.tree_map(lambda x: x[0], ppo.make_minibatches(experience, indices))
+
+
 def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
               repeats: int = 5) -> dict:
     """Times of one gradient step and of its parts on the first minibatch of a rollout.
@@ -56,18 +64,11 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
     """
     cfg = config.ppo
     model = ppo.make_model(cfg, env.action_size)
-    num_local = state.start.shape[0]
     local = jax.device_get(state)  # one device: plain jit, no mesh
     params, obs_stats = local.params, local.obs_stats
 
-    @jax.jit
-    def first_minibatch(env_params, state, key):
-        _, experience = ppo.collect_experience(cfg, env, model, env_params, state, key)
-        indices = ppo.minibatch_indices(key, num_local, cfg.num_minibatches, None)
-        batches = ppo.make_minibatches(experience, indices)
-        return jax.tree_util.tree_map(lambda x: x[0], batches)
-
-    batch = block(first_minibatch(env_params, local, jax.random.PRNGKey(0)))
+    first = jax.jit(functools.partial(_first_minibatch, cfg, env, model))
+    batch = block(first(env_params, local, jax.random.PRNGKey(0)))
     obs = normalize.normalize(obs_stats, batch.obs, cfg.obs_clip)
     carry = ppo.UpdateCarry(params=params, opt_state=local.opt_state, lr=local.lr)
     grad_step = jax.jit(functools.partial(ppo.update_minibatch, cfg, model, obs_stats, None))
@@ -125,12 +126,8 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
     state = jax.eval_shape(functools.partial(ppo.init_train_state, cfg, env, env_params),
                            jax.random.PRNGKey(0))
 
-    def first_minibatch(state, key):
-        _, experience = ppo.collect_experience(cfg, env, model, env_params, state, key)
-        indices = ppo.minibatch_indices(key, cfg.num_envs, cfg.num_minibatches, None)
-        return jax.tree_util.tree_map(lambda x: x[0], ppo.make_minibatches(experience, indices))
-
-    batch = jax.eval_shape(first_minibatch, state, jax.random.PRNGKey(1))
+    batch = jax.eval_shape(functools.partial(_first_minibatch, cfg, env, model), env_params,
+                           state, jax.random.PRNGKey(1))
     carry = ppo.UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
 
     def grad_step_flops(unroll: int) -> float:
@@ -151,8 +148,7 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
         obs = normalize.normalize(stats, obs, cfg.obs_clip)
         return model.apply(params, core, obs, start)
 
-    env_state = state.env_state
-    policy = _flops(policy_step, state.params, state.obs_stats, state.core, env_state.obs,
+    policy = _flops(policy_step, state.params, state.obs_stats, state.core, state.env_state.obs,
                     state.start)
     steps = cfg.steps_per_iteration
     return {
@@ -189,13 +185,12 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
     (and, with the breakdown, one gradient step) achieved; ``timed=False`` only counts.
     """
     row = describe(config)
+    env, env_params = train.make_env(config, num_scenes=config.num_scenes)
     if with_flops:
-        env, env_params = train.make_env(config, num_scenes=config.num_scenes)
         row.update(count_flops(config, env, env_params))
     if not timed:
         return row
     mesh = parallel.make_mesh()
-    env, env_params = train.make_env(config, num_scenes=config.num_scenes)
     env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
     init, step = train.compiled(config.ppo, env, mesh)
     keys = [jax.random.PRNGKey(i) for i in range(iterations + 1)]
