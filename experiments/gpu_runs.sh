@@ -17,12 +17,14 @@
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
 #          32-step training sequences, 2 minibatches, 2 epochs, and the epoch/minibatch loops
 #          unrolled; the table gives each one's update TFLOP/s (FLOPs counted on a CPU);
+#          PPO_VARIANTS (comma-separated names, default all) picks the variants;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 480 s,
-# ppo 430 s, brax 420 s).
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 560 s,
+# ppo 510 s, brax 420 s), and no step runs past it (each step's timeout is cut to the time
+# left, and a step with under 20 s left is skipped), so the table below is always printed.
 # OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
 # results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
@@ -43,7 +45,15 @@ ppo_variants=(
   "ppo_2minibatches 80 --num-minibatches 2 --breakdown"
   "ppo_2epochs 80 --num-epochs 2"
   "ppo_update_unroll 90 --update-unroll"
+  "ppo_sequence_unroll8 80 --sequence-unroll 8 --breakdown"
 )
+if [ -n "${PPO_VARIANTS:-}" ]; then
+  chosen=()
+  for v in "${ppo_variants[@]}"; do
+    [[ ",$PPO_VARIANTS," == *",${v%% *},"* ]] && chosen+=("$v")
+  done
+  ppo_variants=("${chosen[@]}")
+fi
 ppo_s=0
 for v in "${ppo_variants[@]}"; do read -r _ limit _ <<< "$v"; ppo_s=$((ppo_s + limit)); done
 kinematic_s=50
@@ -52,6 +62,12 @@ brax_s=420
 step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never aborts the run
   local name=$1 limit=$2
   shift 2
+  local left=$((deadline - SECONDS - 10))  # 10 s for the summary
+  if [ "$left" -lt 20 ]; then
+    echo "$name skipped: ${left} s left of DEADLINE_S=$deadline" >> "$out/steps.txt"
+    return
+  fi
+  [ "$limit" -gt "$left" ] && limit=$left
   local t0=$SECONDS
   timeout "$limit" "$@" > "$out/$name.log" 2>&1
   local rc=$?
