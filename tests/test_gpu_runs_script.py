@@ -1,0 +1,35 @@
+"""experiments/gpu_runs.sh keeps to DEADLINE_S, whatever its steps do.
+
+A device command that runs past its limit is killed before the summary table is printed,
+so the script cuts each step's timeout to the time left and skips steps with under 20 s.
+The benchmarks are replaced by a stand-in "python" that sleeps far longer than allowed.
+"""
+
+import pathlib
+import subprocess
+import time
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
+    sleeper = tmp_path / "sleeper"
+    sleeper.write_text("#!/usr/bin/env bash\nexec sleep 120\n")
+    sleeper.chmod(0o755)
+    out = tmp_path / "out"
+    env = {"PATH": "/usr/bin:/bin", "PYTHON": str(sleeper), "DEADLINE_S": "31",
+           "PPO_VARIANTS": "ppo,ppo_2epochs"}
+    t0 = time.monotonic()
+    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=90)
+    wall = time.monotonic() - t0
+    assert proc.returncode == 0, proc.stderr
+    steps = (out / "steps.txt").read_text().splitlines()
+    # The first variant gets the 21 s left (31 - 10 for the summary), not its 100 s, and is
+    # killed by timeout (124); the second has no time left and is skipped.
+    assert steps[0].startswith("bench_ppo rc=124 ")
+    assert int(steps[0].split()[2]) in (21, 22)
+    assert steps[1].startswith("bench_ppo_2epochs skipped")
+    assert len(steps) == 2
+    assert "=== steps" in proc.stdout
+    assert wall < 31
