@@ -48,6 +48,14 @@ ppo_variants=(
   "ppo_sequence_unroll8 80 --sequence-unroll 8 --breakdown"
 )
 if [ -n "${PPO_VARIANTS:-}" ]; then
+  known=" ${ppo_variants[*]%% *} "
+  IFS=, read -r -a wanted <<< "$PPO_VARIANTS"
+  for w in "${wanted[@]}"; do
+    if [[ $known != *" $w "* ]]; then
+      echo "gpu_runs.sh: PPO_VARIANTS names '$w', not a ppo variant; the variants are:$known" >&2
+      exit 2
+    fi
+  done
   chosen=()
   for v in "${ppo_variants[@]}"; do
     [[ ",$PPO_VARIANTS," == *",${v%% *},"* ]] && chosen+=("$v")

@@ -33,3 +33,14 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
     assert len(steps) == 2
     assert "=== steps" in proc.stdout
     assert wall < 31
+
+
+def test_an_unknown_ppo_variant_is_refused_before_anything_runs(tmp_path):
+    out = tmp_path / "out"
+    env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "PPO_VARIANTS": "ppo,ppo_seq_unroll8"}
+    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2
+    assert "'ppo_seq_unroll8', not a ppo variant" in proc.stderr
+    assert "ppo_sequence_unroll8" in proc.stderr  # the names it knows
+    assert not (out / "steps.txt").exists()
