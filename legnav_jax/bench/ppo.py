@@ -48,8 +48,10 @@ def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState,
 def _first_minibatch(config: ppo.PPOConfig, env, model, env_params, state: ppo.TrainState,
                      key) -> ppo.Minibatch:
     """The first minibatch of one iteration's rollout of ``state`` (one device)."""
-    _, experience = ppo.collect_experience(config, env, model, env_params, state, key)
-    indices = ppo.minibatch_indices(key, state.start.shape[0], config.num_minibatches, None)
+    rollout_key, shuffle_key = jax.random.split(key)
+    _, experience = ppo.collect_experience(config, env, model, env_params, state, rollout_key)
+    indices = ppo.minibatch_indices(shuffle_key, state.start.shape[0], config.num_minibatches,
+                                    None)
     return jax.tree_util.tree_map(lambda x: x[0], ppo.make_minibatches(experience, indices))
 
 
