@@ -310,13 +310,26 @@ def _residuals(p: jax.Array, q: jax.Array, lower: jax.Array, upper: jax.Array, a
     return prim, dual, prim_norm, dual_norm
 
 
-def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate) -> jax.Array:
+def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate, config: ADMMConfig) -> jax.Array:
+    """OSQP's rho update from the scaled residuals, with two guards for a solver that does
+    not stop: rho is held once both residuals meet the tolerances (OSQP would have stopped),
+    and a residual counts as at least float32 rounding (eps) of its normaliser.
+
+    Without them, residuals at rounding level, often exactly zero, move rho arbitrarily: a
+    zero primal residual sent it to ``_RHO_MIN``, and the 2-variable QP of the tests drifted
+    from an exact solution to a 3e-4 violation (not converged) in the next segment.
+    """
     prim, dual, prim_norm, dual_norm = _residuals(sqp.P, sqp.q, sqp.l, sqp.u, sqp.ax(it.x),
                                                   sqp.aty(it.y), it)
+    # A residual below float32 rounding of its normaliser is rounding, whatever its value.
+    floor = jnp.finfo(prim.dtype).eps
+    prim, dual = jnp.maximum(prim, floor * prim_norm), jnp.maximum(dual, floor * dual_norm)
     ratio = (prim / (prim_norm + 1e-10)) / (dual / (dual_norm + 1e-10) + 1e-10)
     new = rho * jnp.sqrt(ratio)
     new = jnp.where(jnp.isfinite(new), new, rho)
-    return jnp.clip(new, _RHO_MIN, _RHO_MAX)
+    met = ((prim <= config.eps_abs + config.eps_rel * prim_norm)
+           & (dual <= config.eps_abs + config.eps_rel * dual_norm))
+    return jnp.where(met, rho, jnp.clip(new, _RHO_MIN, _RHO_MAX))
 
 
 def _finite(it: _Iterate) -> tuple[_Iterate, jax.Array]:
@@ -369,7 +382,7 @@ def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution
 
         it, _ = jax.lax.scan(body, it, None, length=config.iterations_per_rho)
         it, ok = _finite(it)
-        return (it, _adapt_rho(rho, sqp, it), finite & ok), None
+        return (it, _adapt_rho(rho, sqp, it, config), finite & ok), None
 
     rho0 = jnp.asarray(config.rho, qp.q.dtype)
     (it, _, finite), _ = jax.lax.scan(segment, (it, rho0, finite), None,

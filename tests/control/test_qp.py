@@ -136,6 +136,26 @@ def test_small_box_qp_solution_by_hand():
     assert bool(sol.converged)
 
 
+def test_rho_is_held_at_convergence_and_rounding_level_residuals_do_not_collapse_it():
+    # The QP of the test above, scaled as the solver scales it; solution x = (1, -1) with
+    # multipliers y = (0.5, 0.5).
+    qp = qp_lib.QP(P=jnp.eye(2), q=jnp.array([-2.0, 0.5]),
+                   A=jnp.array([[1.0, 0.0], [1.0, 1.0]]),
+                   l=jnp.array([-jnp.inf, 0.0]), u=jnp.array([1.0, 0.0]))
+    config = qp_lib.ADMMConfig()
+    sqp = qp_lib._equilibrate(qp, config.ruiz_iterations)
+    x = jnp.array([1.0, -1.0]) / sqp.d
+    z = sqp.ax(x)
+    rho = jnp.float32(0.3)
+    exact = qp_lib._Iterate(x=x, z=z, y=sqp.c * jnp.array([0.5, 0.5]) / sqp.e)
+    assert float(qp_lib._adapt_rho(rho, sqp, exact, config)) == pytest.approx(0.3)
+    # Primal residual exactly zero, dual residual of order one: rho must fall (the dual
+    # side lags), but by the rounding-level ratio, not to the clip at _RHO_MIN.
+    no_multipliers = exact.replace(y=jnp.zeros(2))
+    new = float(qp_lib._adapt_rho(rho, sqp, no_multipliers, config))
+    assert qp_lib._RHO_MIN < new < 0.3 * 1e-2
+
+
 def test_bad_input_raises():
     with pytest.raises(ValueError, match="divisible"):
         qp_lib.ADMMConfig(iterations=10, rho_updates=3)
