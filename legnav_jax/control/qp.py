@@ -310,6 +310,13 @@ def _residuals(p: jax.Array, q: jax.Array, lower: jax.Array, upper: jax.Array, a
     return prim, dual, prim_norm, dual_norm
 
 
+def _within_tolerances(config: ADMMConfig, prim: jax.Array, dual: jax.Array,
+                       prim_norm: jax.Array, dual_norm: jax.Array) -> jax.Array:
+    """Both residuals meet the convergence test of :class:`ADMMConfig` (module docstring)."""
+    return ((prim <= config.eps_abs + config.eps_rel * prim_norm)
+            & (dual <= config.eps_abs + config.eps_rel * dual_norm))
+
+
 def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate, config: ADMMConfig) -> jax.Array:
     """OSQP's rho update from the scaled residuals, with two guards for a solver that does
     not stop: rho is held once both residuals meet the tolerances (OSQP would have stopped),
@@ -327,8 +334,7 @@ def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate, config: ADMMConfig) -
     ratio = (prim / (prim_norm + 1e-10)) / (dual / (dual_norm + 1e-10) + 1e-10)
     new = rho * jnp.sqrt(ratio)
     new = jnp.where(jnp.isfinite(new), new, rho)
-    met = ((prim <= config.eps_abs + config.eps_rel * prim_norm)
-           & (dual <= config.eps_abs + config.eps_rel * dual_norm))
+    met = _within_tolerances(config, prim, dual, prim_norm, dual_norm)
     return jnp.where(met, rho, jnp.clip(new, _RHO_MIN, _RHO_MAX))
 
 
@@ -391,11 +397,7 @@ def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution
     ok = ok & finite
     prim, dual, prim_norm, dual_norm = _residuals(qp.P, qp.q, qp.l, qp.u, qp.A @ it.x,
                                                   qp.A.T @ it.y, it)
-    converged = (
-        ok
-        & (prim <= config.eps_abs + config.eps_rel * prim_norm)
-        & (dual <= config.eps_abs + config.eps_rel * dual_norm)
-    )
+    converged = ok & _within_tolerances(config, prim, dual, prim_norm, dual_norm)
     return Solution(x=it.x, z=it.z, y=it.y, primal_residual=prim, dual_residual=dual,
                     converged=converged, finite=ok)
 

@@ -124,24 +124,27 @@ def test_unbounded_and_nan_instances_are_flagged_and_finite():
     assert not bool(solve(with_nan).finite)
 
 
+def box_qp() -> qp_lib.QP:
+    """min 0.5 |x|^2 - (2, -0.5) x  s.t. x_1 <= 1, x_1 + x_2 = 0.
+
+    Unconstrained optimum (2, -0.5); with x_2 = -x_1 the cost is x_1^2 - 2.5 x_1, minimised
+    at x_1 = 1.25, which the first row clips to x = (1, -1), with multipliers y = (0.5, 0.5).
+    """
+    return qp_lib.QP(P=jnp.eye(2), q=jnp.array([-2.0, 0.5]),
+                     A=jnp.array([[1.0, 0.0], [1.0, 1.0]]),
+                     l=jnp.array([-jnp.inf, 0.0]), u=jnp.array([1.0, 0.0]))
+
+
 def test_small_box_qp_solution_by_hand():
-    # min 0.5 |x|^2 - (2, -0.5) x  s.t. x_1 <= 1, x_1 + x_2 = 0.
-    # Unconstrained optimum (2, -0.5); with x_2 = -x_1 the cost is x_1^2 - 2.5 x_1, minimised
-    # at x_1 = 1.25, which the first row clips to x = (1, -1).
-    qp = qp_lib.QP(P=jnp.eye(2), q=jnp.array([-2.0, 0.5]),
-                   A=jnp.array([[1.0, 0.0], [1.0, 1.0]]),
-                   l=jnp.array([-jnp.inf, 0.0]), u=jnp.array([1.0, 0.0]))
+    qp = box_qp()
     sol = qp_lib.solve(qp_lib.ADMMConfig(), qp)
     np.testing.assert_allclose(sol.x, [1.0, -1.0], atol=1e-4)
     assert bool(sol.converged)
 
 
 def test_rho_is_held_at_convergence_and_rounding_level_residuals_do_not_collapse_it():
-    # The QP of the test above, scaled as the solver scales it; solution x = (1, -1) with
-    # multipliers y = (0.5, 0.5).
-    qp = qp_lib.QP(P=jnp.eye(2), q=jnp.array([-2.0, 0.5]),
-                   A=jnp.array([[1.0, 0.0], [1.0, 1.0]]),
-                   l=jnp.array([-jnp.inf, 0.0]), u=jnp.array([1.0, 0.0]))
+    # The box QP, scaled as the solver scales it, at its solution and without multipliers.
+    qp = box_qp()
     config = qp_lib.ADMMConfig()
     sqp = qp_lib._equilibrate(qp, config.ruiz_iterations)
     x = jnp.array([1.0, -1.0]) / sqp.d
