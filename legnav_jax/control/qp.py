@@ -328,13 +328,13 @@ def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate, config: ADMMConfig) -
     """
     prim, dual, prim_norm, dual_norm = _residuals(sqp.P, sqp.q, sqp.l, sqp.u, sqp.ax(it.x),
                                                   sqp.aty(it.y), it)
+    met = _within_tolerances(config, prim, dual, prim_norm, dual_norm)
     # A residual below float32 rounding of its normaliser is rounding, whatever its value.
     floor = jnp.finfo(prim.dtype).eps
     prim, dual = jnp.maximum(prim, floor * prim_norm), jnp.maximum(dual, floor * dual_norm)
     ratio = (prim / (prim_norm + 1e-10)) / (dual / (dual_norm + 1e-10) + 1e-10)
     new = rho * jnp.sqrt(ratio)
     new = jnp.where(jnp.isfinite(new), new, rho)
-    met = _within_tolerances(config, prim, dual, prim_norm, dual_norm)
     return jnp.where(met, rho, jnp.clip(new, _RHO_MIN, _RHO_MAX))
 
 
