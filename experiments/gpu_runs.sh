@@ -11,12 +11,12 @@
 #   train  kinematic PPO (GPU preset) for each ROBOT:NOISE in TRAIN_RUNS (default spot:none),
 #          time-boxed to share out the time the call has left; the Spot run resumes when
 #          FROM (a run directory of an earlier call) is given; TRAIN_ARGS adds flags of
-#          legnav_jax.train to every run (e.g. "--num-epochs 2");
+#          legnav_jax.train to every run (e.g. "--num-epochs 4");
 #   eval   each trained policy on the 1,100 val episodes, 3 seeds;
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
-#          32-step training sequences, 2 minibatches, 2 epochs, and the epoch/minibatch loops
-#          unrolled; the table gives each one's update TFLOP/s (FLOPs counted on a CPU);
+#          32-step training sequences, 2 minibatches, 4 epochs (the preset has 2), and the
+#          epoch/minibatch loops unrolled; the table gives each one's update TFLOP/s (FLOPs counted on a CPU);
 #          PPO_VARIANTS (comma-separated names, default all) picks the variants;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
@@ -43,7 +43,7 @@ ppo_variants=(
   "ppo 100 --breakdown"
   "ppo_seq32 80 --sequence-length 32 --breakdown"
   "ppo_2minibatches 80 --num-minibatches 2 --breakdown"
-  "ppo_2epochs 80 --num-epochs 2"
+  "ppo_4epochs 90 --num-epochs 4"
   "ppo_update_unroll 90 --update-unroll"
   "ppo_sequence_unroll8 80 --sequence-unroll 8 --breakdown"
 )
@@ -158,6 +158,13 @@ fi
 # of shallow files would drop the metrics with them. KEEP_CHECKPOINTS=1 keeps them.
 if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
   find "$out" -type d -name checkpoints -prune -exec rm -rf {} +
+fi
+# The machine returns at most 8 files, 2 folders down: the run directories (metrics.jsonl,
+# TensorBoard events) travel as one archive, runs.tar.gz, beside the flat logs and JSON.
+run_dirs=$(find "$out" -mindepth 1 -maxdepth 1 -type d -printf '%f\n')
+if [ -n "$run_dirs" ]; then
+  # shellcheck disable=SC2086
+  tar czf "$out/runs.tar.gz" -C "$out" $run_dirs && (cd "$out" && rm -rf $run_dirs)
 fi
 
 echo "=== steps"; cat "$out/steps.txt" 2> /dev/null

@@ -132,17 +132,20 @@ CPU_NETWORK = networks.NetworkConfig(
 def preset(backend: str, env: str) -> dict[str, Any]:
     """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}``.
 
-    GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network, and
-    the adaptive-KL learning rate (target 0.01, from the seed's 2.5e-4), as legged_gym
-    does for massively parallel PPO: a 524k-step batch gives few updates per sample, and
-    a fixed 2.5e-4 (tuned for DD-PPO's 32k-step batches) learns slowly there.
+    GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network, the
+    adaptive-KL learning rate (target 0.01, from the seed's 2.5e-4), as legged_gym does
+    for massively parallel PPO: a 524k-step batch gives few updates per sample, and a
+    fixed 2.5e-4 (tuned for DD-PPO's 32k-step batches) learns slowly there; and 2 epochs
+    (DD-PPO's number), not 4: the update is ~90% of an iteration, and on an H100 2 epochs
+    train Spot at 1.08M steps/s (4 epochs: 612k) to 98.7% val success, SPL 0.773 in 5 min
+    (``experiments/results/spot_kinematic_2epochs_h100/``).
     CPU: 32 environments, 32-step rollouts, a small network, a higher learning rate and
     (PointNav) 4 scenes, so that learning shows within minutes on two cores; the update's
     loops unrolled (``update_unroll``: XLA:CPU runs convolutions in loops slowly).
     """
     if backend in ("gpu", "tpu", "cuda", "rocm"):
         return {"ppo": ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
-                                         desired_kl=0.01)}
+                                         num_epochs=2, desired_kl=0.01)}
     cpu = ppo_lib.PPOConfig(
         num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
         network=CPU_NETWORK, update_unroll=True,

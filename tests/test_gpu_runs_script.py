@@ -18,7 +18,7 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
     sleeper.chmod(0o755)
     out = tmp_path / "out"
     env = {"PATH": "/usr/bin:/bin", "PYTHON": str(sleeper), "DEADLINE_S": "31",
-           "PPO_VARIANTS": "ppo,ppo_2epochs"}
+           "PPO_VARIANTS": "ppo,ppo_4epochs"}
     t0 = time.monotonic()
     proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=90)
@@ -29,7 +29,7 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
     # killed by timeout (124); the second has no time left and is skipped.
     assert steps[0].startswith("bench_ppo rc=124 ")
     assert int(steps[0].split()[2]) in (21, 22)
-    assert steps[1].startswith("bench_ppo_2epochs skipped")
+    assert steps[1].startswith("bench_ppo_4epochs skipped")
     assert len(steps) == 2
     assert "=== steps" in proc.stdout
     assert wall < 31
