@@ -138,14 +138,16 @@ def preset(backend: str, env: str) -> dict[str, Any]:
     fixed 2.5e-4 (tuned for DD-PPO's 32k-step batches) learns slowly there; and 2 epochs
     (DD-PPO's number), not 4: the update is ~90% of an iteration, and on an H100 2 epochs
     train Spot at 1.08M steps/s (4 epochs: 612k) to 98.7% val success, SPL 0.773 in 5 min
-    (``experiments/results/spot_kinematic_2epochs_h100/``).
+    (``experiments/results/spot_kinematic_2epochs_h100/``); PointNav runs 300M steps, about
+    those 5 min (2 epochs need more samples: training SPL passes 0.75 at 149M steps).
     CPU: 32 environments, 32-step rollouts, a small network, a higher learning rate and
     (PointNav) 4 scenes, so that learning shows within minutes on two cores; the update's
     loops unrolled (``update_unroll``: XLA:CPU runs convolutions in loops slowly).
     """
     if backend in ("gpu", "tpu", "cuda", "rocm"):
-        return {"ppo": ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
-                                         num_epochs=2, desired_kl=0.01)}
+        gpu = ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
+                                num_epochs=2, desired_kl=0.01)
+        return {"ppo": gpu, "total_steps": 300_000_000} if env == "pointnav" else {"ppo": gpu}
     cpu = ppo_lib.PPOConfig(
         num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
         network=CPU_NETWORK, update_unroll=True,

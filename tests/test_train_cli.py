@@ -103,6 +103,18 @@ def test_config_round_trips_through_json():
     assert train.config_from_dict(config.to_dict()) == config
 
 
+def test_gpu_preset_layers_under_the_flags():
+    """The GPU preset (2 epochs, 300M PointNav steps) sits between defaults and flags."""
+    parse = lambda *flags: train.config_from_args(train._parser().parse_args(list(flags)))  # noqa: E731
+    gpu = parse("--preset", "gpu")
+    assert gpu.ppo.num_envs == 4096 and gpu.ppo.num_epochs == 2
+    assert gpu.total_steps == 300_000_000 and gpu.ppo.desired_kl == 0.01
+    assert parse("--preset", "gpu", "--env", "toy").total_steps == train.TrainConfig().total_steps
+    flagged = parse("--preset", "gpu", "--num-epochs", "4", "--total-steps", "1000")
+    assert flagged.ppo.num_epochs == 4 and flagged.total_steps == 1000
+    assert flagged.ppo.num_envs == 4096
+
+
 def test_bad_flags_give_clear_errors():
     with pytest.raises(SystemExit, match="multiple of num_minibatches"):
         train.main(["--env", "toy", "--num-envs", "7", "--run-dir", "/nonexistent/x"])
