@@ -16,7 +16,8 @@
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
 #          32-step training sequences, 2 minibatches, 4 epochs (the preset has 2), and the
-#          epoch/minibatch loops unrolled; the table gives each one's update TFLOP/s (FLOPs counted on a CPU);
+#          epoch/minibatch loops unrolled; the table gives each one's update TFLOP/s (FLOPs
+#          counted on a CPU);
 #          PPO_VARIANTS (comma-separated names, default all) picks the variants;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
 #          50M steps each (BRAX_STEPS overrides), final success on the val episodes.

@@ -147,7 +147,10 @@ def preset(backend: str, env: str) -> dict[str, Any]:
     if backend in ("gpu", "tpu", "cuda", "rocm"):
         gpu = ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
                                 num_epochs=2, desired_kl=0.01)
-        return {"ppo": gpu, "total_steps": 300_000_000} if env == "pointnav" else {"ppo": gpu}
+        overrides: dict[str, Any] = {"ppo": gpu}
+        if env == "pointnav":
+            overrides["total_steps"] = 300_000_000
+        return overrides
     cpu = ppo_lib.PPOConfig(
         num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
         network=CPU_NETWORK, update_unroll=True,

@@ -7,6 +7,7 @@ The benchmarks are replaced by a stand-in "python" that sleeps far longer than a
 
 import pathlib
 import subprocess
+import tarfile
 import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -44,3 +45,20 @@ def test_an_unknown_ppo_variant_is_refused_before_anything_runs(tmp_path):
     assert "'ppo_seq_unroll8', not a ppo variant" in proc.stderr
     assert "ppo_sequence_unroll8" in proc.stderr  # the names it knows
     assert not (out / "steps.txt").exists()
+
+
+def test_run_directories_come_back_as_one_archive(tmp_path):
+    """The machine returns 8 shallow files: run directories are tarred, the rest stays."""
+    out = tmp_path / "out"
+    (out / "spot_kinematic" / "tb").mkdir(parents=True)
+    (out / "spot_kinematic" / "metrics.jsonl").write_text("{}\n")
+    (out / "spot_kinematic" / "tb" / "events").write_text("x")
+    env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "DEADLINE_S": "60"}
+    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "eval"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert not (out / "spot_kinematic").exists()
+    assert (out / "eval_spot_kinematic.log").exists() and (out / "steps.txt").exists()
+    with tarfile.open(out / "runs.tar.gz") as archive:
+        names = set(archive.getnames())
+    assert {"spot_kinematic/metrics.jsonl", "spot_kinematic/tb/events"} <= names
