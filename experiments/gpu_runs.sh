@@ -20,12 +20,14 @@
 #          counted on a CPU);
 #          PPO_VARIANTS (comma-separated names, default all) picks the variants;
 #   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
-#          50M steps each (BRAX_STEPS overrides), final success on the val episodes.
+#          50M steps each (BRAX_STEPS overrides), final success on the val episodes; the
+#          step may take BRAX_TIMEOUT_S (default 420), which the train stage leaves to it.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench 560 s,
-# ppo 510 s, brax 420 s), and no step runs past it (each step's timeout is cut to the time
-# left, and a step with under 20 s left is skipped), so the table below is always printed.
+# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench
+# 570 s, ppo the sum of its variants' timeouts, 520 s for all, brax BRAX_TIMEOUT_S), and no
+# step runs past it (each step's timeout is cut to the time left, and a step with under 20 s
+# left is skipped), so the table below is always printed.
 # OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
 # results and logs; a short table is printed last.
 # (Tracking statistics need no GPU; their committed results come from the CPU.)
@@ -66,7 +68,7 @@ fi
 ppo_s=0
 for v in "${ppo_variants[@]}"; do read -r _ limit _ <<< "$v"; ppo_s=$((ppo_s + limit)); done
 kinematic_s=50
-brax_s=420
+brax_s=${BRAX_TIMEOUT_S:-420}
 
 step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never aborts the run
   local name=$1 limit=$2

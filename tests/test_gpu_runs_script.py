@@ -62,3 +62,23 @@ def test_run_directories_come_back_as_one_archive(tmp_path):
     with tarfile.open(out / "runs.tar.gz") as archive:
         names = set(archive.getnames())
     assert {"spot_kinematic/metrics.jsonl", "spot_kinematic/tb/events"} <= names
+
+
+def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
+    """BRAX_TIMEOUT_S is both the brax step's limit and what the train stage leaves to it."""
+    calls = tmp_path / "calls"
+    recorder = tmp_path / "recorder"
+    recorder.write_text(f'#!/usr/bin/env bash\necho "$*" >> {calls}\n')
+    recorder.chmod(0o755)
+    out = tmp_path / "out"
+    env = {"PATH": "/usr/bin:/bin", "PYTHON": str(recorder), "DEADLINE_S": "600",
+           "TRAIN_RUNS": "spot:coupled", "BRAX_TIMEOUT_S": "200", "BRAX_STEPS": "1234"}
+    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out),
+                           "train,eval,brax"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    train, evaluate, brax = calls.read_text().splitlines()
+    # 600 s - 45 s for the eval - 200 s for brax = 355 s, of which 45 s are start-up.
+    assert "--noise coupled" in train and "--max-minutes 5.17 " in train
+    assert "legnav_jax.eval" in evaluate
+    assert "brax_ppo" in brax and "--total-steps 1234 " in brax
