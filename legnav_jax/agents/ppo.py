@@ -1,4 +1,5 @@
-"""Recurrent PPO with GAE, written as pure functions; one jitted function per iteration.
+"""Recurrent PPO with GAE, written as pure functions; one jitted function per iteration
+(the loss terms are in :mod:`legnav_jax.agents.losses`).
 
 One training iteration is :func:`train_iteration`: a ``lax.scan`` rollout over a batch
 of auto-resetting environments, GAE, then ``num_epochs`` epochs of ``num_minibatches``
@@ -34,7 +35,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from legnav_jax.agents import networks, normalize
+from legnav_jax.agents import losses, networks, normalize
 from legnav_jax.envs.types import Env, State
 from legnav_jax.envs.wrappers import AutoReset, VmapEnv
 
@@ -320,84 +321,7 @@ def batched_env(env: Env) -> VmapEnv:
     return VmapEnv(AutoReset(env))
 
 
-# ----------------------------------------------------------------------------- GAE, losses
-
-
-def gae(
-    reward: jax.Array,
-    value: jax.Array,
-    last_value: jax.Array,
-    done: jax.Array,
-    truncated: jax.Array,
-    bootstrap_value: jax.Array,
-    gamma: float,
-    gae_lambda: float,
-) -> tuple[jax.Array, jax.Array]:
-    """Generalised advantage estimation with terminations and truncations kept apart.
-
-    Step t's next-state value is 0 when it terminated, ``bootstrap_value[t]`` (V of the
-    final observation) when it was truncated, and ``value[t + 1]`` otherwise
-    (``last_value`` after the last step). The recursion stops at every episode end.
-
-    Args:
-      reward: [T, B] rewards.
-      value: [T, B] V(obs_t).
-      last_value: [B] V(obs_T), the observation after the last step.
-      done: [T, B] bool, the episode ended at step t.
-      truncated: [T, B] bool, it ended by the time limit (implies done).
-      bootstrap_value: [T, B] V(final_obs_t).
-      gamma: discount.
-      gae_lambda: GAE lambda.
-
-    Returns:
-      (advantage, target): [T, B] each; target = advantage + value.
-    """
-    next_value = jnp.concatenate([value[1:], last_value[None]], axis=0)
-    terminated = done & ~truncated
-    next_value = jnp.where(truncated, bootstrap_value, next_value)
-    next_value = jnp.where(terminated, 0.0, next_value)
-    delta = reward + gamma * next_value - value
-    continues = 1.0 - done.astype(jnp.float32)
-
-    def backward(carry: jax.Array, step: tuple[jax.Array, jax.Array]):
-        delta_t, continues_t = step
-        advantage = delta_t + gamma * gae_lambda * continues_t * carry
-        return advantage, advantage
-
-    _, advantage = jax.lax.scan(
-        backward, jnp.zeros_like(last_value), (delta, continues), reverse=True
-    )
-    return advantage, advantage + value
-
-
-def surrogate_loss(ratio: jax.Array, advantage: jax.Array, clip_eps: float) -> jax.Array:
-    """PPO clipped surrogate, to be minimised: mean of -min(r A, clip(r, 1 -+ eps) A)."""
-    clipped = jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps)
-    return -jnp.mean(jnp.minimum(ratio * advantage, clipped * advantage))
-
-
-def value_loss(
-    value: jax.Array, old_value: jax.Array, target: jax.Array, clip_eps: float | None
-) -> jax.Array:
-    """0.5 * mean squared error to ``target``; clipped around ``old_value`` when clip_eps."""
-    loss = jnp.square(value - target)
-    if clip_eps is not None:
-        clipped = old_value + jnp.clip(value - old_value, -clip_eps, clip_eps)
-        loss = jnp.maximum(loss, jnp.square(clipped - target))
-    return 0.5 * jnp.mean(loss)
-
-
-def gaussian_kl(
-    old_mean: jax.Array, old_log_std: jax.Array, mean: jax.Array, log_std: jax.Array
-) -> jax.Array:
-    """KL(old || new) of diagonal Gaussians, summed over the last axis."""
-    return jnp.sum(
-        log_std
-        - old_log_std
-        + (jnp.exp(2 * old_log_std) + jnp.square(old_mean - mean)) / (2 * jnp.exp(2 * log_std))
-        - 0.5,
-        axis=-1,
-    )
+# ----------------------------------------------------------------------------- loss
 
 
 def ppo_loss(
@@ -423,9 +347,9 @@ def ppo_loss(
         var = _pmean(jnp.mean(jnp.square(advantage - mean)), axis_name)
         advantage = (advantage - mean) / (jnp.sqrt(var) + 1e-8)
 
-    policy = surrogate_loss(ratio, advantage, config.clip_eps)
+    policy = losses.surrogate_loss(ratio, advantage, config.clip_eps)
     clip = config.clip_eps if config.clip_value else None
-    v_loss = value_loss(out.value, batch.value, batch.target, clip)
+    v_loss = losses.value_loss(out.value, batch.value, batch.target, clip)
     entropy = networks.gaussian_entropy(log_std)
     total = policy + config.value_coef * v_loss - config.entropy_coef * entropy
 
@@ -434,14 +358,7 @@ def ppo_loss(
         value=v_loss,
         entropy=entropy,
         approx_kl=jnp.mean((ratio - 1.0) - log_ratio),
-        kl=jnp.mean(
-            gaussian_kl(
-                batch.mean,
-                batch.log_std,
-                out.mean,
-                log_std,
-            )
-        ),
+        kl=jnp.mean(losses.gaussian_kl(batch.mean, batch.log_std, out.mean, log_std)),
         clipfrac=jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(jnp.float32)),
     )
     return total, info
@@ -567,8 +484,8 @@ def collect_experience(
         config, batched_env(env), model, env_params, state.params, state.obs_stats, carry,
         key, axis_name,
     )
-    advantage, target = gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
-                            tr.bootstrap_value, config.gamma, config.gae_lambda)
+    advantage, target = losses.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
+                                   tr.bootstrap_value, config.gamma, config.gae_lambda)
     return carry, Experience(transitions=tr, advantage=advantage, target=target,
                              chunk_core=chunk_core)
 

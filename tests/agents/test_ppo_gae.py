@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from legnav_jax.agents import ppo
+from legnav_jax.agents import losses
 
 
 def reference_gae(reward, value, last_value, done, truncated, bootstrap, gamma, lam):
@@ -38,7 +38,7 @@ def test_gae_matches_numpy_reference_with_mixed_episode_ends():
     truncated = done & (rng.random((steps, envs)) < 0.5)
     assert done.any() and truncated.any() and (done & ~truncated).any()
 
-    advantage, target = ppo.gae(
+    advantage, target = losses.gae(
         jnp.asarray(reward), jnp.asarray(value), jnp.asarray(last_value), jnp.asarray(done),
         jnp.asarray(truncated), jnp.asarray(bootstrap), 0.99, 0.95,
     )
@@ -53,7 +53,7 @@ def test_truncation_bootstraps_from_final_obs_not_the_reset_state():
     # recursion stops there; V(obs_1) = 100 (the reset state) must not leak into it.
     reward = jnp.array([[1.0], [0.0]])
     value = jnp.array([[0.0], [100.0]])
-    advantage, _ = ppo.gae(
+    advantage, _ = losses.gae(
         reward, value, jnp.array([100.0]), jnp.array([[True], [False]]),
         jnp.array([[True], [False]]), jnp.array([[4.0], [0.0]]), 0.5, 1.0,
     )
@@ -62,7 +62,7 @@ def test_truncation_bootstraps_from_final_obs_not_the_reset_state():
 
 
 def test_termination_is_not_bootstrapped():
-    advantage, _ = ppo.gae(
+    advantage, _ = losses.gae(
         jnp.array([[1.0]]), jnp.array([[0.5]]), jnp.array([7.0]), jnp.array([[True]]),
         jnp.array([[False]]), jnp.array([[9.0]]), 0.99, 0.95,
     )

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from legnav_jax.agents import networks, ppo
+from legnav_jax.agents import losses, networks, ppo
 
 
 def test_surrogate_clips_the_ratio_in_the_direction_of_the_advantage():
@@ -17,8 +17,8 @@ def test_surrogate_clips_the_ratio_in_the_direction_of_the_advantage():
     ratio = jnp.array([1.5, 0.5, 1.5, 0.5, 1.1])
     advantage = jnp.array([1.0, 1.0, -1.0, -1.0, 2.0])
     # Per element min(r A, clip(r) A): 1.2, 0.5, -1.5, -0.8, 2.2 -> mean 0.32.
-    np.testing.assert_allclose(ppo.surrogate_loss(ratio, advantage, eps), -0.32, rtol=1e-6)
-    grad = jax.grad(ppo.surrogate_loss)(ratio, advantage, eps)
+    np.testing.assert_allclose(losses.surrogate_loss(ratio, advantage, eps), -0.32, rtol=1e-6)
+    grad = jax.grad(losses.surrogate_loss)(ratio, advantage, eps)
     # Clipped terms (r = 1.5 with A > 0, r = 0.5 with A < 0) have zero gradient; the
     # others pass -A / n.
     np.testing.assert_allclose(grad, [0.0, -0.2, 0.2, 0.0, -0.4], atol=1e-7)
@@ -27,16 +27,16 @@ def test_surrogate_clips_the_ratio_in_the_direction_of_the_advantage():
 def test_value_loss_clip_keeps_the_pessimistic_error():
     value, old, target = jnp.array([2.0]), jnp.array([0.0]), jnp.array([3.0])
     # Unclipped: 0.5 * (2 - 3)^2 = 0.5; clipped value 0.2: 0.5 * 2.8^2 = 3.92.
-    np.testing.assert_allclose(ppo.value_loss(value, old, target, None), 0.5)
-    np.testing.assert_allclose(ppo.value_loss(value, old, target, 0.2), 3.92, rtol=1e-6)
+    np.testing.assert_allclose(losses.value_loss(value, old, target, None), 0.5)
+    np.testing.assert_allclose(losses.value_loss(value, old, target, 0.2), 3.92, rtol=1e-6)
 
 
 def test_gaussian_kl_zero_for_equal_and_matches_closed_form():
     mean, log_std = jnp.array([0.3, -0.1]), jnp.array([-0.5, 0.2])
-    np.testing.assert_allclose(ppo.gaussian_kl(mean, log_std, mean, log_std), 0.0, atol=1e-7)
+    np.testing.assert_allclose(losses.gaussian_kl(mean, log_std, mean, log_std), 0.0, atol=1e-7)
     # 1-D: KL(N(0,1) || N(1,1)) = 0.5.
     np.testing.assert_allclose(
-        ppo.gaussian_kl(jnp.zeros(1), jnp.zeros(1), jnp.ones(1), jnp.zeros(1)), 0.5
+        losses.gaussian_kl(jnp.zeros(1), jnp.zeros(1), jnp.ones(1), jnp.zeros(1)), 0.5
     )
 
 
