@@ -20,6 +20,11 @@ TINY_FLAGS = ["--env", "toy", "--num-envs", "8", "--rollout-length", "8", "--num
               "--core-size", "16", "--preset", "cpu", "--checkpoint-every", "1"]
 
 
+def parse_config(flags: list[str]) -> train.TrainConfig:
+    """The config that ``python -m legnav_jax.train FLAGS`` would run."""
+    return train.config_from_args(train._parser().parse_args(flags))
+
+
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("cli") / "run"
@@ -98,19 +103,19 @@ def test_resume_with_another_robot_is_refused(trained_run):
 
 
 def test_config_round_trips_through_json():
-    config = train.config_from_args(train._parser().parse_args(TINY_FLAGS))
+    config = parse_config(TINY_FLAGS)
     assert config.ppo.num_envs == 8 and config.ppo.network.core_size == 16
     assert train.config_from_dict(config.to_dict()) == config
 
 
 def test_gpu_preset_layers_under_the_flags():
     """The GPU preset (2 epochs, 300M PointNav steps) sits between defaults and flags."""
-    parse = lambda *flags: train.config_from_args(train._parser().parse_args(list(flags)))  # noqa: E731
-    gpu = parse("--preset", "gpu")
+    gpu = parse_config(["--preset", "gpu"])
     assert gpu.ppo.num_envs == 4096 and gpu.ppo.num_epochs == 2
     assert gpu.total_steps == 300_000_000 and gpu.ppo.desired_kl == 0.01
-    assert parse("--preset", "gpu", "--env", "toy").total_steps == train.TrainConfig().total_steps
-    flagged = parse("--preset", "gpu", "--num-epochs", "4", "--total-steps", "1000")
+    toy = parse_config(["--preset", "gpu", "--env", "toy"])
+    assert toy.total_steps == train.TrainConfig().total_steps
+    flagged = parse_config(["--preset", "gpu", "--num-epochs", "4", "--total-steps", "1000"])
     assert flagged.ppo.num_epochs == 4 and flagged.total_steps == 1000
     assert flagged.ppo.num_envs == 4096
 
@@ -163,7 +168,7 @@ def test_run_keeps_its_noise_model_and_eval_finds_it_after_the_file_moves(tmp_pa
 
 def test_collision_fall_prob_reaches_the_kinematic_backend_and_is_checked():
     flags = ["--num-scenes", "1", "--collision-fall-prob", "0.25", "--preset", "none"]
-    config = train.config_from_args(train._parser().parse_args(flags))
+    config = parse_config(flags)
     env, _ = train.make_env(config, num_scenes=1)
     assert env.backend.fall_on_collision == 0.25
     assert train.make_env(train.TrainConfig(), num_scenes=1)[0].backend.fall_on_collision == 0.0

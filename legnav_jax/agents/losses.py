@@ -1,8 +1,8 @@
 """GAE and the terms of the PPO loss, as pure functions of float32 arrays.
 
-GAE keeps terminations and truncations apart; the clipped surrogate, the (optionally
-clipped) value loss and the KL of diagonal Gaussians are means over their inputs.
-[T, B] is time by environment.
+GAE keeps terminations and truncations apart; the clipped surrogate and the (optionally
+clipped) value loss are means over their inputs; the KL of diagonal Gaussians is summed
+over the action axis, per sample. [T, B] is time by environment.
 
 :func:`legnav_jax.agents.ppo.ppo_loss` puts them together on a sequence minibatch.
 """
