@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from legnav_jax.agents import collectives
+
 
 @struct.dataclass
 class RunningStats:
@@ -52,10 +54,6 @@ def init_stats(obs: Any, fields: tuple[str, ...]) -> RunningStats:
     return RunningStats(mean=mean, var=var, count=jnp.float32(0.0))
 
 
-def _psum(x: jax.Array, axis_name: str | None) -> jax.Array:
-    return x if axis_name is None else jax.lax.psum(x, axis_name)
-
-
 def update_stats(stats: RunningStats, obs: Any, axis_name: str | None = None) -> RunningStats:
     """Merges a batch of observations into the statistics.
 
@@ -71,9 +69,9 @@ def update_stats(stats: RunningStats, obs: Any, axis_name: str | None = None) ->
     count = None
     for name, old_mean in stats.mean.items():
         x = getattr(obs, name).reshape(-1, old_mean.shape[-1]).astype(jnp.float32)
-        n = _psum(jnp.float32(x.shape[0]), axis_name)
-        batch_mean = _psum(jnp.sum(x, axis=0), axis_name) / n
-        batch_var = _psum(jnp.sum(jnp.square(x - batch_mean), axis=0), axis_name) / n
+        n = collectives.psum(jnp.float32(x.shape[0]), axis_name)
+        batch_mean = collectives.psum(jnp.sum(x, axis=0), axis_name) / n
+        batch_var = collectives.psum(jnp.sum(jnp.square(x - batch_mean), axis=0), axis_name) / n
         total = stats.count + n
         delta = batch_mean - old_mean
         new_mean[name] = old_mean + delta * n / total

@@ -1,5 +1,6 @@
 """Recurrent PPO with GAE, written as pure functions; one jitted function per iteration
-(the loss terms are in :mod:`legnav_jax.agents.losses`).
+(the rollout is in :mod:`legnav_jax.agents.rollout`, the loss terms in
+:mod:`legnav_jax.agents.losses`).
 
 One training iteration is :func:`train_iteration`: a ``lax.scan`` rollout over a batch
 of auto-resetting environments, GAE, then ``num_epochs`` epochs of ``num_minibatches``
@@ -35,15 +36,11 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from legnav_jax.agents import losses, networks, normalize
+from legnav_jax.agents import collectives, losses, networks, normalize, rollout
 from legnav_jax.envs.types import Env, State
-from legnav_jax.envs.wrappers import AutoReset, VmapEnv
 
 AXIS = "batch"
 """Name of the mesh axis the environments are split over."""
-
-_EPISODE_KEYS = {"episode_return": "return", "episode_length": "length"}
-"""Episode metric fields logged under a shorter name (``episode/return``...)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,48 +173,6 @@ class TrainState:
 
 
 @struct.dataclass
-class Transition:
-    """One rollout step of a batch of environments; arrays [B, ...] (stacked: [T, B, ...]).
-
-    Attributes:
-      obs: raw observation the action was taken on.
-      start: [B] bool, ``obs`` is the first of an episode.
-      action: [B, A] raw Gaussian sample (the env receives it clipped to [-1, 1]).
-      log_prob: [B] log-probability of ``action`` under the rollout policy.
-      mean: [B, A] rollout policy mean (for the KL of the adaptive learning rate).
-      log_std: [B, A] rollout policy log std.
-      value: [B] V(obs).
-      reward: [B] reward of the step.
-      done: [B] bool, the episode ended at this step.
-      truncated: [B] bool, it ended by the time limit.
-      bootstrap_value: [B] V(final_obs) with the recurrent state before any reset.
-      metrics: env metrics pytree after the step ([B] leaves; the finished episode's when done).
-    """
-
-    obs: Any
-    start: jax.Array
-    action: jax.Array
-    log_prob: jax.Array
-    mean: jax.Array
-    log_std: jax.Array
-    value: jax.Array
-    reward: jax.Array
-    done: jax.Array
-    truncated: jax.Array
-    bootstrap_value: jax.Array
-    metrics: Any
-
-
-@struct.dataclass
-class RolloutCarry:
-    """Carry of the rollout scan: env state, recurrent state, episode-start flags [B]."""
-
-    env_state: State
-    core: networks.CoreState
-    start: jax.Array
-
-
-@struct.dataclass
 class Minibatch:
     """m sequences of c steps, the unit of one gradient step (see :func:`make_minibatches`).
 
@@ -255,10 +210,10 @@ class Experience:
       advantage: [T, B] GAE advantages.
       target: [T, B] value targets (advantage + value).
       chunk_core: the recurrent state each rollout chunk (training sequence) started
-        from, [T / c, L, B, F] (see :func:`rollout`).
+        from, [T / c, L, B, F] (see :func:`legnav_jax.agents.rollout.rollout`).
     """
 
-    transitions: Transition
+    transitions: rollout.Transition
     advantage: jax.Array
     target: jax.Array
     chunk_core: networks.CoreState
@@ -288,18 +243,6 @@ class UpdateCarry:
 # ----------------------------------------------------------------------------- helpers
 
 
-def _pmean(x: Any, axis_name: str | None) -> Any:
-    return x if axis_name is None else jax.lax.pmean(x, axis_name)
-
-
-def _psum(x: Any, axis_name: str | None) -> Any:
-    return x if axis_name is None else jax.lax.psum(x, axis_name)
-
-
-def _axis_index(axis_name: str | None) -> jax.Array:
-    return jnp.int32(0) if axis_name is None else jax.lax.axis_index(axis_name)
-
-
 def make_model(config: PPOConfig, action_size: int) -> networks.ActorCritic:
     """The actor-critic module for ``config``."""
     return networks.ActorCritic(config.network, action_size)
@@ -314,11 +257,6 @@ def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
     return optax.chain(
         optax.clip_by_global_norm(config.max_grad_norm), optax.scale_by_adam(eps=config.adam_eps)
     )
-
-
-def batched_env(env: Env) -> VmapEnv:
-    """The batch of auto-resetting environments PPO rolls out."""
-    return VmapEnv(AutoReset(env))
 
 
 # ----------------------------------------------------------------------------- loss
@@ -343,8 +281,8 @@ def ppo_loss(
 
     advantage = batch.advantage
     if config.normalize_advantages:
-        mean = _pmean(jnp.mean(advantage), axis_name)
-        var = _pmean(jnp.mean(jnp.square(advantage - mean)), axis_name)
+        mean = collectives.pmean(jnp.mean(advantage), axis_name)
+        var = collectives.pmean(jnp.mean(jnp.square(advantage - mean)), axis_name)
         advantage = (advantage - mean) / (jnp.sqrt(var) + 1e-8)
 
     policy = losses.surrogate_loss(ratio, advantage, config.clip_eps)
@@ -364,102 +302,7 @@ def ppo_loss(
     return total, info
 
 
-# ----------------------------------------------------------------------------- rollout
-
-
-def env_keys(key: jax.Array, num_local: int, axis_name: str | None) -> jax.Array:
-    """[num_local] per-environment keys from one key, by global environment index.
-
-    Folding in the global index (not splitting per device) makes every environment's
-    randomness independent of how many devices the batch is split over.
-    """
-    first = _axis_index(axis_name) * num_local
-    ids = first + jnp.arange(num_local, dtype=jnp.int32)
-    return jax.vmap(jax.random.fold_in, in_axes=(None, 0))(key, ids)
-
-
-def rollout_step(
-    config: PPOConfig,
-    env: VmapEnv,
-    model: networks.ActorCritic,
-    env_params: Any,
-    params: Any,
-    obs_stats: normalize.RunningStats,
-    axis_name: str | None,
-    carry: RolloutCarry,
-    key: jax.Array,
-) -> tuple[RolloutCarry, Transition]:
-    """Acts once in every environment of the (local) batch."""
-    state = carry.env_state
-    num_local = carry.start.shape[0]
-    obs = normalize.normalize(obs_stats, state.obs, config.obs_clip)
-    core, out = model.apply(params, carry.core, obs, carry.start)
-    noise = jax.vmap(lambda k: jax.random.normal(k, out.log_std.shape, jnp.float32))(
-        env_keys(key, num_local, axis_name)
-    )
-    action = out.mean + jnp.exp(out.log_std) * noise
-    log_prob = networks.gaussian_log_prob(out.mean, out.log_std, action)
-    next_state = env.step(env_params, state, jnp.clip(action, -1.0, 1.0))
-    final_obs = normalize.normalize(obs_stats, next_state.final_obs, config.obs_clip)
-    _, final_out = model.apply(params, core, final_obs, jnp.zeros_like(carry.start))
-    transition = Transition(
-        obs=state.obs,
-        start=carry.start,
-        action=action,
-        log_prob=log_prob,
-        mean=out.mean,
-        log_std=jnp.broadcast_to(out.log_std, action.shape),
-        value=out.value,
-        reward=next_state.reward,
-        done=next_state.done,
-        truncated=next_state.truncated,
-        bootstrap_value=final_out.value,
-        metrics=next_state.metrics,
-    )
-    return RolloutCarry(env_state=next_state, core=core, start=next_state.done), transition
-
-
-def rollout(
-    config: PPOConfig,
-    env: VmapEnv,
-    model: networks.ActorCritic,
-    env_params: Any,
-    params: Any,
-    obs_stats: normalize.RunningStats,
-    carry: RolloutCarry,
-    key: jax.Array,
-    axis_name: str | None = None,
-) -> tuple[RolloutCarry, Transition, jax.Array, networks.CoreState]:
-    """Rolls the batch out for ``config.rollout_length`` steps.
-
-    The steps are scanned in chunks of ``config.chunk_length`` (one chunk unless
-    ``sequence_length`` is set), keeping the recurrent state at each chunk's start, where
-    the update's training sequences begin.
-
-    Returns:
-      (carry, transitions, last_value, chunk_core): the carry after the last step, the
-      stacked transitions [T, B, ...], V(obs_T) [B], and the recurrent state each chunk
-      started from (before the reset its first ``start`` applies), [T / c, L, B, F].
-    """
-    step = functools.partial(
-        rollout_step, config, env, model, env_params, params, obs_stats, axis_name
-    )
-    chunks = config.rollout_length // config.chunk_length
-    keys = jax.random.split(key, config.rollout_length)
-    keys = keys.reshape((chunks, config.chunk_length) + keys.shape[1:])
-
-    def chunk(carry: RolloutCarry, chunk_keys: jax.Array):
-        first_core = carry.core
-        carry, transitions = jax.lax.scan(step, carry, chunk_keys)
-        return carry, (first_core, transitions)
-
-    carry, (chunk_core, transitions) = jax.lax.scan(chunk, carry, keys)
-    transitions = jax.tree_util.tree_map(
-        lambda x: x.reshape((config.rollout_length,) + x.shape[2:]), transitions
-    )
-    obs = normalize.normalize(obs_stats, carry.env_state.obs, config.obs_clip)
-    _, out = model.apply(params, carry.core, obs, carry.start)
-    return carry, transitions, out.value, chunk_core
+# ----------------------------------------------------------------------------- experience
 
 
 def collect_experience(
@@ -470,8 +313,10 @@ def collect_experience(
     state: TrainState,
     key: jax.Array,
     axis_name: str | None = None,
-) -> tuple[RolloutCarry, Experience]:
-    """Rolls ``state``'s environments out with its policy (see :func:`rollout`) and runs GAE.
+) -> tuple[rollout.RolloutCarry, Experience]:
+    """Rolls ``state``'s environments out with its policy and runs GAE.
+
+    The rollout is :func:`legnav_jax.agents.rollout.rollout`.
 
     Args:
       env: a single environment; it is auto-reset and batched here.
@@ -479,41 +324,16 @@ def collect_experience(
     Returns:
       (carry, experience): the rollout carry after the last step, and the experience.
     """
-    carry = RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    carry, tr, last_value, chunk_core = rollout(
-        config, batched_env(env), model, env_params, state.params, state.obs_stats, carry,
-        key, axis_name,
+    carry = rollout.RolloutCarry(env_state=state.env_state, core=state.core,
+                                 start=state.start)
+    carry, tr, last_value, chunk_core = rollout.rollout(
+        config, rollout.batched_env(env), model, env_params, state.params, state.obs_stats,
+        carry, key, axis_name,
     )
     advantage, target = losses.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
                                    tr.bootstrap_value, config.gamma, config.gae_lambda)
     return carry, Experience(transitions=tr, advantage=advantage, target=target,
                              chunk_core=chunk_core)
-
-
-def episode_metrics(
-    metrics: Any, done: jax.Array, axis_name: str | None = None
-) -> dict[str, jax.Array]:
-    """Means of the episode metrics over the episodes that ended in the rollout.
-
-    Args:
-      metrics: env metrics pytree with [T, B] leaves (the finished episode's on done);
-        nested dataclasses (e.g. per-term reward sums) give nested names.
-      done: [T, B] bool.
-      axis_name: device axis to sum over, or None.
-
-    Returns:
-      ``episode/<field>[/<subfield>]`` means (0 when no episode ended) and
-      ``episode/count``.
-    """
-    weight = done.astype(jnp.float32)
-    count = _psum(jnp.sum(weight), axis_name)
-    result = {"episode/count": count}
-    for path, values in jax.tree_util.tree_flatten_with_path(metrics)[0]:
-        names = [getattr(k, "name", getattr(k, "key", str(k))) for k in path]
-        names[0] = _EPISODE_KEYS.get(names[0], names[0])
-        total = _psum(jnp.sum(values.astype(jnp.float32) * weight), axis_name)
-        result["episode/" + "/".join(map(str, names))] = total / jnp.maximum(count, 1.0)
-    return result
 
 
 # ----------------------------------------------------------------------------- update
@@ -529,7 +349,7 @@ def minibatch_indices(
     global index, so the minibatches do not depend on the number of devices.
     """
     num_blocks = num_local // num_minibatches
-    first = _axis_index(axis_name) * num_blocks
+    first = collectives.axis_index(axis_name) * num_blocks
     blocks = first + jnp.arange(num_blocks, dtype=jnp.int32)
     perms = jax.vmap(
         lambda b: jax.random.permutation(jax.random.fold_in(key, b), num_minibatches)
@@ -600,8 +420,8 @@ def update_minibatch(
     """One gradient step on one sequence minibatch (gradients averaged over devices)."""
     grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
     (_, info), grads = grad_fn(carry.params, config, model, obs_stats, batch, axis_name)
-    grads = _pmean(grads, axis_name)
-    info = _pmean(info, axis_name)
+    grads = collectives.pmean(grads, axis_name)
+    info = collectives.pmean(info, axis_name)
     lr = adapt_learning_rate(config, carry.lr, info.kl)
     updates, opt_state = make_optimizer(config).update(grads, carry.opt_state, carry.params)
     params = jax.tree_util.tree_map(lambda p, u: p - lr * u, carry.params, updates)
@@ -629,8 +449,8 @@ def explained_variance(value: jax.Array, target: jax.Array, axis_name: str | Non
     """1 - Var[target - value] / Var[target] over the whole (global) rollout."""
 
     def variance(x: jax.Array) -> jax.Array:
-        mean = _pmean(jnp.mean(x), axis_name)
-        return _pmean(jnp.mean(jnp.square(x - mean)), axis_name)
+        mean = collectives.pmean(jnp.mean(x), axis_name)
+        return collectives.pmean(jnp.mean(jnp.square(x - mean)), axis_name)
 
     var_target = variance(target)
     return jnp.where(var_target > 0, 1.0 - variance(target - value) / var_target, 0.0)
@@ -686,8 +506,8 @@ def train_iteration(
         "ppo/explained_variance": explained_variance(transitions.value, experience.target,
                                                       axis_name),
         "ppo/lr": update.lr,
-        "rollout/reward": _pmean(jnp.mean(transitions.reward), axis_name),
-        **episode_metrics(transitions.metrics, transitions.done, axis_name),
+        "rollout/reward": collectives.pmean(jnp.mean(transitions.reward), axis_name),
+        **rollout.episode_metrics(transitions.metrics, transitions.done, axis_name),
     }
     new_state = TrainState(
         params=update.params,
@@ -710,7 +530,7 @@ def init_train_state(
     Pure and jittable (and vmappable over ``key`` to train several seeds at once).
     """
     model = make_model(config, env.action_size)
-    benv = batched_env(env)
+    benv = rollout.batched_env(env)
     k_params, k_env = jax.random.split(key)
     env_state = benv.reset(env_params, jax.random.split(k_env, config.num_envs))
     core = networks.initial_core(config.network, config.num_envs)

@@ -30,15 +30,15 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
-from legnav_jax.agents import networks, normalize, ppo
+from legnav_jax.agents import networks, normalize, ppo, rollout
 from legnav_jax.bench.common import block, device_info, time_compiled, write_result
 
 
 def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
     """The rollout of one iteration, with a checksum so XLA keeps all of it."""
-    carry = ppo.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    carry, transitions, last_value, _ = ppo.rollout(
-        config, ppo.batched_env(env), ppo.make_model(config, env.action_size), env_params,
+    carry = rollout.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
+    carry, transitions, last_value, _ = rollout.rollout(
+        config, rollout.batched_env(env), ppo.make_model(config, env.action_size), env_params,
         state.params, state.obs_stats, carry, key, ppo.AXIS,
     )
     total = transitions.reward.sum() + transitions.value.sum() + last_value.sum()

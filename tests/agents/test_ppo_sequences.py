@@ -10,13 +10,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from legnav_jax.agents import networks, ppo
+from legnav_jax.agents import networks, ppo, rollout
 
 
 def _labelled(steps: int, envs: int, chunk: int, layers: int = 1, size: int = 2):
     """Transitions whose leaves hold 1000 t + env, and chunk-start cores 1000 (j c) + env."""
     label = (1000 * jnp.arange(steps)[:, None] + jnp.arange(envs)[None, :]).astype(jnp.float32)
-    tr = ppo.Transition(
+    tr = rollout.Transition(
         obs={"x": label[..., None]}, start=label, action=label[..., None], log_prob=label,
         mean=label[..., None], log_std=label[..., None], value=label, reward=label,
         done=label, truncated=label, bootstrap_value=label, metrics={},
