@@ -171,6 +171,11 @@ class TrainState:
     start: jax.Array
     iteration: jax.Array
 
+    @property
+    def rollout_carry(self) -> rollout.RolloutCarry:
+        """Where the next rollout starts: env state, recurrent state, start flags."""
+        return rollout.RolloutCarry(env_state=self.env_state, core=self.core, start=self.start)
+
 
 @struct.dataclass
 class Minibatch:
@@ -324,11 +329,9 @@ def collect_experience(
     Returns:
       (carry, experience): the rollout carry after the last step, and the experience.
     """
-    carry = rollout.RolloutCarry(env_state=state.env_state, core=state.core,
-                                 start=state.start)
     carry, tr, last_value, chunk_core = rollout.rollout(
         config, rollout.batched_env(env), model, env_params, state.params, state.obs_stats,
-        carry, key, axis_name,
+        state.rollout_carry, key, axis_name,
     )
     advantage, target = losses.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
                                    tr.bootstrap_value, config.gamma, config.gae_lambda)

@@ -36,10 +36,9 @@ from legnav_jax.bench.common import block, device_info, time_compiled, write_res
 
 def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
     """The rollout of one iteration, with a checksum so XLA keeps all of it."""
-    carry = rollout.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
-    carry, transitions, last_value, _ = rollout.rollout(
+    _, transitions, last_value, _ = rollout.rollout(
         config, rollout.batched_env(env), ppo.make_model(config, env.action_size), env_params,
-        state.params, state.obs_stats, carry, key, ppo.AXIS,
+        state.params, state.obs_stats, state.rollout_carry, key, ppo.AXIS,
     )
     total = transitions.reward.sum() + transitions.value.sum() + last_value.sum()
     return jax.lax.psum(total, ppo.AXIS)

@@ -22,13 +22,12 @@ def test_bootstrap_value_comes_from_the_finished_episode(micro_config):
     ))
     config = dataclasses.replace(micro_config, rollout_length=7)
     state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
-    carry = rollout.RolloutCarry(env_state=state.env_state, core=state.core, start=state.start)
     run = jax.jit(functools.partial(
         rollout.rollout, config, rollout.batched_env(env),
         ppo.make_model(config, env.action_size),
     ))
-    _, tr, last_value, _ = run(params, state.params, state.obs_stats, carry,
-                                jax.random.PRNGKey(1))
+    _, tr, last_value, _ = run(params, state.params, state.obs_stats, state.rollout_carry,
+                               jax.random.PRNGKey(1))
     truncated, done = np.asarray(tr.truncated), np.asarray(tr.done)
     assert truncated[2].all() and truncated[5].all() and (done == truncated).all()
     # A step's next observation starts a new episode exactly after a truncation.
