@@ -30,7 +30,7 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
-from legnav_jax.agents import networks, normalize, ppo, rollout
+from legnav_jax.agents import minibatch, networks, normalize, ppo, rollout
 from legnav_jax.bench.common import block, device_info, time_compiled, write_result
 
 
@@ -45,13 +45,13 @@ def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState,
 
 
 def _first_minibatch(config: ppo.PPOConfig, env, model, env_params, state: ppo.TrainState,
-                     key) -> ppo.Minibatch:
+                     key) -> minibatch.Minibatch:
     """The first minibatch of one iteration's rollout of ``state`` (one device)."""
     rollout_key, shuffle_key = jax.random.split(key)
     _, experience = ppo.collect_experience(config, env, model, env_params, state, rollout_key)
-    indices = ppo.minibatch_indices(shuffle_key, state.start.shape[0], config.num_minibatches,
-                                    None)
-    return jax.tree_util.tree_map(lambda x: x[0], ppo.make_minibatches(experience, indices))
+    indices = minibatch.minibatch_indices(shuffle_key, state.start.shape[0],
+                                          config.num_minibatches, None)
+    return jax.tree_util.tree_map(lambda x: x[0], minibatch.make_minibatches(experience, indices))
 
 
 def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from legnav_jax.agents import networks, ppo, rollout
+from legnav_jax.agents import minibatch, networks, ppo, rollout
 
 
 def _labelled(steps: int, envs: int, chunk: int, layers: int = 1, size: int = 2):
@@ -30,7 +30,7 @@ def test_minibatch_sequence_j_n_plus_i_is_chunk_j_of_env_i(chunk):
     steps, envs, k = 8, 6, 2
     tr, label, chunk_core = _labelled(steps, envs, chunk)
     indices = jnp.array([[4, 0, 2], [1, 5, 3]])
-    mb = ppo.make_minibatches(ppo.Experience(tr, label, label, chunk_core), indices)
+    mb = minibatch.make_minibatches(minibatch.Experience(tr, label, label, chunk_core), indices)
     n = indices.shape[1]
     m = (steps // chunk) * n
     assert mb.value.shape == (k, chunk, m) and mb.obs["x"].shape == (k, chunk, m, 1)
@@ -62,9 +62,9 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(toy_env, mi
         assert chunk_core.hidden.shape[0] == 8 // chunk
         if chunk == 2:  # mid-episode chunk starts carry a non-zero state
             assert float(jnp.abs(chunk_core.hidden[2]).max()) > 0
-        indices = ppo.minibatch_indices(jax.random.PRNGKey(2), config.num_envs,
-                                        config.num_minibatches, None)
-        mb = ppo.make_minibatches(experience, indices)
+        indices = minibatch.minibatch_indices(jax.random.PRNGKey(2), config.num_envs,
+                                              config.num_minibatches, None)
+        mb = minibatch.make_minibatches(experience, indices)
         first = jax.tree_util.tree_map(lambda x: x[0], mb)
         total, info = ppo.ppo_loss(state.params, config, model, state.obs_stats, first, None)
         results.append((tr, (float(total), float(info.value), float(info.approx_kl))))
