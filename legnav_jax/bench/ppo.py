@@ -215,10 +215,9 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
         out_specs=P(),
         check_vma=False,
     ))
-    block(rollout(env_params, state, keys[0]))
-    t0 = time.perf_counter()
-    block(rollout(env_params, state, keys[1]))
-    rollout_s = time.perf_counter() - t0
+    # The median of as many rollouts as timed iterations (a single run was once measured
+    # at twice the whole iteration's median on a loaded 2-core CPU).
+    _, rollout_s = time_compiled(rollout, env_params, state, keys[1], repeats=max(iterations, 3))
 
     steps = config.ppo.steps_per_iteration
     row.update({

@@ -21,8 +21,13 @@ def test_bench_ppo_reports_throughput_the_gradient_step_breakdown_and_flops(tmp_
     bench_ppo.main([*FLAGS, "--breakdown", "--flops", "--out", str(out)])
     (row,) = json.loads(out.read_text())["rows"]
     assert row["env"] == "toy" and row["num_envs"] == 8 and row["update_unroll"] is True
-    assert row["train_steps_per_s"] > 0 and row["rollout_steps_per_s"] > row["train_steps_per_s"]
-    assert 0.0 <= row["update_share"] <= 1.0
+    # Relations between the timings, not the timings themselves (on a loaded 2-core CI
+    # machine the rollout alone is not always measured faster than rollout + update).
+    steps = 8 * 8
+    rollout_s = steps / row["rollout_steps_per_s"]
+    iteration_s = steps / row["train_steps_per_s"]
+    assert row["iteration_s"] == pytest.approx(iteration_s, abs=1e-4)  # rounded to 0.1 ms
+    assert row["update_share"] == pytest.approx(max(0.0, 1.0 - rollout_s / iteration_s))
     assert row["grad_steps_per_iteration"] == 2 * 2  # epochs x minibatches
     assert row["minibatch_sequences"] == 4 and row["sequence_length"] == 8
     for part in ("grad_step_ms", "encoder_ms", "recurrence_ms"):
@@ -30,7 +35,11 @@ def test_bench_ppo_reports_throughput_the_gradient_step_breakdown_and_flops(tmp_
     # TFLOP/s achieved: the count over the measured time.
     assert row["grad_step_tflops_achieved"] == pytest.approx(
         row["grad_step_gflop"] / row["grad_step_ms"])
-    assert row["update_tflops_achieved"] > 0
+    update_s = iteration_s - rollout_s
+    if update_s > 0:
+        assert row["update_tflops_achieved"] == pytest.approx(row["update_tflop"] / update_s)
+    else:
+        assert "update_tflops_achieved" not in row
     assert "gradient step" in capsys.readouterr().out
 
 
