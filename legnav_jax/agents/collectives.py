@@ -25,3 +25,9 @@ def psum(x: Any, axis_name: str | None) -> Any:
 def axis_index(axis_name: str | None) -> jax.Array:
     """[] int32 index of this device along ``axis_name``; 0 when None."""
     return jnp.int32(0) if axis_name is None else jax.lax.axis_index(axis_name)
+
+
+def global_indices(num_local: int, axis_name: str | None) -> jax.Array:
+    """[num_local] int32 global indices of this device's items, when every device holds
+    ``num_local`` consecutive ones (device d holds d * num_local onwards)."""
+    return axis_index(axis_name) * num_local + jnp.arange(num_local, dtype=jnp.int32)

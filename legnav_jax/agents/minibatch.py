@@ -75,8 +75,7 @@ def minibatch_indices(
     global index, so the minibatches do not depend on the number of devices.
     """
     num_blocks = num_local // num_minibatches
-    first = collectives.axis_index(axis_name) * num_blocks
-    blocks = first + jnp.arange(num_blocks, dtype=jnp.int32)
+    blocks = collectives.global_indices(num_blocks, axis_name)
     perms = jax.vmap(
         lambda b: jax.random.permutation(jax.random.fold_in(key, b), num_minibatches)
     )(blocks)

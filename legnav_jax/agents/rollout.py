@@ -84,8 +84,7 @@ def env_keys(key: jax.Array, num_local: int, axis_name: str | None) -> jax.Array
     Folding in the global index (not splitting per device) makes every environment's
     randomness independent of how many devices the batch is split over.
     """
-    first = collectives.axis_index(axis_name) * num_local
-    ids = first + jnp.arange(num_local, dtype=jnp.int32)
+    ids = collectives.global_indices(num_local, axis_name)
     return jax.vmap(jax.random.fold_in, in_axes=(None, 0))(key, ids)
 
 
