@@ -1,12 +1,14 @@
 """Learning curves of training runs: success and SPL against wall-clock minutes and steps.
 
 ``python experiments/plot_learning_curve.py OUT.png RUN_OR_METRICS [...] [--eval EVAL.json
-...]``
+...] [--x minutes|steps]``
 
-Each positional argument after the output is a run directory (its ``metrics.jsonl``) or a
-metrics file; the label is its name. Each ``--eval`` report of ``legnav_jax.eval`` is
-drawn as a point with its 95% interval at the wall-clock time of the iteration it
-evaluated, taken from the run that ended at that iteration (else one that logged it).
+Each positional argument after the output is a run directory (its ``metrics.jsonl``), a
+metrics file, or a terminal log of ``python -m legnav_jax.train`` (``*.log``: the progress
+lines, for a run whose metrics file is gone; it has no wall-clock times, so it needs
+``--x steps``); the label is its name. Each ``--eval`` report of ``legnav_jax.eval`` is
+drawn as a point with its 95% interval at the iteration it evaluated, taken from the run
+that ended at that iteration (else one that logged it).
 """
 
 from __future__ import annotations
@@ -15,21 +17,30 @@ import argparse
 import json
 from pathlib import Path
 
-from legnav_jax.logging import read_jsonl
+from legnav_jax.logging import read_jsonl, read_progress_log
 
 METRICS = (("episode/success", "success", "success"), ("episode/spl", "spl", "SPL"))
 
 
-def curves(path: Path) -> dict[str, list[float]]:
-    """Step, minutes, success and SPL of every logged iteration of one run."""
-    rows = read_jsonl(path / "metrics.jsonl" if path.is_dir() else path)
+def curves(path: Path) -> dict[str, list[float] | int | None]:
+    """Iteration, step, minutes (None for a log), success and SPL of one run's logged
+    iterations, and the iteration it ended at."""
+    if path.suffix == ".log":
+        log = read_progress_log(path)
+        rows, minutes, ended = log["records"], None, log["last_iteration"]
+    else:
+        rows = read_jsonl(path / "metrics.jsonl" if path.is_dir() else path)
+        minutes = [r["time"] / 60.0 for r in rows if "episode/success" in r]
+        ended = rows[-1]["iteration"] if rows else None
     rows = [r for r in rows if "episode/success" in r]
     if not rows:
         raise SystemExit(f"error: {path} has no iterations with finished episodes")
     return {
         "iteration": [r["iteration"] for r in rows],
         "step": [r["step"] for r in rows],
-        "minutes": [r["time"] / 60.0 for r in rows],
+        "minutes": minutes,
+        "ended": ended if ended is not None else rows[-1]["iteration"],
+        "steps_per_iteration": rows[-1]["step"] // rows[-1]["iteration"],
         **{key: [r[key] for r in rows] for key, _, _ in METRICS},
     }
 
@@ -39,37 +50,53 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("out")
     p.add_argument("runs", nargs="+")
     p.add_argument("--eval", action="append", default=[], help="eval report JSON")
+    p.add_argument("--x", choices=("minutes", "steps"), default="minutes",
+                   help="the x axis: wall-clock minutes (compilation included) or env steps")
     args = p.parse_args(argv)
+
+    runs = {Path(r).stem if Path(r).is_file() else Path(r).name: curves(Path(r))
+            for r in args.runs}
+    if args.x == "minutes":
+        logs = [label for label, c in runs.items() if c["minutes"] is None]
+        if logs:
+            raise SystemExit(f"error: {', '.join(logs)}: a terminal log has no wall-clock "
+                             "times; plot it with --x steps")
+
+    def x_of(run: dict, iteration: int) -> float:
+        if args.x == "steps":
+            return iteration * run["steps_per_iteration"] / 1e6
+        return run["minutes"][run["iteration"].index(iteration)]
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = {Path(r).stem if Path(r).is_file() else Path(r).name: curves(Path(r))
-            for r in args.runs}
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
     for label, c in runs.items():
         for ax, (key, _, name) in zip(axes, METRICS, strict=True):
-            ax.plot(c["minutes"], c[key], label=f"{label} ({name}, training episodes)")
+            ax.plot([x_of(c, it) for it in c["iteration"]], c[key],
+                    label=f"{label} ({name}, training episodes)")
     for path in args.eval:
         report = json.loads(Path(path).read_text())
         it = report["iteration"]
-        # The run that ended at that iteration (a final checkpoint), else one that logged it.
-        ended = [c for c in runs.values() if c["iteration"][-1] == it]
+        # The run that ended at that iteration (a final checkpoint), else one that logged it;
+        # in minutes, only a logged iteration has a time.
+        ended = [c for c in runs.values() if c["ended"] == it and
+                 (args.x == "steps" or it in c["iteration"])]
         run = next(iter(ended or [c for c in runs.values() if it in c["iteration"]]), None)
         if run is None:
             raise SystemExit(f"error: no run logged iteration {it} of {path}")
-        minutes = run["minutes"][run["iteration"].index(it)]
         for ax, (_, metric, _name) in zip(axes, METRICS, strict=True):
             m = report["metrics"][metric]
             low, high = m["ci95"]
-            ax.errorbar([minutes], [m["mean"]], yerr=[[m["mean"] - low], [high - m["mean"]]],
-                        fmt="ko", capsize=3,
+            ax.errorbar([x_of(run, it)], [m["mean"]],
+                        yerr=[[m["mean"] - low], [high - m["mean"]]], fmt="ko", capsize=3,
                         label=f"{report['split']} eval, {report['num_episodes']} episodes x "
                               f"{report['seeds']} seeds")
     for ax, (_, _, name) in zip(axes, METRICS, strict=True):
-        ax.set_xlabel("wall-clock minutes (compilation included)")
+        ax.set_xlabel("wall-clock minutes (compilation included)" if args.x == "minutes"
+                      else "million env steps")
         ax.set_title(name)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -48,6 +49,63 @@ def progress_line(step: int, total_steps: int, sps: float, metrics: dict[str, fl
         f"return {value('episode/return', 7)}  "
         f"episodes {metrics.get('episode/count', 0):.0f}  ETA {_duration(eta)}"
     )
+
+
+_SCALES = {"": 1.0, "k": 1e3, "M": 1e6, "G": 1e9}
+_NUMBER = r"(-?[0-9.]+)([kMG]?)"
+_PROGRESS = re.compile(
+    rf"^\[\s*{_NUMBER}/\S+\s+\d+%\]\s+{_NUMBER} steps/s\s+success\s+(\S+)\s+SPL\s+(\S+)"
+    r"\s+return\s+(\S+)\s+episodes (\d+)"
+)
+_HEADER = re.compile(r"^training .*: (\d+) envs x (\d+) steps on ")
+_STOPPED = re.compile(r"^stopping at iteration (\d+):")
+
+
+def read_progress_log(path: str | Path) -> dict[str, Any]:
+    """The learning curve in a terminal log of ``python -m legnav_jax.train``.
+
+    For runs whose ``metrics.jsonl`` is gone: the log holds the header line, a
+    ``progress_line`` every few iterations and, for a time-boxed run, the iteration it
+    stopped at. A printed step has one decimal of its unit (0.1M above a million); it is
+    rounded to the nearest whole iteration, which is exact while that rounding is under
+    half an iteration (below 1G steps at the GPU preset's 524,288 steps per iteration)
+    and approximate otherwise.
+
+    Returns:
+      ``steps_per_iteration`` (envs x rollout steps, from the header), ``last_iteration``
+      (where the run stopped; the last printed iteration if the log does not say) and
+      ``records``: per printed line ``iteration``, ``step`` (iteration x
+      steps_per_iteration), ``episode/success``, ``episode/spl``, ``episode/return`` (NaN
+      where the line shows a dash), ``episode/count`` and ``perf/sps``.
+    """
+    steps_per_iteration = None
+    records: list[dict[str, float]] = []
+    stopped = None
+    for line in Path(path).read_text().splitlines():
+        if (m := _HEADER.match(line)) and steps_per_iteration is None:
+            steps_per_iteration = int(m[1]) * int(m[2])
+        elif m := _STOPPED.match(line):
+            stopped = int(m[1])
+        elif m := _PROGRESS.match(line):
+            if steps_per_iteration is None:
+                raise ValueError(f"{path}: a progress line comes before the 'training ...: "
+                                 "N envs x T steps' header, so its iterations are unknown")
+            printed = float(m[1]) * _SCALES[m[2]]
+            iteration = max(1, round(printed / steps_per_iteration))
+            records.append({
+                "iteration": iteration,
+                "step": iteration * steps_per_iteration,
+                "perf/sps": float(m[3]) * _SCALES[m[4]],
+                **{key: (math.nan if text == "-" else float(text)) for key, text in
+                   zip(("episode/success", "episode/spl", "episode/return"), m.groups()[4:7],
+                       strict=True)},
+                "episode/count": float(m[8]),
+            })
+    if not records:
+        raise ValueError(f"{path} has no progress lines of python -m legnav_jax.train")
+    return {"steps_per_iteration": steps_per_iteration,
+            "last_iteration": stopped if stopped is not None else records[-1]["iteration"],
+            "records": records}
 
 
 def without_empty_episode_means(values: dict[str, float]) -> dict[str, float]:
