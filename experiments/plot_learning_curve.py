@@ -25,12 +25,12 @@ METRICS = (("episode/success", "success", "success"), ("episode/spl", "spl", "SP
 def curves(path: Path) -> dict[str, list[float] | int | None]:
     """Iteration, step, minutes (None for a log), success and SPL of one run's logged
     iterations, and the iteration it ended at."""
-    if path.suffix == ".log":
+    is_log = path.suffix == ".log"
+    if is_log:
         log = read_progress_log(path)
-        rows, minutes, ended = log["records"], None, log["last_iteration"]
+        rows, ended = log["records"], log["last_iteration"]
     else:
         rows = read_jsonl(path / "metrics.jsonl" if path.is_dir() else path)
-        minutes = [r["time"] / 60.0 for r in rows if "episode/success" in r]
         ended = rows[-1]["iteration"] if rows else None
     rows = [r for r in rows if "episode/success" in r]
     if not rows:
@@ -38,8 +38,8 @@ def curves(path: Path) -> dict[str, list[float] | int | None]:
     return {
         "iteration": [r["iteration"] for r in rows],
         "step": [r["step"] for r in rows],
-        "minutes": minutes,
-        "ended": ended if ended is not None else rows[-1]["iteration"],
+        "minutes": None if is_log else [r["time"] / 60.0 for r in rows],
+        "ended": ended,
         "steps_per_iteration": rows[-1]["step"] // rows[-1]["iteration"],
         **{key: [r[key] for r in rows] for key, _, _ in METRICS},
     }
@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> None:
                              "times; plot it with --x steps")
 
     def x_of(run: dict, iteration: int) -> float:
+        """Where an eval of ``iteration`` is drawn."""
         if args.x == "steps":
             return iteration * run["steps_per_iteration"] / 1e6
         return run["minutes"][run["iteration"].index(iteration)]
@@ -75,8 +76,8 @@ def main(argv: list[str] | None = None) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
     for label, c in runs.items():
         for ax, (key, _, name) in zip(axes, METRICS, strict=True):
-            ax.plot([x_of(c, it) for it in c["iteration"]], c[key],
-                    label=f"{label} ({name}, training episodes)")
+            x = c["minutes"] if args.x == "minutes" else [s / 1e6 for s in c["step"]]
+            ax.plot(x, c[key], label=f"{label} ({name}, training episodes)")
     for path in args.eval:
         report = json.loads(Path(path).read_text())
         it = report["iteration"]

@@ -19,9 +19,11 @@ from typing import Any, TextIO
 
 from tensorboardX import SummaryWriter
 
+_UNITS = (("G", 1e9), ("M", 1e6), ("k", 1e3))  # progress lines' number suffixes
+
 
 def _human(n: float) -> str:
-    for unit, scale in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+    for unit, scale in _UNITS:
         if abs(n) >= scale:
             return f"{n / scale:.1f}{unit}"
     return f"{n:.0f}"
@@ -51,7 +53,7 @@ def progress_line(step: int, total_steps: int, sps: float, metrics: dict[str, fl
     )
 
 
-_SCALES = {"": 1.0, "k": 1e3, "M": 1e6, "G": 1e9}
+_SCALES = {"": 1.0, **dict(_UNITS)}
 _NUMBER = r"(-?[0-9.]+)([kMG]?)"
 _PROGRESS = re.compile(
     rf"^\[\s*{_NUMBER}/\S+\s+\d+%\]\s+{_NUMBER} steps/s\s+success\s+(\S+)\s+SPL\s+(\S+)"
