@@ -8,13 +8,16 @@ metrics file, or a terminal log of ``python -m legnav_jax.train`` (``*.log``: th
 lines, for a run whose metrics file is gone; it has no wall-clock times, so it needs
 ``--x steps``); the label is its name. Each ``--eval`` report of ``legnav_jax.eval`` is
 drawn as a point with its 95% interval at the iteration it evaluated, taken from the run
-that ended at that iteration (else one that logged it).
+that ended at that iteration (else one that logged it). ``--min-episodes N`` leaves out
+the iterations that ended fewer than N episodes: the first iterations of a run end only the
+episodes whose goal is a few steps away, so their success is near 1 and says nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from legnav_jax.logging import read_jsonl, read_progress_log
@@ -22,19 +25,29 @@ from legnav_jax.logging import read_jsonl, read_progress_log
 METRICS = (("episode/success", "success", "success"), ("episode/spl", "spl", "SPL"))
 
 
-def curves(path: Path) -> dict[str, list[float] | int | None]:
+def curves(path: Path, min_episodes: float = 0.0) -> dict[str, list[float] | int | None]:
     """Iteration, step, minutes (None for a log), success and SPL of one run's logged
-    iterations, and the iteration it ended at."""
+    iterations that ended at least ``min_episodes`` episodes, and the iteration it ended
+    at."""
     is_log = path.suffix == ".log"
+    metrics = path / "metrics.jsonl" if path.is_dir() else path
+    if not metrics.is_file():
+        raise SystemExit(f"error: {path} is neither a run directory with a metrics.jsonl, "
+                         "a metrics file nor a terminal log of python -m legnav_jax.train")
     if is_log:
-        log = read_progress_log(path)
+        try:
+            log = read_progress_log(path)
+        except ValueError as e:
+            raise SystemExit(f"error: {e}") from None
         rows, ended = log["records"], log["last_iteration"]
     else:
-        rows = read_jsonl(path / "metrics.jsonl" if path.is_dir() else path)
+        rows = read_jsonl(metrics)
         ended = rows[-1]["iteration"] if rows else None
-    rows = [r for r in rows if "episode/success" in r]
+    rows = [r for r in rows if "episode/success" in r
+            and r.get("episode/count", math.inf) >= min_episodes]
     if not rows:
-        raise SystemExit(f"error: {path} has no iterations with finished episodes")
+        raise SystemExit(f"error: {path} has no iterations that ended at least "
+                         f"{min_episodes:g} episodes")
     return {
         "iteration": [r["iteration"] for r in rows],
         "step": [r["step"] for r in rows],
@@ -52,10 +65,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--eval", action="append", default=[], help="eval report JSON")
     p.add_argument("--x", choices=("minutes", "steps"), default="minutes",
                    help="the x axis: wall-clock minutes (compilation included) or env steps")
+    p.add_argument("--min-episodes", type=float, default=0.0,
+                   help="leave out iterations that ended fewer episodes (default: none)")
     args = p.parse_args(argv)
 
-    runs = {Path(r).stem if Path(r).is_file() else Path(r).name: curves(Path(r))
-            for r in args.runs}
+    runs = {Path(r).stem if Path(r).is_file() else Path(r).name:
+            curves(Path(r), args.min_episodes) for r in args.runs}
     if args.x == "minutes":
         logs = [label for label, c in runs.items() if c["minutes"] is None]
         if logs:

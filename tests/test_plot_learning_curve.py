@@ -74,3 +74,23 @@ def test_an_eval_of_an_iteration_no_run_reached_is_refused(plot, run):
     with pytest.raises(SystemExit, match="no run logged iteration 40"):
         plot.main([str(run / "x.png"), str(run / "train.log"), "--eval", str(run / "late.json"),
                    "--x", "steps"])
+
+
+def test_min_episodes_leaves_out_iterations_that_ended_few_episodes(plot, run):
+    with (run / "run" / "metrics.jsonl").open() as f:
+        rows = [json.loads(line) for line in f]
+    rows[0]["episode/count"] = 1.0  # the first iteration ends one short episode
+    (run / "few.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert plot.curves(run / "few.jsonl")["iteration"][0] == 1
+    kept = plot.curves(run / "few.jsonl", min_episodes=2)
+    assert kept["iteration"] == list(range(2, 13)) and kept["ended"] == 12
+    with pytest.raises(SystemExit, match="no iterations that ended at least 4 episodes"):
+        plot.curves(run / "few.jsonl", min_episodes=4)
+
+
+def test_a_missing_run_or_a_log_without_progress_is_one_error_line(plot, run):
+    with pytest.raises(SystemExit, match="error: .*nope is neither a run directory"):
+        plot.curves(run / "nope")
+    (run / "empty.log").write_text("training pointnav robot=a1: 10 envs x 100 steps\n")
+    with pytest.raises(SystemExit, match="error: .*empty.log has no progress lines"):
+        plot.curves(run / "empty.log")
