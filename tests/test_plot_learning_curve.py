@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from legnav_jax.logging import RunLogger
+from legnav_jax.logging import RunLogger, read_jsonl
 
 SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "plot_learning_curve.py"
 
@@ -77,8 +77,7 @@ def test_an_eval_of_an_iteration_no_run_reached_is_refused(plot, run):
 
 
 def test_min_episodes_leaves_out_iterations_that_ended_few_episodes(plot, run):
-    with (run / "run" / "metrics.jsonl").open() as f:
-        rows = [json.loads(line) for line in f]
+    rows = read_jsonl(run / "run" / "metrics.jsonl")
     rows[0]["episode/count"] = 1.0  # the first iteration ends one short episode
     (run / "few.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     assert plot.curves(run / "few.jsonl")["iteration"][0] == 1
