@@ -35,4 +35,4 @@ bench: venv
 	$(PY) -m legnav_jax.bench kinematic
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info .pytest_cache
