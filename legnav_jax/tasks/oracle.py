@@ -23,7 +23,7 @@ from legnav_jax.envs.types import State
 from legnav_jax.scenes import geodesic, grid
 from legnav_jax.scenes.geometry import swept_overlaps
 from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE
-from legnav_jax.tasks.pointnav import NavParams, PointNav
+from legnav_jax.tasks.pointnav import NavMetrics, NavParams, PointNav
 
 _LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 CANDIDATES = np.array(list(itertools.product(_LEVELS, _LEVELS, _LEVELS)), np.float32)
@@ -111,3 +111,31 @@ def oracle_action(
 
     scores = jax.vmap(score)(jnp.asarray(CANDIDATES))
     return jnp.asarray(CANDIDATES)[jnp.argmin(scores)]
+
+
+def run_episodes(
+    env: PointNav, params: NavParams, episodes: jax.Array, guide: jax.Array | None = None
+) -> NavMetrics:
+    """Runs ``episodes`` ([E] int32 indices of ``params.episodes``) once with the oracle.
+
+    All episodes step together until every one has ended (at most the robot's step
+    limit, which ends any PointNav episode); one that has ended keeps its final state.
+    Episode ``i``'s reset and step keys come from ``jax.random.key(i)``, so an episode runs
+    the same in any subset. Jittable with ``env`` static.
+
+    Returns:
+      NavMetrics with [E] leaves: each episode's metrics at its end.
+    """
+
+    def one(episode):
+        state = env.reset_to(params, jax.random.key(episode), episode)
+
+        def step(state):
+            return env.step(params, state, oracle_action(env, params, state, guide))
+
+        # Under vmap the loop runs while any episode is running; the batching rule keeps
+        # the state of those that have ended.
+        state = jax.lax.while_loop(lambda s: ~s.done, step, state)
+        return state.metrics
+
+    return jax.vmap(one)(episodes)

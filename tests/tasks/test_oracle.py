@@ -1,45 +1,79 @@
-"""The task is solvable: a geodesic-following oracle reaches the goal of val episodes."""
+"""The task is solvable: a geodesic-following oracle reaches the goal of val episodes.
+
+The oracle runs 3 episodes of every val scene (330 of the 1,100, spread evenly by
+``eval.episode_subset``): every scene layout is covered in under a third of the time that
+the whole split takes on the CPU (``python experiments/oracle.py --robot ROBOT`` runs all).
+"""
+
+import importlib.util
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import pytest
 
-from legnav_jax.tasks.oracle import guide_fields, oracle_action
+from legnav_jax.eval import episode_subset
+from legnav_jax.tasks.oracle import guide_fields, run_episodes
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
-
-def run_oracle(env, params, guide):
-    """Metrics of every episode of ``params`` run once by the oracle (no noise)."""
-    n = params.episodes.num_episodes
-    keys = jax.random.split(jax.random.key(0), n)
-    state = jax.vmap(env.reset_to, (None, 0, 0))(params, keys, jnp.arange(n))
-
-    def body(state, _):
-        action = jax.vmap(oracle_action, (None, None, 0, None))(env, params, state, guide)
-        nxt = jax.vmap(env.step, (None, 0, 0))(params, state, action)
-        # Finished episodes stay as they ended.
-        keep = lambda old, new: jnp.where(  # noqa: E731
-            state.done.reshape((-1,) + (1,) * (old.ndim - 1)), old, new
-        )
-        return jax.tree_util.tree_map(keep, state, nxt), None
-
-    final, _ = jax.lax.scan(body, state, None, length=env.robot.nav.max_steps)
-    return final.metrics
+NUM_EPISODES = 330
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ["a1", "aliengo", "spot"])
 def test_oracle_solves_val(robot):
-    # The whole val split: 110 scenes x 10 episodes, no actuation noise.
+    # 3 episodes of each of the 110 val scenes (10 each), no actuation noise.
     env, params = make_env(PointNavConfig(robot=robot, split="val"))
     assert params.episodes.num_episodes == 1100
+    episodes = episode_subset(1100, NUM_EPISODES)
+    scenes = params.episodes.scene[episodes]
+    assert jnp.unique(scenes).shape[0] == params.scenes.boxes.shape[0] == 110
     # Spot's 1.1 m body cannot turn in gaps that its 0.25 m inscribed radius fits through:
     # its oracle follows a field with 0.1 m more clearance where one exists.
     guide = None
     if robot == "spot":
         guide = jnp.asarray(guide_fields(params, env.robot.footprint.inscribed_radius + 0.1))
-    metrics = jax.jit(run_oracle, static_argnums=0)(env, params, guide)
+    metrics = jax.jit(run_episodes, static_argnums=0)(env, params, episodes, guide)
     success = float(metrics.success.mean())
     assert success >= 0.95, f"{robot}: oracle success {success:.3f} < 0.95"
     assert float(metrics.spl.mean()) > 0.8
     assert float(metrics.collisions.mean()) < 0.5
+
+
+def _oracle_script():
+    path = Path(__file__).resolve().parents[2] / "experiments" / "oracle.py"
+    spec = importlib.util.spec_from_file_location("oracle_script", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_oracle_script_writes_the_metrics_of_every_episode(tmp_path, capsys):
+    script = _oracle_script()
+    out = tmp_path / "oracle.json"
+    script.main(["--robot", "a1", "--num-scenes", "1", "--out", str(out)])
+    result = json.loads(out.read_text())
+    assert result["episodes"] == 10 and result["sim"] == "kinematic"
+    assert result["guide_margin_m"] == 0.0 and result["controller"] is None
+    assert 0.0 <= result["spl"] <= result["success"] <= 1.0
+    assert result["episode_length"] >= 1.0
+    assert "a1 kinematic, 10 val episodes" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        script.main(["--robot", "a1", "--num-scenes", "0"])
+    assert "--num-scenes must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        script.main(["--robot", "a1", "--guide-margin", "-0.1"])
+    assert "--guide-margin must be >= 0" in capsys.readouterr().err
+
+
+def test_an_episode_runs_the_same_alone_and_in_a_batch():
+    env, params = make_env(PointNavConfig(robot="a1", split="val", num_scenes=1))
+    run = jax.jit(run_episodes, static_argnums=0)
+    batch = run(env, params, jnp.arange(10, dtype=jnp.int32), None)
+    alone = run(env, params, jnp.array([3], jnp.int32), None)
+    for name in ("success", "spl", "path_length", "episode_length", "distance_to_goal"):
+        assert float(getattr(alone, name)[0]) == float(getattr(batch, name)[3]), name
+    # Every episode has ended: reached the goal or hit the step limit.
+    ended = (batch.success == 1.0) | (batch.episode_length == env.robot.nav.max_steps)
+    assert bool(ended.all())
