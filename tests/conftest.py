@@ -3,9 +3,10 @@
 Most of the suite's time on a CPU is XLA compiling, and several test files (and the
 notebook's kernel, a subprocess that inherits these variables) compile the same
 programs: JAX's persistent compilation cache in ``.pytest_cache/jax`` shares them between
-the pytest workers and keeps them for the next run. Its keys hold the program, the jax
-version and the compile options, so a changed program is compiled afresh; set
-``JAX_COMPILATION_CACHE_DIR`` to use another directory.
+the pytest workers and keeps them for the next run (at most 2 GB, least recently used
+out first, where ``filelock`` is installed, as ``make test`` does). Its keys hold the
+program, the jax version and the compile options, so a changed program is compiled
+afresh; set ``JAX_COMPILATION_CACHE_DIR`` to use another directory.
 """
 
 import os
@@ -16,7 +17,12 @@ os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax")
 )
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
-os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 * 1024**3))  # bytes, LRU
+try:  # jax bounds the cache (LRU) only with filelock, a test dependency, installed
+    import filelock  # noqa: F401
+
+    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 * 1024**3))  # bytes
+except ImportError:
+    pass
 
 import jax  # noqa: E402
 
