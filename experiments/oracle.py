@@ -6,20 +6,21 @@
 Runs every episode of the first ``--num-scenes`` val scenes (default all 110, 1,100
 episodes) once with the scripted oracle (``legnav_jax.tasks.oracle``), all in parallel
 and without actuation noise, and prints success, SPL, falls, collision steps and episode
-length; ``--out`` also writes them as JSON. The oracle follows the task's geodesic field,
-or, with ``--guide-margin M``, a field with M m more clearance than the footprint's
-inscribed radius where one exists (the default for Spot, 0.1 m, keeps its 1.1 m body out
-of gaps it cannot turn in; 0 follows the task's field).
+length; ``--out`` also writes them as JSON, with the device that ran them. The oracle
+follows the task's geodesic field, or, with ``--guide-margin M``, a field with M m more
+clearance than the footprint's inscribed radius where one exists (the default for Spot,
+0.1 m, keeps its 1.1 m body out of gaps it cannot turn in; 0 follows the task's field).
 """
 
 import argparse
-import json
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from legnav_jax import robots
+from legnav_jax.bench.common import write_result
 from legnav_jax.tasks.oracle import guide_fields, run_episodes
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
@@ -28,7 +29,7 @@ SPOT_GUIDE_MARGIN = 0.1  # m
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--robot", default="spot", choices=("a1", "aliengo", "spot"))
+    parser.add_argument("--robot", default="spot", choices=robots.names())
     parser.add_argument("--sim", default="kinematic", choices=("kinematic", "dynamic"))
     parser.add_argument("--controller", default="raibert", help="MJX controller (--sim dynamic)")
     parser.add_argument("--num-scenes", type=int, default=None, help="first N val scenes")
@@ -53,7 +54,7 @@ def main(argv=None) -> None:
     episodes = jnp.arange(params.episodes.num_episodes, dtype=jnp.int32)
     m = jax.device_get(jax.jit(run_episodes, static_argnums=0)(env, params, episodes, guide))
     result = {
-        "robot": args.robot, "sim": args.sim,
+        "oracle": "geodesic", "robot": args.robot, "sim": args.sim,
         "controller": args.controller if args.sim == "dynamic" else None,
         "split": "val", "episodes": int(episodes.shape[0]), "guide_margin_m": margin,
         **{name: float(np.mean(getattr(m, name))) for name in
@@ -65,11 +66,7 @@ def main(argv=None) -> None:
           f"fell {result['fell']:.3f}, collision steps/episode {result['collisions']:.2f}, "
           f"length {result['episode_length']:.1f}")
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(json.dumps(result, indent=2))
-        tmp.replace(args.out)
-        print(f"wrote {args.out}")
+        print(f"wrote {write_result('oracle', result, args.out)}")
 
 
 if __name__ == "__main__":

@@ -55,6 +55,7 @@ def test_oracle_script_writes_the_metrics_of_every_episode(tmp_path, capsys):
     script.main(["--robot", "a1", "--num-scenes", "1", "--out", str(out)])
     result = json.loads(out.read_text())
     assert result["episodes"] == 10 and result["sim"] == "kinematic"
+    assert result["benchmark"] == "oracle" and result["device"]["backend"] == "cpu"
     assert result["guide_margin_m"] == 0.0 and result["controller"] is None
     assert 0.0 <= result["spl"] <= result["success"] <= 1.0
     assert result["episode_length"] >= 1.0
@@ -65,6 +66,9 @@ def test_oracle_script_writes_the_metrics_of_every_episode(tmp_path, capsys):
     with pytest.raises(SystemExit):
         script.main(["--robot", "a1", "--guide-margin", "-0.1"])
     assert "--guide-margin must be >= 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        script.main(["--robot", "anymal"])
+    assert "invalid choice: 'anymal'" in capsys.readouterr().err
 
 
 def test_an_episode_runs_the_same_alone_and_in_a_batch():
