@@ -218,13 +218,16 @@ def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
     v_cmd = jax.random.uniform(k_cmd, (batch, 3), minval=-speed, maxval=speed)
 
     def walk(push, v):
+        # A batched start state, then a vmapped move (see ``tracking.rollout``).
         key = jax.random.PRNGKey(0)
-        state = backend.init(params, key, boxes, jnp.zeros(3, jnp.float32))
-        state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[:6].add(push)))
-        state, _ = backend.move(params, state, v, key)
+        state = jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
+            jnp.arange(batch)
+        )
+        state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[:, :6].add(push)))
+        state, _ = jax.vmap(lambda s, v: backend.move(params, s, v, key))(state, v)
         return state.data, state.controller, state.command
 
-    data, cstate, command = jax.jit(jax.vmap(walk))(pushes, v_cmd)
+    data, cstate, command = jax.jit(walk)(pushes, v_cmd)
     act = jax.jit(jax.vmap(lambda s, d, v: controller.act(params.controller, s, d, v)))
     compile_s, run_s = time_compiled(act, cstate, data, command, repeats=cfg.repeats)
     state, joint = act(cstate, data, command)

@@ -65,20 +65,23 @@ def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) ->
     Returns:
       The batch's Rollout.
     """
+    key = jax.random.key(0)
+    batch = commands.shape[0]
+    # The batch is stepped by a scan over a vmapped move, from a start state that is
+    # already batched: a vmapped scan would instead make jax's scan batching rule re-trace
+    # the MJX step until it finds which carries are batched (A1 + Raibert, 5 x 20 s:
+    # tracing 21.5 s -> 16.3 s, running 7.3 s -> 5.3 s on a 2-core CPU).
+    start = jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
+        jnp.arange(batch)
+    )
 
-    def one(cmds: jax.Array) -> Rollout:
-        key = jax.random.key(0)
-        state = backend.init(params, key, boxes, jnp.zeros(3, jnp.float32))
+    def step(state, v):
+        return jax.vmap(lambda s, v: backend.move(params, s, v, key))(state, v)
 
-        def step(state, v):
-            state, motion = backend.move(params, state, v, key)
-            return state, motion
-
-        _, motion = jax.lax.scan(step, state, cmds)
-        poses = jnp.concatenate([jnp.zeros((1, 3), jnp.float32), motion.pose], 0)
-        return Rollout(poses, motion.fell, motion.collided, motion.invalid)
-
-    return jax.vmap(one)(commands)
+    _, motion = jax.lax.scan(step, start, jnp.swapaxes(commands, 0, 1))
+    motion = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), motion)
+    poses = jnp.concatenate([jnp.zeros((batch, 1, 3), jnp.float32), motion.pose], 1)
+    return Rollout(poses, motion.fell, motion.collided, motion.invalid)
 
 
 def flat_ground_boxes(count: int = 48) -> jax.Array:

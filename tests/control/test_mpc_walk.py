@@ -49,31 +49,29 @@ def rollout(backend, params, boxes, commands, pushes):
     Returns:
       (Rollout at 1 s steps, [B, S, 3] poses 1 / SPLIT s into each step).
     """
+    key = jax.random.key(0)
+    batch, steps = commands.shape[:2]
+    start = jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
+        jnp.arange(batch)
+    )
+    move = jax.vmap(lambda s, v: backend.move(params, s, v, key))
 
-    def one(cmds, push):
-        key = jax.random.key(0)
-        state = backend.init(params, key, boxes, jnp.zeros(3, jnp.float32))
+    def step(state, inputs):
+        i, v = inputs
+        yaw = state.last_pose[:, 2]
+        push = (pushes * (i == PUSH_STEP))[:, None]
+        lateral = jnp.stack([-jnp.sin(yaw), jnp.cos(yaw)], -1) * push
+        data = state.data.replace(qvel=state.data.qvel.at[:, 0:2].add(lateral))
+        state, parts = jax.lax.scan(move, state.replace(data=data), jnp.stack([v] * SPLIT))
+        motion = parts.replace(pose=parts.pose[-1], fell=parts.fell.any(0),
+                               collided=parts.collided.any(0), invalid=parts.invalid.any(0))
+        return state, (motion, parts.pose[0])
 
-        def part(state, v):
-            state, motion = backend.move(params, state, v, key)
-            return state, motion
-
-        def step(state, inputs):
-            i, v = inputs
-            yaw = state.last_pose[2]
-            lateral = jnp.stack([-jnp.sin(yaw), jnp.cos(yaw)]) * push * (i == PUSH_STEP)
-            data = state.data.replace(qvel=state.data.qvel.at[0:2].add(lateral))
-            state, parts = jax.lax.scan(part, state.replace(data=data), jnp.stack([v] * SPLIT))
-            motion = parts.replace(pose=parts.pose[-1], fell=parts.fell.any(),
-                                   collided=parts.collided.any(), invalid=parts.invalid.any())
-            return state, (motion, parts.pose[0])
-
-        steps = jnp.arange(cmds.shape[0])
-        _, (motion, early) = jax.lax.scan(step, state, (steps, cmds))
-        poses = jnp.concatenate([jnp.zeros((1, 3), jnp.float32), motion.pose], 0)
-        return tracking.Rollout(poses, motion.fell, motion.collided, motion.invalid), early
-
-    return jax.vmap(one)(commands, pushes)
+    inputs = (jnp.arange(steps), jnp.swapaxes(commands, 0, 1))
+    _, (motion, early) = jax.lax.scan(step, start, inputs)
+    motion, early = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (motion, early))
+    poses = jnp.concatenate([jnp.zeros((batch, 1, 3), jnp.float32), motion.pose], 1)
+    return tracking.Rollout(poses, motion.fell, motion.collided, motion.invalid), early
 
 
 @functools.cache
