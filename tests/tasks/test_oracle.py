@@ -1,8 +1,9 @@
 """The task is solvable: a geodesic-following oracle reaches the goal of val episodes.
 
-The oracle runs 3 episodes of every val scene (330 of the 1,100, spread evenly by
-``eval.episode_subset``): every scene layout is covered in under a third of the time that
-the whole split takes on the CPU (``python experiments/oracle.py --robot ROBOT`` runs all).
+The oracle runs the first episode of every val scene (110 of the 1,100, picked by
+``eval.episode_subset``): every scene layout is covered, at a tenth of the work of the
+whole split, which ``python experiments/oracle.py --robot ROBOT`` runs (results in
+``experiments/results/oracle_val_*_cpu.json``).
 """
 
 import importlib.util
@@ -17,13 +18,13 @@ from legnav_jax.eval import episode_subset
 from legnav_jax.tasks.oracle import guide_fields, run_episodes
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
-NUM_EPISODES = 330
+NUM_EPISODES = 110
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ["a1", "aliengo", "spot"])
 def test_oracle_solves_val(robot):
-    # 3 episodes of each of the 110 val scenes (10 each), no actuation noise.
+    # One episode of each of the 110 val scenes (10 each), no actuation noise.
     env, params = make_env(PointNavConfig(robot=robot, split="val"))
     assert params.episodes.num_episodes == 1100
     episodes = episode_subset(1100, NUM_EPISODES)
