@@ -9,7 +9,9 @@ STEPS ?=
 CONTROLLER ?= raibert
 TRAIN_ARGS ?=
 # pytest workers; a test file runs whole in one worker, so its cached rollouts are shared.
-TEST_WORKERS ?= 2
+# Three on two cores: one worker's single-threaded tracing overlaps the others' XLA work
+# (whole suite on a 2-core CPU, cold compilation cache: 2 workers 981 s, 3 889 s, 4 1004 s).
+TEST_WORKERS ?= 3
 
 .PHONY: venv test lint train eval bench clean
 
