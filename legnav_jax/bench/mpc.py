@@ -218,13 +218,9 @@ def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
     v_cmd = jax.random.uniform(k_cmd, (batch, 3), minval=-speed, maxval=speed)
 
     def walk(push, v):
-        # A batched start state, then a vmapped move (see ``tracking.rollout``).
-        key = jax.random.PRNGKey(0)
-        state = jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
-            jnp.arange(batch)
-        )
+        state = tracking.batched_start(backend, params, boxes, batch)
         state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[:, :6].add(push)))
-        state, _ = jax.vmap(lambda s, v: backend.move(params, s, v, key))(state, v)
+        state, _ = tracking.batched_move(backend, params)(state, v)
         return state.data, state.controller, state.command
 
     data, cstate, command = jax.jit(walk)(pushes, v_cmd)

@@ -53,6 +53,27 @@ class Rollout:
     invalid: jax.Array
 
 
+def batched_start(backend: Any, params: Any, boxes: jax.Array, batch: int) -> Any:
+    """``batch`` copies of the backend state standing at the origin, batched on axis 0.
+
+    Every leaf has the batch axis, so a scan over ``batched_move`` carries batched values
+    from its first step. A vmapped function that scans ``move`` from an unbatched start
+    instead makes jax's scan batching rule re-batch the traced MJX step until it finds
+    which carries are batched (A1 + Raibert, 5 x 20 s on a 2-core CPU: tracing
+    21.5 s -> 16.3 s, running 7.3 s -> 5.3 s).
+    """
+    key = jax.random.key(0)
+    return jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
+        jnp.arange(batch)
+    )
+
+
+def batched_move(backend: Any, params: Any) -> Callable[[Any, jax.Array], tuple[Any, Any]]:
+    """``move`` of a batch: (states [B], commands [B, 3]) -> (states [B], Motion [B])."""
+    key = jax.random.key(0)
+    return jax.vmap(lambda state, v: backend.move(params, state, v, key))
+
+
 def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) -> Rollout:
     """Runs commands [B, S, 3] (m/s, m/s, rad/s) from standing at the origin; jittable.
 
@@ -65,20 +86,9 @@ def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) ->
     Returns:
       The batch's Rollout.
     """
-    key = jax.random.key(0)
     batch = commands.shape[0]
-    # The batch is stepped by a scan over a vmapped move, from a start state that is
-    # already batched: a vmapped scan would instead make jax's scan batching rule re-trace
-    # the MJX step until it finds which carries are batched (A1 + Raibert, 5 x 20 s:
-    # tracing 21.5 s -> 16.3 s, running 7.3 s -> 5.3 s on a 2-core CPU).
-    start = jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
-        jnp.arange(batch)
-    )
-
-    def step(state, v):
-        return jax.vmap(lambda s, v: backend.move(params, s, v, key))(state, v)
-
-    _, motion = jax.lax.scan(step, start, jnp.swapaxes(commands, 0, 1))
+    start = batched_start(backend, params, boxes, batch)
+    _, motion = jax.lax.scan(batched_move(backend, params), start, jnp.swapaxes(commands, 0, 1))
     motion = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), motion)
     poses = jnp.concatenate([jnp.zeros((batch, 1, 3), jnp.float32), motion.pose], 1)
     return Rollout(poses, motion.fell, motion.collided, motion.invalid)

@@ -49,12 +49,9 @@ def rollout(backend, params, boxes, commands, pushes):
     Returns:
       (Rollout at 1 s steps, [B, S, 3] poses 1 / SPLIT s into each step).
     """
-    key = jax.random.key(0)
     batch, steps = commands.shape[:2]
-    start = jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
-        jnp.arange(batch)
-    )
-    move = jax.vmap(lambda s, v: backend.move(params, s, v, key))
+    start = tracking.batched_start(backend, params, boxes, batch)
+    move = tracking.batched_move(backend, params)
 
     def step(state, inputs):
         i, v = inputs
