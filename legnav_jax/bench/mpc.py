@@ -210,7 +210,7 @@ def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
                      batch: int) -> dict[str, Any]:
     """Full MPC ticks (``Mpc.act``), warm-started after a closed-loop walk (module docstring)."""
     backend = dynamic.make(controller.robot, controller, dynamic.DynamicConfig(
-        nav_dt=cfg.warmup_ticks * controller.control_dt))
+        nav_dt=cfg.warmup_ticks * controller.control_dt, walls=False))
     params = backend.default_params()
     boxes = tracking.flat_ground_boxes()
     k_push, k_cmd = jax.random.split(jax.random.PRNGKey(cfg.seed + 1))

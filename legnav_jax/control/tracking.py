@@ -291,7 +291,7 @@ def main(argv: list[str] | None = None) -> None:
 
     cfg = _parse(argv)
     robot = robots.load(cfg.robot)
-    backend = dynamic.make(cfg.robot, cfg.controller)
+    backend = dynamic.make(cfg.robot, cfg.controller, dynamic.DynamicConfig(walls=False))
     t0 = time.perf_counter()
     cmd, run = rollout_in_chunks(
         backend,

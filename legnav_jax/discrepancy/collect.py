@@ -87,7 +87,7 @@ def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
     from legnav_jax.envs import dynamic
 
     limits = robots.load(cfg.robot).velocity_limits
-    backend = dynamic.make(cfg.robot, cfg.controller)
+    backend = dynamic.make(cfg.robot, cfg.controller, dynamic.DynamicConfig(walls=False))
     cmd, run = tracking.rollout_in_chunks(
         backend,
         lambda key: piecewise_commands(key, limits, cfg.batch, cfg.steps, cfg.hold, cfg.p_zero),

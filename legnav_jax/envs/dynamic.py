@@ -58,6 +58,12 @@ class DynamicConfig:
       terrain_size: side of the square height field, m; it covers [0, size]^2, where
         the scenes lie.
       terrain_max_height: height of a terrain value of 1, m.
+      walls: False leaves the wall slots out of collision (open ground: tracking
+        statistics, discrepancy logs, controller tests). The motion is the same as with
+        all slots parked (poses agree to 2e-6 m after 20 s), the scene boxes given to
+        ``init`` and ``move`` are ignored and ``collided`` is never set; MJX then has no
+        robot-wall collision functions to trace, compile and run (A1 + Raibert, 4 x 20 s
+        on a 2-core CPU: compile 17.5 s -> 13.4 s, run 3.5 s -> 1.9 s).
       max_accel: rate limit of the command the controller tracks, per axis (m/s^2, m/s^2,
         rad/s^2): each controller tick moves it towards the policy's command by at most
         this times the tick. A jump in command (the policy may go from full forward to
@@ -78,6 +84,7 @@ class DynamicConfig:
     terrain_cells: int = 0
     terrain_size: float = 12.0
     terrain_max_height: float = 0.1
+    walls: bool = True
     max_accel: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
@@ -269,14 +276,34 @@ class DynamicBackend:
             body_mass=model.body_mass.at[self.trunk_id].add(params.payload),
         )
 
-    def _standing_data(self, model: mjx.Model, pose: jax.Array) -> mjx.Data:
+    def _standing_qpos(self, pose: jax.Array) -> jax.Array:
+        """[19] qpos of the robot standing at ``pose`` ([3] x, y, yaw)."""
         qpos = jnp.asarray(self.standing_qpos)
         qpos = qpos.at[robot_model.ROOT_POS].set(
             jnp.stack([pose[0], pose[1], qpos[robot_model.ROOT_POS][2]])
         )
-        qpos = qpos.at[robot_model.ROOT_QUAT].set(_yaw_quat(pose[2]))
-        data = mjx.make_data(model).replace(qpos=qpos)
+        return qpos.at[robot_model.ROOT_QUAT].set(_yaw_quat(pose[2]))
+
+    def _standing_data(self, model: mjx.Model, pose: jax.Array) -> mjx.Data:
+        data = mjx.make_data(model).replace(qpos=self._standing_qpos(pose))
         return mjx.forward(model, data)
+
+    def _restart_data(self, data: mjx.Data, pose: jax.Array) -> mjx.Data:
+        """``data`` (the finite state at the start of a step, at ``pose``) standing at rest.
+
+        Only qpos and qvel are set, and any non-finite field is zeroed: the derived fields
+        (body positions, bias forces, contacts) stay those of ``data``, at the same x, y and
+        yaw, until the first ``mjx.step`` recomputes all of them from qpos and qvel. A full
+        ``mjx.forward`` here would cost a fifth of the program's trace and compile time for
+        a state that only the controller's first tick after a restart reads (PointNav ends
+        the episode instead, and its reset runs ``init``).
+        """
+        data = data.replace(qpos=self._standing_qpos(pose), qvel=jnp.zeros_like(data.qvel))
+        return jax.tree_util.tree_map(
+            lambda x: jnp.where(jnp.isfinite(x), x, 0.0)
+            if jnp.issubdtype(x.dtype, jnp.floating) else x,
+            data,
+        )
 
     def init(
         self, params: DynamicParams, key: jax.Array, boxes: jax.Array, pose: jax.Array
@@ -353,7 +380,7 @@ class DynamicBackend:
         invalid = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # A diverged env restarts standing at its last valid pose, so its arrays stay
         # finite and vmapped neighbours never see a NaN.
-        reset = self._standing_data(model, bstate.last_pose)
+        reset = self._restart_data(bstate.data, bstate.last_pose)
         data = jax.tree_util.tree_map(lambda r, d: jnp.where(invalid, r, d), reset, data)
         cstate = jax.tree_util.tree_map(
             lambda r, c: jnp.where(invalid, r, c), self.controller.init(params.controller), cstate
@@ -393,6 +420,10 @@ def make(
     _set_numeric(mj_model, "max_contact_points", config.max_wall_contacts)
     if config.solver_iterations < 1 or config.ls_iterations < 1:
         raise ValueError("solver_iterations and ls_iterations must be at least 1")
+    wall_ids = robot_model.wall_geom_ids(mj_model)
+    if not config.walls:
+        mj_model.geom_contype[wall_ids] = 0
+        mj_model.geom_conaffinity[wall_ids] = 0
     mj_model.opt.iterations = config.solver_iterations
     mj_model.opt.ls_iterations = config.ls_iterations
 
@@ -430,7 +461,7 @@ def make(
         config=config,
         mj_model=mj_model,
         standing_qpos=standing,
-        wall_ids=robot_model.wall_geom_ids(mj_model),
+        wall_ids=wall_ids,
         robot_ids=robot_model.geom_ids(mj_model, robot_model.ROBOT_COLLISION_GEOMS),
         friction_ids=np.concatenate([floor, feet_ids]),
         trunk_id=mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY),

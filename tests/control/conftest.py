@@ -21,7 +21,7 @@ NUM_RANDOM = 3  # random commands next to one zero command
 @functools.cache
 def walk(robot: str):
     """(commands [B, S, 3], Rollout) of a zero and NUM_RANDOM random commands on flat ground."""
-    backend = dynamic.make(robot, "raibert")
+    backend = dynamic.make(robot, "raibert", dynamic.DynamicConfig(walls=False))
     params = backend.default_params()
     boxes = tracking.flat_ground_boxes()
     limits = robots.load(robot).velocity_limits

@@ -74,7 +74,7 @@ def rollout(backend, params, boxes, commands, pushes):
 @functools.cache
 def walk(robot: str) -> Walk:
     """The batch described in the module docstring."""
-    backend = dynamic.make(robot, "mpc", dynamic.DynamicConfig(nav_dt=1.0 / SPLIT))
+    backend = dynamic.make(robot, "mpc", dynamic.DynamicConfig(nav_dt=1.0 / SPLIT, walls=False))
     params = backend.default_params()
     boxes = tracking.flat_ground_boxes()
     limits = robots.load(robot).velocity_limits

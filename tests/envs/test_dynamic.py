@@ -2,6 +2,7 @@
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
@@ -112,6 +113,10 @@ def test_nan_state_ends_invalid_with_finite_pose_and_state(spot):
             assert np.all(np.isfinite(np.asarray(leaf)))
     # The neighbour is unaffected.
     np.testing.assert_array_equal(np.asarray(motion.pose[1]), np.asarray(clean.pose[1]))
+    # The restarted robot walks on from its last pose like a fresh one.
+    _, after = move(params, new_state, v, keys)
+    assert not bool(after.invalid[0]) and not bool(after.fell[0])
+    np.testing.assert_allclose(np.asarray(after.pose[0]), np.asarray(clean.pose[0]), atol=0.05)
 
 
 def test_friction_and_payload_hooks_reach_the_model(spot):
@@ -168,6 +173,25 @@ def test_oracle_reaches_an_easy_goal_in_the_dynamic_backend():
         f"oracle failed in MJX: distance left {float(metrics.distance_to_goal):.2f} m of "
         f"{start_distance:.2f} m, fell={float(metrics.fell)}"
     )
+
+
+@pytest.mark.parametrize("walls", [True, False])
+def test_walls_option_decides_whether_wall_slots_collide(walls):
+    backend = dynamic.make("a1", "raibert", dynamic.DynamicConfig(walls=walls))
+    m = backend.mj_model
+    slot = int(backend.wall_ids[0])
+    # Wall slot 0 as a box right in front of the standing trunk, overlapping it.
+    m.geom_pos[slot] = (0.3, 0.0, 0.3)
+    m.geom_size[slot] = (0.1, 0.5, 0.3)
+    m.geom_rbound[slot] = np.linalg.norm(m.geom_size[slot])
+    m.geom_aabb[slot] = (0.0, 0.0, 0.0, *m.geom_size[slot])
+    d = mujoco.MjData(m)
+    d.qpos[:] = backend.standing_qpos
+    mujoco.mj_forward(m, d)
+    touching = [c for c in d.contact[: d.ncon] if slot in c.geom]
+    assert bool(touching) == walls
+    assert backend.config.walls == walls and len(backend.wall_ids) == len(
+        dynamic.make("a1", "raibert").wall_ids)
 
 
 def test_terrain_hook_builds_a_height_field_and_writes_its_heights():
