@@ -102,6 +102,11 @@ def main(argv: list[str] | None = None) -> None:
                  (args.x == "steps" or it in c["iteration"])]
         run = next(iter(ended or [c for c in runs.values() if it in c["iteration"]]), None)
         if run is None:
+            if any(c["ended"] == it for c in runs.values()):
+                raise SystemExit(
+                    f"error: iteration {it} of {path} ended a run but is not among its plotted "
+                    "iterations, so it has no time: --min-episodes left it out or it was not "
+                    "logged; plot with --x steps or a lower --min-episodes")
             raise SystemExit(f"error: no run logged iteration {it} of {path}")
         for ax, (_, metric, _name) in zip(axes, METRICS, strict=True):
             m = report["metrics"][metric]

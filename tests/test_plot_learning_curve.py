@@ -87,6 +87,19 @@ def test_min_episodes_leaves_out_iterations_that_ended_few_episodes(plot, run):
         plot.curves(run / "few.jsonl", min_episodes=4)
 
 
+def test_an_eval_of_a_final_iteration_left_out_gets_the_fix_in_minutes(plot, run):
+    rows = read_jsonl(run / "run" / "metrics.jsonl")
+    rows[-1]["episode/count"] = 1.0  # the final iteration (the eval's) ended one episode
+    (run / "few.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    args = [str(run / "x.png"), str(run / "few.jsonl"), "--eval", str(run / "eval.json"),
+            "--min-episodes", "2"]
+    with pytest.raises(SystemExit, match="iteration 12 of .*eval.json ended a run but .*"
+                                         "--min-episodes left it out .* --x steps"):
+        plot.main(args)
+    plot.main([*args, "--x", "steps"])  # drawn at the run's final step
+    assert (run / "x.png").stat().st_size > 0
+
+
 def test_a_missing_run_or_a_log_without_progress_is_one_error_line(plot, run):
     with pytest.raises(SystemExit, match="error: .*nope is neither a run directory"):
         plot.curves(run / "nope")
