@@ -7,12 +7,23 @@ the pytest workers and keeps them for the next run (at most 2 GB, least recently
 out first, where ``filelock`` is installed, as ``make test`` does). Its keys hold the
 program, the jax version and the compile options, so a changed program is compiled
 afresh; set ``JAX_COMPILATION_CACHE_DIR`` to use another directory.
+
+XLA:CPU compiles at LLVM optimisation level 1 instead of 2: level 2 spends seconds on the
+nested loops of small programs (a [3, 3, 8, 8] truncated-normal initialiser: 2.1 s ->
+0.5 s; the tiny network's ``init``, jitted: 8.7 s -> 2.4 s) and runs no faster here (an
+A1 MPC walk, 5 x 20 s: compile 37.7 s -> 27.9 s, run 26.3 s -> 21.9 s). Without fast-math
+the arithmetic is the same up to rounding: initial parameters are bitwise equal, and a
+20 s MJX walk's poses differ by 4e-6 m. An opt level already in ``XLA_FLAGS`` is kept.
 """
 
 import os
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=1"
+    ).strip()
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax")
 )

@@ -4,6 +4,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
@@ -20,13 +21,15 @@ def setup():
     controller = mpc.make(ROBOT)
     params = controller.default_params()
     mj_model = robot_model.load_mj_model(ROBOT)
-    model = mjx.put_model(mj_model)
     pose = robot_model.standing_pose(ROBOT)
-    qpos = np.zeros(mj_model.nq, np.float32)
-    qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
-    qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
-    qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
-    data = jax.jit(mjx.forward)(model, mjx.make_data(model).replace(qpos=jnp.asarray(qpos)))
+    # The standing state from C MuJoCo's forward pass (as mjx.Data: what the controller
+    # reads), which needs no XLA compilation of mjx.forward.
+    c_data = mujoco.MjData(mj_model)
+    c_data.qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
+    c_data.qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
+    c_data.qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
+    mujoco.mj_forward(mj_model, c_data)
+    data = mjx.put_data(mj_model, c_data)
     act = jax.jit(controller.act)
     return controller, params, data, act
 

@@ -44,12 +44,14 @@ def test_bad_config_is_refused(kwargs):
 
 @pytest.mark.slow
 def test_collect_writes_a_log_that_analyze_reads(tmp_path):
-    cfg = collect.CollectConfig(robot="a1", episodes=3, steps=4, hold=2, batch=3, seed=3)
+    # A batch of 4 x 20 steps: the shape of tests/control's A1 Raibert walk, whose compiled
+    # rollout the persistent compilation cache then hands over (or takes from this one).
+    cfg = collect.CollectConfig(robot="a1", episodes=4, steps=20, hold=2, batch=4, seed=3)
     path, summary = collect.collect_to_csv(cfg, tmp_path / "a1.csv")
     log = read_log(path)
-    assert summary["episodes"] == len(log.episodes) == 3
+    assert summary["episodes"] == len(log.episodes) == 4
     assert log.dt == pytest.approx(1.0)
-    assert log.cmd.shape[1] == 4
+    assert log.cmd.shape[1] == 20
     # The robot walks: achieved velocity follows the command's sign on forward steps.
     moving = np.abs(log.cmd[..., 0]) > 0.1
     assert moving.any()
