@@ -264,16 +264,22 @@ class DynamicBackend:
     def _model(self, params: DynamicParams, boxes: jax.Array, centre: jax.Array) -> mjx.Model:
         """The model of this env for one step: walls placed, friction and payload applied."""
         model = params.model
-        pos, size = nearest_walls(boxes, centre, self.config.wall_window, len(self.wall_ids))
         friction = model.geom_friction.at[self.friction_ids, 0].multiply(params.friction)
         if self.config.terrain_cells:
             model = model.replace(hfield_data=params.terrain.reshape(-1))
+        model = model.replace(
+            geom_friction=friction,
+            body_mass=model.body_mass.at[self.trunk_id].add(params.payload),
+        )
+        if not self.config.walls:
+            # The wall slots collide with nothing (``make`` cleared their contype and
+            # conaffinity), so where they stand cannot change the physics.
+            return model
+        pos, size = nearest_walls(boxes, centre, self.config.wall_window, len(self.wall_ids))
         return model.replace(
             geom_pos=model.geom_pos.at[self.wall_ids].set(pos),
             geom_size=model.geom_size.at[self.wall_ids].set(size),
             geom_rbound=model.geom_rbound.at[self.wall_ids].set(jnp.linalg.norm(size, axis=-1)),
-            geom_friction=friction,
-            body_mass=model.body_mass.at[self.trunk_id].add(params.payload),
         )
 
     def _standing_qpos(self, pose: jax.Array) -> jax.Array:
@@ -330,6 +336,9 @@ class DynamicBackend:
         return _pose(bstate.data.qpos)
 
     def _wall_contact(self, data: mjx.Data) -> jax.Array:
+        """[] bool: a wall slot penetrates some geom in ``data``'s contacts."""
+        if not self.config.walls:
+            return jnp.zeros((), bool)
         contact = data._impl.contact
         with_wall = jnp.any(jnp.isin(contact.geom, jnp.asarray(self.wall_ids)), axis=-1)
         return jnp.any(with_wall & (contact.dist < 0.0))

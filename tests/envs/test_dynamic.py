@@ -134,6 +134,21 @@ def test_friction_and_payload_hooks_reach_the_model(spot):
     np.testing.assert_array_equal(params.model.body_mass, backend.default_params().model.body_mass)
 
 
+def test_without_walls_the_hooks_still_apply_and_wall_slots_stay_put():
+    backend = dynamic.make("a1", "raibert", dynamic.DynamicConfig(walls=False))
+    params = backend.default_params().replace(friction=jnp.float32(0.5),
+                                               payload=jnp.float32(3.0))
+    model = backend._model(params, _boxes((0.2, -1.0, 0.4, 1.0)), jnp.zeros(2))
+    m = backend.mj_model
+    ids, trunk, walls = backend.friction_ids, backend.trunk_id, backend.wall_ids
+    np.testing.assert_allclose(model.geom_friction[ids, 0], 0.5 * m.geom_friction[ids, 0],
+                               rtol=1e-6)
+    np.testing.assert_allclose(model.body_mass[trunk], m.body_mass[trunk] + 3.0, rtol=1e-6)
+    # No slot is moved onto the box in reach: they collide with nothing anyway.
+    np.testing.assert_allclose(model.geom_pos[walls], m.geom_pos[walls])
+    np.testing.assert_allclose(model.geom_size[walls], m.geom_size[walls])
+
+
 def test_bad_inputs_raise():
     backend = dynamic.make(ROBOT, "raibert")
     params = backend.default_params()
