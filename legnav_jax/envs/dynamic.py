@@ -262,7 +262,8 @@ class DynamicBackend:
         )
 
     def _model(self, params: DynamicParams, boxes: jax.Array, centre: jax.Array) -> mjx.Model:
-        """The model of this env for one step: walls placed, friction and payload applied."""
+        """The model of this env for one step: friction and payload applied, and the wall
+        slots placed on the boxes nearest ``centre`` ([2] m) when the config has walls."""
         model = params.model
         friction = model.geom_friction.at[self.friction_ids, 0].multiply(params.friction)
         if self.config.terrain_cells:
