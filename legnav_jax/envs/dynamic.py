@@ -262,8 +262,9 @@ class DynamicBackend:
         )
 
     def _model(self, params: DynamicParams, boxes: jax.Array, centre: jax.Array) -> mjx.Model:
-        """The model of this env for one step: friction and payload applied, and the wall
-        slots placed on the boxes nearest ``centre`` ([2] m) when the config has walls."""
+        """The model of this env for one step: terrain (when the config has terrain cells),
+        friction and payload applied, and the wall slots placed on the boxes nearest
+        ``centre`` ([2] m) when the config has walls."""
         model = params.model
         friction = model.geom_friction.at[self.friction_ids, 0].multiply(params.friction)
         if self.config.terrain_cells:
