@@ -233,8 +233,8 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
         row.update(breakdown(config, env, env_params, state))
     if with_flops and iteration_s > rollout_s:
         row["update_tflops_achieved"] = row["update_tflop"] / (iteration_s - rollout_s)
-        if with_breakdown:
-            row["grad_step_tflops_achieved"] = row["grad_step_gflop"] / row["grad_step_ms"]
+    if with_flops and with_breakdown:  # the gradient step is timed on its own
+        row["grad_step_tflops_achieved"] = row["grad_step_gflop"] / row["grad_step_ms"]
     return row
 
 
