@@ -1,7 +1,7 @@
 """Our PPO against brax's PPO on the same environment and the same number of steps.
 
 ``python -m legnav_jax.bench brax_ppo [--env pointnav --robot spot] [--total-steps N]
-[--num-envs N] [--rollout-length 128]``
+[--num-envs N] [--rollout-length 128] [--preset gpu --count-only]``
 
 Both learners get the same environment (our PointNav or toy env, adapted to brax's
 ``Env`` interface), the same number of environments, rollout length, minibatches,
@@ -45,7 +45,8 @@ import numpy as np
 
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
-from legnav_jax.bench.common import device_info, write_result
+from legnav_jax.bench import ppo as bench_ppo
+from legnav_jax.bench.common import device_info, write_result, xla_flops
 from legnav_jax.logging import RunLogger, read_jsonl
 
 
@@ -71,6 +72,40 @@ def flat_obs(obs: Any) -> jax.Array:
     return jnp.concatenate(
         [obs.depth.reshape(obs.depth.shape[:-2] + (-1,)), obs.goal, obs.prev_action], axis=-1
     )
+
+
+# Brax's PPO policy and value MLPs (its feedforward networks; it has no recurrent policy).
+BRAX_HIDDEN_LAYERS = (256, 256)
+
+
+def brax_network_factory():
+    """``make_ppo_networks`` with the MLP sizes this comparison gives brax."""
+    from brax.training.agents.ppo import networks as brax_networks
+
+    return functools.partial(
+        brax_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=BRAX_HIDDEN_LAYERS,
+        value_hidden_layer_sizes=BRAX_HIDDEN_LAYERS,
+    )
+
+
+def brax_forward_mflop_per_env_step(env: Any, env_params: Any) -> float:
+    """XLA's count of brax's policy + value forward pass on one flattened observation, in
+    MFLOP (observation normalisation included; compiled only, nothing runs)."""
+    from brax.training.acme import running_statistics
+
+    obs = jax.eval_shape(lambda k: flat_obs(env.reset(env_params, k).obs)[None],
+                         jax.random.PRNGKey(0))
+    nets = brax_network_factory()(obs.shape[-1], env.action_size)
+    stats = running_statistics.init_state(jax.ShapeDtypeStruct(obs.shape[-1:], jnp.float32))
+    policy = jax.eval_shape(nets.policy_network.init, jax.random.PRNGKey(1))
+    value = jax.eval_shape(nets.value_network.init, jax.random.PRNGKey(2))
+
+    def forward(stats, policy, value, obs):
+        return (nets.policy_network.apply(stats, policy, obs),
+                nets.value_network.apply(stats, value, obs))
+
+    return xla_flops(forward, stats, policy, value, obs) / 1e6
 
 
 def _brax_classes():
@@ -211,7 +246,6 @@ def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
 def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict[str, Any]:
     """Trains with brax's PPO on the adapted env; returns the same fields as ours."""
     _install_shims()
-    from brax.training.agents.ppo import networks as brax_networks
     from brax.training.agents.ppo import train as brax_train
 
     nav_adapter, wrap = _brax_classes()
@@ -225,11 +259,7 @@ def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
                       "return": float(metrics.get("eval/episode_reward", math.nan)),
                       "sps": float(metrics.get("training/sps", math.nan))})
 
-    network_factory = functools.partial(
-        brax_networks.make_ppo_networks,
-        policy_hidden_layer_sizes=(256, 256),
-        value_hidden_layer_sizes=(256, 256),
-    )
+    network_factory = brax_network_factory()
     t0 = time.perf_counter()
     make_policy, params, _ = brax_train.train(
         environment=nav_adapter(env, env_params),
@@ -282,9 +312,15 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--eval-scenes", type=int, help="val scenes to evaluate on (all)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
+    parser.add_argument("--preset", choices=("cpu", "gpu"), default=None,
+                        help="the train command's preset that sizes the run (default: the "
+                             "device's)")
+    parser.add_argument("--count-only", action="store_true",
+                        help="only count both networks' forward FLOPs per env step (XLA's "
+                             "count; nothing trains)")
     args = parser.parse_args(argv)
 
-    overrides = train.preset(backend, args.env)
+    overrides = train.preset(args.preset or backend, args.env)
     ppo_config = overrides.pop("ppo")
     ppo_config = dataclasses.replace(
         ppo_config,
@@ -296,6 +332,22 @@ def main(argv: list[str]) -> None:
     if args.num_scenes is not None:
         overrides["num_scenes"] = args.num_scenes
     config = train.TrainConfig(env=args.env, robot=args.robot, ppo=ppo_config, **overrides)
+    if args.count_only:
+        env, env_params = train.make_env(config, num_scenes=config.num_scenes)
+        payload = {
+            "env": args.env,
+            "robot": args.robot,
+            "ours_policy_mflop_per_env_step":
+                bench_ppo.count_flops(config, env, env_params)["policy_mflop_per_env_step"],
+            "brax_forward_mflop_per_env_step": brax_forward_mflop_per_env_step(env, env_params),
+        }
+        path = write_result(f"brax_ppo_{args.env}_flops_{args.preset or backend}", payload,
+                            args.out)
+        print(f"forward MFLOP per env step: ours (CNN + LSTM) "
+              f"{payload['ours_policy_mflop_per_env_step']:.3f}, brax (MLP "
+              f"{BRAX_HIDDEN_LAYERS}) {payload['brax_forward_mflop_per_env_step']:.3f}")
+        print(f"written to {path}")
+        return
     eval_env, eval_params = train.make_env(config, split="val", num_scenes=args.eval_scenes)
     episodes = jnp.arange(eval_lib.num_episodes(eval_env, eval_params), dtype=jnp.int32)
 

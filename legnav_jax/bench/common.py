@@ -31,6 +31,16 @@ def block(tree: Any) -> Any:
     return jax.tree_util.tree_map(lambda x: x.block_until_ready(), tree)
 
 
+def xla_flops(fn: Callable[..., Any], *args: Any) -> float:
+    """XLA's FLOP count of ``fn`` compiled for ``args`` (arrays or ShapeDtypeStructs).
+
+    XLA counts the body of a loop once, whatever its trip count.
+    """
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost  # a list of one dict in older jax
+    return float(cost["flops"])
+
+
 def time_compiled(fn: Callable[..., Any], *args: Any, repeats: int = 3) -> tuple[float, float]:
     """Compiles ``fn`` (a jitted function) on ``args`` and times it.
 

@@ -31,7 +31,7 @@ from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
 from legnav_jax.agents import minibatch, networks, normalize, ppo, rollout
-from legnav_jax.bench.common import block, device_info, time_compiled, write_result
+from legnav_jax.bench.common import block, device_info, time_compiled, write_result, xla_flops
 
 
 def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
@@ -97,16 +97,6 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
     }
 
 
-def _flops(fn, *args) -> float:
-    """XLA's FLOP count of ``fn`` compiled for ``args`` (arrays or ShapeDtypeStructs).
-
-    XLA counts the body of a loop once, whatever its trip count.
-    """
-    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
-    cost = cost[0] if isinstance(cost, list) else cost  # a list of one dict in older jax
-    return float(cost["flops"])
-
-
 def count_flops(config: train.TrainConfig, env, env_params) -> dict:
     """FLOPs of the update and of the rollout's policy, from XLA's count (compiled only).
 
@@ -133,7 +123,7 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
 
     def grad_step_flops(unroll: int) -> float:
         step_cfg = dataclasses.replace(cfg, sequence_unroll=unroll)
-        return _flops(lambda stats, carry, batch: ppo.update_minibatch(
+        return xla_flops(lambda stats, carry, batch: ppo.update_minibatch(
             step_cfg, model, stats, None, carry, batch), state.obs_stats, carry, batch)
 
     length = cfg.chunk_length
@@ -149,7 +139,7 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
         obs = normalize.normalize(stats, obs, cfg.obs_clip)
         return model.apply(params, core, obs, start)
 
-    policy = _flops(policy_step, state.params, state.obs_stats, state.core, state.env_state.obs,
+    policy = xla_flops(policy_step, state.params, state.obs_stats, state.core, state.env_state.obs,
                     state.start)
     steps = cfg.steps_per_iteration
     return {
