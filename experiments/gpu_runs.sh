@@ -12,19 +12,23 @@
 #          time-boxed to share out the time the call has left; the Spot run resumes when
 #          FROM (a run directory of an earlier call) is given; TRAIN_ARGS adds flags of
 #          legnav_jax.train to every run (e.g. "--num-epochs 4");
-#   eval   each trained policy on the 1,100 val episodes, 3 seeds;
+#   eval   each trained policy on the 1,100 val episodes, 3 seeds, once for each mode in
+#          EVAL_MODES (comma-separated, default sample,mean): actions sampled from the
+#          policy (Habitat's protocol, eval_RUN.json) and the policy's mean action
+#          (--deterministic, brax's and legged_gym's protocol, eval_RUN_mean.json);
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
 #          32-step training sequences, 2 minibatches, 4 epochs (the preset has 2), and the
 #          epoch/minibatch loops unrolled; the table gives each one's update TFLOP/s (FLOPs
 #          counted on a CPU);
 #          PPO_VARIANTS (comma-separated names, default all) picks the variants;
-#   brax   (not in the default list) our PPO against brax's on Spot PointNav, the same
-#          50M steps each (BRAX_STEPS overrides), final success on the val episodes; the
-#          step may take BRAX_TIMEOUT_S (default 420), which the train stage leaves to it.
+#   brax   (not in the default list) our PPO, with our CNN + LSTM and with brax's MLP
+#          network, against brax's PPO on Spot PointNav, the same 50M steps each
+#          (BRAX_STEPS overrides), final success on the val episodes; the step may take
+#          BRAX_TIMEOUT_S (default 420), which the train stage leaves to it.
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
-# stage gets what is left of it after the stages that follow it (eval 45 s a run, bench
+# stage gets what is left of it after the stages that follow it (eval 35 s a mode, bench
 # 570 s, ppo the sum of its variants' timeouts, 520 s for all, brax BRAX_TIMEOUT_S), and no
 # step runs past it (each step's timeout is cut to the time left, and a step with under 20 s
 # left is skipped), so the table below is always printed.
@@ -68,6 +72,14 @@ fi
 ppo_s=0
 for v in "${ppo_variants[@]}"; do read -r _ limit _ <<< "$v"; ppo_s=$((ppo_s + limit)); done
 kinematic_s=50
+IFS=, read -r -a eval_modes <<< "${EVAL_MODES:-sample,mean}"
+for m in "${eval_modes[@]}"; do
+  if [ "$m" != sample ] && [ "$m" != mean ]; then
+    echo "gpu_runs.sh: EVAL_MODES names '$m'; the modes are sample and mean" >&2
+    exit 2
+  fi
+done
+eval_s=$((35 * ${#eval_modes[@]}))  # what the train stage leaves to each run's evals
 brax_s=${BRAX_TIMEOUT_S:-420}
 
 step() {  # step NAME TIMEOUT_S CMD...: runs CMD, logs to OUT/NAME.log, never aborts the run
@@ -109,7 +121,7 @@ if has train || has eval; then
     if has train; then
       reserve=0
       left=$(( ${#runs[@]} - i ))
-      has eval && reserve=$((reserve + 45 * left))
+      has eval && reserve=$((reserve + eval_s * left))
       if has bench; then
         reserve=$((reserve + ppo_s + kinematic_s))
       elif has ppo; then
@@ -133,8 +145,15 @@ if has train || has eval; then
       fi
     fi
     if has eval; then
-      step "eval_$name" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
-        --out "$out/eval_$name.json"
+      for m in "${eval_modes[@]}"; do
+        if [ "$m" = mean ]; then
+          step "eval_${name}_mean" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" \
+            --seeds 3 --deterministic --out "$out/eval_${name}_mean.json"
+        else
+          step "eval_$name" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
+            --out "$out/eval_$name.json"
+        fi
+      done
     fi
   done
 fi
@@ -155,19 +174,6 @@ fi
 if has brax; then
   step bench_brax "$brax_s" "$py" -m legnav_jax.bench brax_ppo --robot spot \
     --total-steps "${BRAX_STEPS:-50000000}" --num-envs 4096 --out "$out/bench_brax.json"
-fi
-
-# Checkpoints are deep folders of many files; a machine that returns only a limited number
-# of shallow files would drop the metrics with them. KEEP_CHECKPOINTS=1 keeps them.
-if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
-  find "$out" -type d -name checkpoints -prune -exec rm -rf {} +
-fi
-# The machine returns at most 8 files, 2 folders down: the run directories (metrics.jsonl,
-# TensorBoard events) travel as one archive, runs.tar.gz, beside the flat logs and JSON.
-run_dirs=$(find "$out" -mindepth 1 -maxdepth 1 -type d -printf '%f\n')
-if [ -n "$run_dirs" ]; then
-  # shellcheck disable=SC2086
-  tar czf "$out/runs.tar.gz" -C "$out" $run_dirs && (cd "$out" && rm -rf $run_dirs)
 fi
 
 echo "=== steps"; cat "$out/steps.txt" 2> /dev/null
@@ -206,4 +212,17 @@ done
 for log in "$out"/eval_*.log; do
   [ -e "$log" ] && echo "=== $(basename "$log" .log)" && tail -n 8 "$log"
 done
+# Checkpoints are deep folders of many files; a machine that returns only a limited number
+# of shallow files would drop the metrics with them. KEEP_CHECKPOINTS=1 keeps them.
+if [ "${KEEP_CHECKPOINTS:-0}" != 1 ]; then
+  find "$out" -type d -name checkpoints -prune -exec rm -rf {} +
+fi
+# The machine returns at most 8 files, 2 folders down: the run directories (metrics.jsonl,
+# TensorBoard events) and the logs (their ends are printed above) travel as one archive,
+# runs.tar.gz, beside steps.txt and the JSON results.
+packed=$(cd "$out" && find . -mindepth 1 -maxdepth 1 \( -type d -o -name '*.log' \) -printf '%f\n')
+if [ -n "$packed" ]; then
+  # shellcheck disable=SC2086
+  (cd "$out" && tar czf runs.tar.gz $packed && rm -rf $packed)
+fi
 exit 0

@@ -48,7 +48,7 @@ def test_an_unknown_ppo_variant_is_refused_before_anything_runs(tmp_path):
 
 
 def test_run_directories_come_back_as_one_archive(tmp_path):
-    """The machine returns 8 shallow files: run directories are tarred, the rest stays."""
+    """The machine returns 8 shallow files: run directories and logs are tarred."""
     out = tmp_path / "out"
     (out / "spot_kinematic" / "tb").mkdir(parents=True)
     (out / "spot_kinematic" / "metrics.jsonl").write_text("{}\n")
@@ -58,10 +58,11 @@ def test_run_directories_come_back_as_one_archive(tmp_path):
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert not (out / "spot_kinematic").exists()
-    assert (out / "eval_spot_kinematic.log").exists() and (out / "steps.txt").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["runs.tar.gz", "steps.txt"]
     with tarfile.open(out / "runs.tar.gz") as archive:
         names = set(archive.getnames())
-    assert {"spot_kinematic/metrics.jsonl", "spot_kinematic/tb/events"} <= names
+    assert {"spot_kinematic/metrics.jsonl", "spot_kinematic/tb/events",
+            "eval_spot_kinematic.log", "eval_spot_kinematic_mean.log"} <= names
 
 
 def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
@@ -77,8 +78,36 @@ def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
                            "train,eval,brax"],
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
-    train, evaluate, brax = calls.read_text().splitlines()
-    # 600 s - 45 s for the eval - 200 s for brax = 355 s, of which 45 s are start-up.
-    assert "--noise coupled" in train and "--max-minutes 5.17 " in train
-    assert "legnav_jax.eval" in evaluate
+    train, sampled, mean, brax = calls.read_text().splitlines()
+    # 600 s - 2 x 35 s for the evals - 200 s for brax = 330 s, of which 45 s are start-up.
+    assert "--noise coupled" in train and "--max-minutes 4.75 " in train
+    assert "legnav_jax.eval" in sampled and "--deterministic" not in sampled
+    assert "legnav_jax.eval" in mean and "--deterministic" in mean
+    assert "eval_spot_kinematic_coupled_mean.json" in mean
     assert "brax_ppo" in brax and "--total-steps 1234 " in brax
+
+
+def test_one_eval_mode_leaves_its_time_to_training(tmp_path):
+    calls = tmp_path / "calls"
+    recorder = tmp_path / "recorder"
+    recorder.write_text(f'#!/usr/bin/env bash\necho "$*" >> {calls}\n')
+    recorder.chmod(0o755)
+    env = {"PATH": "/usr/bin:/bin", "PYTHON": str(recorder), "DEADLINE_S": "600",
+           "TRAIN_RUNS": "a1:none", "EVAL_MODES": "mean"}
+    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"),
+                           str(tmp_path / "out"), "train,eval"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    train, mean = calls.read_text().splitlines()
+    # 600 s - 35 s for the one eval = 565 s, of which 45 s are start-up.
+    assert "--robot a1 " in train and "--max-minutes 8.67 " in train
+    assert "--deterministic" in mean
+
+
+def test_an_unknown_eval_mode_is_refused(tmp_path):
+    env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "EVAL_MODES": "sample,greedy"}
+    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"),
+                           str(tmp_path / "out"), "eval"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2
+    assert "'greedy'; the modes are sample and mean" in proc.stderr
