@@ -304,6 +304,30 @@ def run(
     return state, metrics
 
 
+def add_network_flags(p: argparse.ArgumentParser) -> None:
+    """The flags that override :class:`~legnav_jax.agents.networks.NetworkConfig` fields
+    (None where not given), shared by ``train`` and ``bench ppo``."""
+    p.add_argument("--core-size", type=int, help="LSTM hidden size (MLP core: layer width)")
+    p.add_argument("--core-layers", type=int, help="LSTM layers (MLP core: dense layers)")
+    p.add_argument("--core", choices=networks.CORES,
+                   help="recurrent (lstm, the default) or feedforward (mlp) policy core")
+    p.add_argument("--encoder", choices=networks.ENCODERS,
+                   help="depth CNN (cnn, the default) or the raw flattened observation "
+                        "(flat; needs --core mlp)")
+    p.add_argument("--separate-value", action=argparse.BooleanOptionalAction,
+                   help="MLP core: the value head gets its own dense stack (--encoder flat "
+                        "--core mlp --core-layers 2 --separate-value: brax's PPO network)")
+
+
+def network_from_args(network: networks.NetworkConfig,
+                      args: argparse.Namespace) -> networks.NetworkConfig:
+    """``network`` with the fields that :func:`add_network_flags`' flags gave."""
+    overrides = {"core_size": args.core_size, "core_layers": args.core_layers,
+                 "core": args.core, "encoder": args.encoder,
+                 "separate_value": args.separate_value}
+    return dataclasses.replace(network, **{k: v for k, v in overrides.items() if v is not None})
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m legnav_jax.train", description=__doc__.split("\n")[0]
@@ -328,7 +352,7 @@ def _parser() -> argparse.ArgumentParser:
                         "preset's default)")
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
-    p.add_argument("--core-size", type=int, help="LSTM hidden size")
+    add_network_flags(p)
     p.add_argument("--num-scenes", type=int)
     p.add_argument("--collision-fall-prob", type=float,
                    help="kinematic sim: chance that a step with a collision ends in a fall")
@@ -363,9 +387,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "desired_kl": args.desired_kl,
     }
     ppo_overrides = {k: v for k, v in ppo_overrides.items() if v is not None}
-    network = ppo_config.network
-    if args.core_size is not None:
-        network = dataclasses.replace(network, core_size=args.core_size)
+    network = network_from_args(ppo_config.network, args)
     ppo_config = dataclasses.replace(ppo_config, network=network, **ppo_overrides)
     fields = {
         "robot": args.robot, "env": args.env, "sim": args.sim, "noise": args.noise,

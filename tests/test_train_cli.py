@@ -120,6 +120,18 @@ def test_gpu_preset_layers_under_the_flags():
     assert flagged.ppo.num_envs == 4096
 
 
+def test_network_flags_choose_the_architecture():
+    brax_like = parse_config(["--preset", "gpu", "--encoder", "flat", "--core", "mlp",
+                              "--core-layers", "2", "--separate-value"])
+    network = brax_like.ppo.network
+    assert (network.encoder, network.core, network.core_layers) == ("flat", "mlp", 2)
+    assert network.separate_value
+    assert network.core_size == 256  # the preset's, untouched
+    assert train.config_from_dict(brax_like.to_dict()) == brax_like
+    with pytest.raises(SystemExit, match="needs core='mlp'"):
+        train.main(["--env", "toy", "--encoder", "flat", "--run-dir", "/nonexistent/x"])
+
+
 def test_bad_flags_give_clear_errors():
     with pytest.raises(SystemExit, match="multiple of num_minibatches"):
         train.main(["--env", "toy", "--num-envs", "7", "--run-dir", "/nonexistent/x"])
@@ -189,6 +201,25 @@ def test_resume_accepts_a_checkpoint_written_before_a_config_field_existed(train
         with open(path) as f:
             meta = json.load(f)
         del meta["config"]["collision_fall_prob"]  # as written by an older version
+        del meta["config"]["ppo"]["network"]["encoder"]
+        del meta["config"]["ppo"]["network"]["core"]
+        del meta["config"]["ppo"]["network"]["separate_value"]
         with open(path, "w") as f:
             json.dump(meta, f)
     train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(run_dir), "--resume"])
+
+
+def test_feedforward_run_checkpoints_resumes_and_evaluates(tmp_path, capsys):
+    """brax's network through the whole command line: its placeholder core state goes
+    into orbax checkpoints (which refuse zero-size arrays) and back."""
+    run_dir = tmp_path / "mlp"
+    flags = [*TINY_FLAGS, "--encoder", "flat", "--core", "mlp", "--core-layers", "2",
+             "--separate-value", "--run-dir", str(run_dir)]
+    with contextlib.redirect_stdout(io.StringIO()):
+        train.main([*flags, "--total-steps", "64"])
+        train.main([*flags, "--total-steps", "128", "--resume"])
+    assert [r["iteration"] for r in read_jsonl(run_dir / "metrics.jsonl")] == [1, 2]
+    out = tmp_path / "eval.json"
+    eval_cli.main(["--checkpoint", str(run_dir), "--seeds", "1", "--out", str(out)])
+    report = json.loads(out.read_text())
+    assert report["iteration"] == 2 and 0.0 <= report["metrics"]["success"]["mean"] <= 1.0

@@ -4,6 +4,14 @@ depth [H, W] -> small CNN -> dense ─┐
 goal [3] -> dense ──────────────────┼─> concat -> LSTM core (L layers) ─┬─> policy mean
 prev_action [3] -> dense ───────────┘                                   └─> value
 
+That is the default (``encoder="cnn"``, ``core="lstm"``, the paper's kind of policy). Two
+other choices make the feedforward baselines of massively parallel PPO: ``core="mlp"``
+replaces the LSTM by L dense ReLU layers of ``core_size`` (no memory; the core state is a
+placeholder of width 1 that is never read), and ``encoder="flat"`` feeds the flattened
+depth pixels, goal and previous action straight to that MLP; with ``separate_value`` the
+value head has a stack of its own, and ``flat`` + ``mlp`` + ``separate_value`` at 2 x 256
+is the network of brax's PPO.
+
 The policy is a diagonal Gaussian with a state-independent log std. Its mean is squashed
 into [-1, 1] by ``tanh``; the sample itself is not squashed: log-probabilities and the
 PPO ratio are computed on the raw sample, and the environment clips the action to
@@ -28,6 +36,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+ENCODERS = ("cnn", "flat")
+CORES = ("lstm", "mlp")
+
 
 @dataclasses.dataclass(frozen=True)
 class NetworkConfig:
@@ -42,9 +53,15 @@ class NetworkConfig:
       cnn_strides: stride of each conv layer.
       visual_size: width of the dense layer after the CNN.
       embed_size: width of the goal and previous-action embeddings.
-      core_size: LSTM hidden size.
-      core_layers: number of stacked LSTM layers.
+      core_size: LSTM hidden size (``core="mlp"``: width of each dense layer).
+      core_layers: number of stacked LSTM layers (``core="mlp"``: dense layers).
       init_log_std: initial log standard deviation of the Gaussian policy.
+      encoder: ``"cnn"`` (the CNN and embeddings above) or ``"flat"`` (no encoder: the
+        flattened depth, goal and previous action, concatenated; needs ``core="mlp"``).
+      core: ``"lstm"`` (recurrent) or ``"mlp"`` (feedforward).
+      separate_value: ``core="mlp"`` only: the value head gets a dense stack of its own,
+        the same size as the policy's, instead of sharing it (brax's and rsl_rl's layout;
+        twice the core's FLOPs).
     """
 
     cnn_features: tuple[int, ...] = (16, 32, 32)
@@ -55,8 +72,28 @@ class NetworkConfig:
     core_size: int = 256
     core_layers: int = 1
     init_log_std: float = -0.5
+    encoder: str = "cnn"
+    core: str = "lstm"
+    separate_value: bool = False
 
     def __post_init__(self):
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"NetworkConfig encoder {self.encoder!r} is unknown; use one of "
+                             f"{', '.join(ENCODERS)}")
+        if self.core not in CORES:
+            raise ValueError(f"NetworkConfig core {self.core!r} is unknown; use one of "
+                             f"{', '.join(CORES)}")
+        if self.encoder == "flat" and self.core != "mlp":
+            raise ValueError(
+                "NetworkConfig encoder='flat' feeds raw pixels to the core and needs "
+                f"core='mlp' (brax's network), got core={self.core!r}; use encoder='cnn' "
+                "for a recurrent policy"
+            )
+        if self.separate_value and self.core != "mlp":
+            raise ValueError(
+                "NetworkConfig separate_value=True gives the value head its own dense stack "
+                f"and needs core='mlp', got core={self.core!r}"
+            )
         n = len(self.cnn_features)
         if len(self.cnn_kernels) != n or len(self.cnn_strides) != n:
             raise ValueError(
@@ -74,9 +111,12 @@ class NetworkConfig:
 class CoreState:
     """Recurrent state of the LSTM stack.
 
+    A feedforward ``core="mlp"`` has no state; it carries zeros of width 1 that it never
+    reads (width 0 would do, but orbax cannot checkpoint zero-size arrays).
+
     Attributes:
-      cell: [L, B, core_size] float32 cell state.
-      hidden: [L, B, core_size] float32 hidden state.
+      cell: [L, B, core_size] float32 cell state ([L, B, 1] for ``core="mlp"``).
+      hidden: [L, B, core_size] float32 hidden state ([L, B, 1] for ``core="mlp"``).
     """
 
     cell: jax.Array
@@ -99,8 +139,9 @@ class PolicyOutput:
 
 
 def initial_core(config: NetworkConfig, batch_size: int) -> CoreState:
-    """Zero recurrent state for ``batch_size`` environments."""
-    shape = (config.core_layers, batch_size, config.core_size)
+    """Zero recurrent state for ``batch_size`` environments (width 1 for an MLP core)."""
+    width = config.core_size if config.core == "lstm" else 1
+    shape = (config.core_layers, batch_size, width)
     return CoreState(cell=jnp.zeros(shape, jnp.float32), hidden=jnp.zeros(shape, jnp.float32))
 
 
@@ -122,13 +163,17 @@ class DepthEncoder(nn.Module):
 
 
 class ObsEncoder(nn.Module):
-    """Observation -> [B, visual_size + 2 embed_size] features (no recurrence)."""
+    """Observation -> [B, visual_size + 2 embed_size] features (no recurrence);
+    ``encoder="flat"``: [B, H W + 6], the observation's values, unchanged."""
 
     config: NetworkConfig
 
     @nn.compact
     def __call__(self, obs: Any) -> jax.Array:
         cfg = self.config
+        if cfg.encoder == "flat":
+            depth = obs.depth.reshape(obs.depth.shape[0], -1)
+            return jnp.concatenate([depth, obs.goal, obs.prev_action], axis=-1)
         visual = DepthEncoder(cfg)(obs.depth)
         goal = nn.relu(nn.Dense(cfg.embed_size)(obs.goal))
         prev = nn.relu(nn.Dense(cfg.embed_size)(obs.prev_action))
@@ -201,11 +246,18 @@ class ActorCritic(nn.Module):
         cfg = self.config
         self.encoder = ObsEncoder(cfg)
         feature_size = cfg.visual_size + 2 * cfg.embed_size
-        self.cells = [
-            LSTMLayer(feature_size if layer == 0 else cfg.core_size, cfg.core_size,
-                      name=f"lstm_{layer}")
-            for layer in range(cfg.core_layers)
-        ]
+        if cfg.core == "lstm":
+            self.cells = [
+                LSTMLayer(feature_size if layer == 0 else cfg.core_size, cfg.core_size,
+                          name=f"lstm_{layer}")
+                for layer in range(cfg.core_layers)
+            ]
+        else:
+            self.dense = [nn.Dense(cfg.core_size, name=f"mlp_{layer}")
+                          for layer in range(cfg.core_layers)]
+            if cfg.separate_value:
+                self.value_dense = [nn.Dense(cfg.core_size, name=f"value_mlp_{layer}")
+                                    for layer in range(cfg.core_layers)]
         self.policy_head = nn.Dense(
             self.action_size, kernel_init=nn.initializers.orthogonal(0.01)
         )
@@ -229,10 +281,24 @@ class ActorCritic(nn.Module):
         """One recurrent step of LSTM layer ``layer``: ((c, h), gates_x) -> (c', h')."""
         return self.cells[layer].recur(carry, gates_x)
 
+    def feedforward(self, x: jax.Array) -> jax.Array:
+        """``core="mlp"``: features [..., F] -> [..., core_size] through the dense layers
+        (``separate_value``: [..., 2 core_size], the policy's then the value's stack)."""
+        stacks = [self.dense] + ([self.value_dense] if self.config.separate_value else [])
+        outputs = []
+        for stack in stacks:
+            h = x
+            for layer in stack:
+                h = nn.relu(layer(h))
+            outputs.append(h)
+        return jnp.concatenate(outputs, axis=-1) if len(outputs) > 1 else outputs[0]
+
     def heads(self, x: jax.Array) -> PolicyOutput:
-        """Top-layer hidden state [..., core_size] -> policy mean [..., A] and value [...]."""
-        mean = jnp.tanh(self.policy_head(x))
-        value = self.value_head(x)[..., 0]
+        """Top-layer hidden state [..., core_size] -> policy mean [..., A] and value [...]
+        (``separate_value``: [..., 2 core_size], the policy's and the value's halves)."""
+        policy_x, value_x = jnp.split(x, 2, axis=-1) if self.config.separate_value else (x, x)
+        mean = jnp.tanh(self.policy_head(policy_x))
+        value = self.value_head(value_x)[..., 0]
         return PolicyOutput(mean=mean, log_std=self.log_std, value=value)
 
     def core_step(self, core: CoreState, features: jax.Array, start: jax.Array):
@@ -245,6 +311,8 @@ class ActorCritic(nn.Module):
         Returns:
           (core, PolicyOutput) after this step.
         """
+        if self.config.core == "mlp":
+            return core, self.heads(self.feedforward(features))
         keep = (~start)[None, :, None].astype(jnp.float32)
         cell, hidden = core.cell * keep, core.hidden * keep
         x = features
@@ -302,8 +370,12 @@ def recurrent_forward(
     Each layer's input projection is one matmul over all T x n steps; the layers are
     scanned over time one after the other (``lax.scan``, ``unroll`` steps per iteration),
     each step one [n, H] x [H, 4H] matmul; the heads run batched on the top layer's
-    hidden states. Arguments and result as in :func:`sequence_forward`.
+    hidden states. A feedforward ``core="mlp"`` runs its dense layers and the heads on all
+    T x n steps at once. Arguments and result as in :func:`sequence_forward`.
     """
+    if model.config.core == "mlp":
+        x = model.apply(params, features, method=ActorCritic.feedforward)
+        return model.apply(params, x, method=ActorCritic.heads)
     x = features
     keep = (~start)[..., None].astype(jnp.float32)
     for layer in range(model.config.core_layers):

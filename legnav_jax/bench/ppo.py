@@ -1,7 +1,7 @@
 """End-to-end PPO training throughput: env steps/s of rollout + update, and compile time.
 
 ``python -m legnav_jax.bench ppo [--env pointnav --robot spot] [--num-envs 1024,4096]
-[--rollout-length 128] [--iterations 5] [--core-size 256]``
+[--rollout-length 128] [--iterations 5] [--core-size 256] [--core mlp --encoder flat ...]``
 
 Each row times whole training iterations (one jitted call: the rollout scan, GAE and
 all epoch/minibatch updates), data parallel over every local device, after a first call
@@ -162,6 +162,10 @@ def describe(config: train.TrainConfig) -> dict:
         "num_epochs": cfg.num_epochs,
         "num_minibatches": cfg.num_minibatches,
         "core_size": cfg.network.core_size,
+        "core": cfg.network.core,
+        "core_layers": cfg.network.core_layers,
+        "encoder": cfg.network.encoder,
+        "separate_value": cfg.network.separate_value,
         "sequence_unroll": cfg.sequence_unroll,
         "update_unroll": cfg.update_unroll,
         "sequence_length": cfg.chunk_length,
@@ -248,7 +252,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--rollout-length", type=int, default=base_ppo.rollout_length)
     parser.add_argument("--num-minibatches", type=int, default=base_ppo.num_minibatches)
     parser.add_argument("--num-epochs", type=int, default=base_ppo.num_epochs)
-    parser.add_argument("--core-size", type=int, default=base_ppo.network.core_size)
+    train.add_network_flags(parser)
     parser.add_argument("--sequence-unroll", type=int, default=base_ppo.sequence_unroll,
                         help="LSTM time steps per scan iteration of the update")
     parser.add_argument("--sequence-length", type=int, default=base_ppo.sequence_length,
@@ -279,7 +283,7 @@ def main(argv: list[str]) -> None:
             sequence_unroll=args.sequence_unroll,
             update_unroll=args.update_unroll,
             sequence_length=args.sequence_length,
-            network=dataclasses.replace(base_ppo.network, core_size=args.core_size),
+            network=train.network_from_args(base_ppo.network, args),
         )
         config = train.TrainConfig(
             robot=args.robot, env=args.env, sim=args.sim, num_scenes=args.num_scenes,

@@ -108,3 +108,80 @@ def test_recurrent_kernel_blocks_are_orthogonal():
     kernel = networks._blockwise_orthogonal(jax.random.PRNGKey(0), (6, 24))
     for block in jnp.split(kernel, 4, axis=-1):
         np.testing.assert_allclose(block.T @ block, np.eye(6), atol=1e-5)
+
+
+@pytest.mark.parametrize("encoder", ["cnn", "flat"])
+def test_feedforward_core_is_memoryless_and_its_sequence_forward_matches(tiny_config, encoder):
+    network = dataclasses.replace(tiny_config.network, encoder=encoder, core="mlp",
+                                  core_layers=2)
+    model, params = _model_and_params(network)
+    core = networks.initial_core(network, 3)
+    assert core.cell.shape == (2, 3, 1) and core.hidden.shape == (2, 3, 1)
+    steps = 4
+    obs = _obs(jax.random.PRNGKey(7), steps, 3)
+    start = jnp.zeros((steps, 3), bool).at[2, 1].set(True)
+    seq = networks.sequence_forward(model, params, core, obs, start)
+    for t in range(steps):
+        obs_t = jax.tree_util.tree_map(lambda x, t=t: x[t], obs)
+        # The output depends on this step's observation only: start flags change nothing.
+        for flags in (start[t], ~start[t]):
+            next_core, out = model.apply(params, core, obs_t, flags)
+            np.testing.assert_allclose(seq.value[t], out.value, rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(seq.mean[t], out.mean, rtol=1e-5, atol=1e-6)
+            assert next_core.cell.shape == (2, 3, 1)
+    params_of = jax.tree_util.tree_map(np.shape, params)["params"]
+    assert "lstm_0" not in params_of and set(params_of["mlp_1"]) == {"kernel", "bias"}
+    assert params_of["mlp_1"]["kernel"] == (32, 32)
+
+
+def test_flat_encoder_feeds_the_raw_observation_to_the_mlp(tiny_config):
+    """brax's network: the first dense layer sees every depth pixel, the goal and the
+    previous action, with no CNN or embedding in between."""
+    network = dataclasses.replace(tiny_config.network, encoder="flat", core="mlp")
+    model, params = _model_and_params(network)
+    obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(8), 1, 2))
+    features = model.apply(params, obs, method=networks.ActorCritic.encode)
+    cfg = toy.ToyConfig()
+    np.testing.assert_array_equal(
+        features, jnp.concatenate([obs.depth.reshape(2, -1), obs.goal, obs.prev_action], -1))
+    kernel = params["params"]["mlp_0"]["kernel"]
+    assert kernel.shape == (cfg.depth_height * cfg.depth_width + 6, 32)
+    assert "encoder" not in params["params"] or not jax.tree_util.tree_leaves(
+        params["params"]["encoder"])
+
+
+@pytest.mark.parametrize(("fields", "message"), [
+    ({"encoder": "resnet"}, "encoder 'resnet' is unknown; use one of cnn, flat"),
+    ({"core": "gru"}, "core 'gru' is unknown; use one of lstm, mlp"),
+    ({"encoder": "flat", "core": "lstm"}, "needs core='mlp'"),
+])
+def test_unknown_or_unsupported_architectures_are_refused(fields, message):
+    with pytest.raises(ValueError, match=message):
+        networks.NetworkConfig(**fields)
+
+
+def test_separate_value_stack_leaves_the_policy_alone(tiny_config):
+    """With its own stack, changing the value network's weights cannot move the policy
+    mean, and changing the policy's cannot move the value (shared: both move)."""
+    network = dataclasses.replace(tiny_config.network, encoder="flat", core="mlp",
+                                  core_layers=2, separate_value=True)
+    model, params = _model_and_params(network)
+    obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(9), 1, 2))
+    core, start = networks.initial_core(network, 2), jnp.ones(2, bool)
+    _, base = model.apply(params, core, obs, start)
+
+    def bumped(name):
+        p = jax.tree_util.tree_map(lambda x: x, params)
+        p["params"][name]["kernel"] = p["params"][name]["kernel"] + 0.5
+        return model.apply(p, core, obs, start)[1]
+
+    value_bumped, policy_bumped = bumped("value_mlp_0"), bumped("mlp_0")
+    np.testing.assert_array_equal(value_bumped.mean, base.mean)
+    assert not np.allclose(value_bumped.value, base.value)
+    np.testing.assert_array_equal(policy_bumped.value, base.value)
+    assert not np.allclose(policy_bumped.mean, base.mean)
+    seq = networks.sequence_forward(model, params, core, jax.tree_util.tree_map(
+        lambda x: x[None], obs), start[None])
+    np.testing.assert_allclose(seq.value[0], base.value, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="separate_value=True .* needs core='mlp'"):
+        networks.NetworkConfig(separate_value=True)

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from legnav_jax.agents import ppo
+from legnav_jax.agents import networks, ppo
 
 
 def _key(i: int) -> jax.Array:
@@ -69,3 +69,20 @@ def test_unrolled_update_gives_the_same_iteration(toy_env, micro_config):
     for a, b in zip(looped, unrolled, strict=True):
         np.testing.assert_allclose(a, b, atol=1e-5)
     assert abs(loss_looped - loss_unrolled) < 1e-5
+
+
+@pytest.mark.slow
+def test_brax_style_feedforward_policy_learns_the_toy_task(toy_env, tiny_config, mesh):
+    """The MLP on flattened observations (brax's PPO network) trains with our PPO: its
+    placeholder core state goes through rollouts and sequence minibatches."""
+    env, params = toy_env
+    network = networks.NetworkConfig(encoder="flat", core="mlp", core_size=32, core_layers=2)
+    config = dataclasses.replace(tiny_config, network=network)
+    state = ppo.make_init(config, env, mesh)(params, jax.random.PRNGKey(0))
+    step = ppo.make_train_step(config, env, mesh)
+    assert state.core.cell.shape == (2, config.num_envs, 1)
+    history = []
+    for i in range(12):
+        state, metrics = step(params, state, _key(i))
+        history.append(float(metrics["episode/success"]))
+    assert history[0] < 0.6 and history[-1] > 0.75, history
