@@ -10,7 +10,11 @@ step budget. Differences that remain, and that the JSON records:
 
 * Networks: ours is the CNN + LSTM actor-critic; brax's PPO (``make_ppo_networks``) is
   an MLP over the flattened observation (depth pixels, goal, previous action), with a
-  tanh-squashed Gaussian. Brax's vision PPO needs its own pixel-observation layout.
+  tanh-squashed Gaussian. Brax's vision PPO needs its own pixel-observation layout. So
+  that the learners' speed is compared apart from the networks' cost, our PPO also trains
+  brax's network (``--ours brax_mlp``: the same MLPs on the same flattened observation;
+  our Gaussian's mean is tanh-squashed, the sample clipped by the env, ReLU for brax's
+  swish, and only the goal and previous action normalised).
 * Resets: brax's ``AutoResetWrapper`` restarts every env slot from the same first
   state forever; the harness supplies a wrapper that draws a new episode on every reset,
   as ours does, so both see the same episode distribution.
@@ -45,6 +49,7 @@ import numpy as np
 
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
+from legnav_jax.agents import networks
 from legnav_jax.bench import ppo as bench_ppo
 from legnav_jax.bench.common import device_info, write_result, xla_flops
 from legnav_jax.logging import RunLogger, read_jsonl
@@ -76,6 +81,20 @@ def flat_obs(obs: Any) -> jax.Array:
 
 # Brax's PPO policy and value MLPs (its feedforward networks; it has no recurrent policy).
 BRAX_HIDDEN_LAYERS = (256, 256)
+
+OUR_NETWORKS = {
+    # The paper's kind of policy, the train command's default (the preset's sizes).
+    "cnn_lstm": None,
+    # Brax's network in our PPO: MLPs of BRAX_HIDDEN_LAYERS on the flattened observation,
+    # one for the policy and one for the value. It isolates the learners' own speed from
+    # the networks' cost (its forward FLOPs are brax's to within 2%).
+    "brax_mlp": networks.NetworkConfig(
+        encoder="flat", core="mlp", core_size=BRAX_HIDDEN_LAYERS[0],
+        core_layers=len(BRAX_HIDDEN_LAYERS), separate_value=True,
+    ),
+}
+"""Our PPO's networks that ``--ours`` may pick, by name (None: the preset's network)."""
+assert len(set(BRAX_HIDDEN_LAYERS)) == 1, "our MLP core has layers of one width"
 
 
 def brax_network_factory():
@@ -218,6 +237,14 @@ def _summary(metrics: Any) -> dict[str, float]:
     return {"success": float(jnp.mean(metrics.success)), "spl": float(jnp.mean(metrics.spl))}
 
 
+def with_network(config: train.TrainConfig, name: str) -> train.TrainConfig:
+    """``config`` with our network ``name`` of :data:`OUR_NETWORKS`."""
+    network = OUR_NETWORKS[name]
+    if network is None:
+        return config
+    return dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, network=network))
+
+
 def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict[str, Any]:
     """Trains with our PPO; returns timing, training curve and final eval."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -315,10 +342,17 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--preset", choices=("cpu", "gpu"), default=None,
                         help="the train command's preset that sizes the run (default: the "
                              "device's)")
+    parser.add_argument("--ours", default="cnn_lstm,brax_mlp",
+                        help="comma-separated networks our PPO trains, of "
+                             f"{', '.join(OUR_NETWORKS)} (default both)")
     parser.add_argument("--count-only", action="store_true",
                         help="only count both networks' forward FLOPs per env step (XLA's "
                              "count; nothing trains)")
     args = parser.parse_args(argv)
+    ours_names = [n for n in args.ours.split(",") if n]
+    unknown = [n for n in ours_names if n not in OUR_NETWORKS]
+    if unknown or not ours_names:
+        parser.error(f"--ours {args.ours!r}: name networks of {', '.join(OUR_NETWORKS)}")
 
     overrides = train.preset(args.preset or backend, args.env)
     ppo_config = overrides.pop("ppo")
@@ -339,38 +373,49 @@ def main(argv: list[str]) -> None:
             "robot": args.robot,
             "ours_policy_mflop_per_env_step":
                 bench_ppo.count_flops(config, env, env_params)["policy_mflop_per_env_step"],
+            "ours_brax_mlp_policy_mflop_per_env_step": bench_ppo.count_flops(
+                with_network(config, "brax_mlp"), env, env_params
+            )["policy_mflop_per_env_step"],
             "brax_forward_mflop_per_env_step": brax_forward_mflop_per_env_step(env, env_params),
         }
         path = write_result(f"brax_ppo_{args.env}_flops_{args.preset or backend}", payload,
                             args.out)
         print(f"forward MFLOP per env step: ours (CNN + LSTM) "
-              f"{payload['ours_policy_mflop_per_env_step']:.3f}, brax (MLP "
+              f"{payload['ours_policy_mflop_per_env_step']:.3f}, ours with brax's network "
+              f"{payload['ours_brax_mlp_policy_mflop_per_env_step']:.3f}, brax (MLP "
               f"{BRAX_HIDDEN_LAYERS}) {payload['brax_forward_mflop_per_env_step']:.3f}")
         print(f"written to {path}")
         return
     eval_env, eval_params = train.make_env(config, split="val", num_scenes=args.eval_scenes)
     episodes = jnp.arange(eval_lib.num_episodes(eval_env, eval_params), dtype=jnp.int32)
 
-    ours = run_ours(config, eval_env, eval_params, episodes)
-    print(f"ours: {ours['train_steps_per_s']:,.0f} steps/s, final {ours['final']}", flush=True)
-    theirs = run_brax(config, eval_env, eval_params, episodes)
-    print(f"brax: {theirs['train_steps_per_s']:,.0f} steps/s, final {theirs['final']}",
-          flush=True)
+    results: dict[str, Any] = {}
+    for name in ours_names:
+        key = "ours" if name == "cnn_lstm" else f"ours_{name}"
+        run_config = with_network(config, name)
+        results[key] = run_ours(run_config, eval_env, eval_params, episodes)
+        results[key]["network"] = dataclasses.asdict(run_config.ppo.network)
+        print(f"{key}: {results[key]['train_steps_per_s']:,.0f} steps/s, final "
+              f"{results[key]['final']}", flush=True)
+    results["brax"] = run_brax(config, eval_env, eval_params, episodes)
+    print(f"brax: {results['brax']['train_steps_per_s']:,.0f} steps/s, final "
+          f"{results['brax']['final']}", flush=True)
     payload = {
         "env": args.env,
         "robot": args.robot,
         "config": config.to_dict(),
         "eval_episodes": int(episodes.shape[0]),
-        "ours": ours,
-        "brax": theirs,
-        "notes": "ours: CNN+LSTM; brax: MLP(256,256) on flattened obs, tanh-normal policy; "
-                 "same env, steps, envs, rollout, minibatches, epochs, gamma, lambda, clip",
+        **results,
+        "notes": "ours: CNN+LSTM; ours_brax_mlp: our PPO with brax's network (policy and "
+                 "value MLP(256,256) on the flattened obs); brax: MLP(256,256) on flattened "
+                 "obs, tanh-normal policy; same env, steps, envs, rollout, minibatches, "
+                 "epochs, gamma, lambda, clip",
     }
     path = write_result(f"brax_ppo_{args.env}", payload, args.out)
     print(f"\n{device_info()['device_kind']}: {args.env} {args.robot}, "
           f"{config.total_steps:,} steps, {ppo_config.num_envs} envs")
-    print(f"{'':6}{'steps/s':>12}{'wall s':>10}{'success':>10}{'SPL':>8}")
-    for name, r in (("ours", ours), ("brax", theirs)):
-        print(f"{name:6}{r['train_steps_per_s']:>12,.0f}{r['wall_s']:>10.1f}"
+    print(f"{'':15}{'steps/s':>12}{'wall s':>10}{'success':>10}{'SPL':>8}")
+    for name, r in results.items():
+        print(f"{name:15}{r['train_steps_per_s']:>12,.0f}{r['wall_s']:>10.1f}"
               f"{r['final']['success']:>10.3f}{r['final']['spl']:>8.3f}")
     print(f"written to {path}")

@@ -22,3 +22,12 @@ def test_count_only_counts_brax_mlp_on_the_flattened_observation(tmp_path):
         (policy + value) / 1e6, rel=0.02)
     # The paper's CNN + LSTM at the GPU preset costs more than twice brax's MLP.
     assert row["ours_policy_mflop_per_env_step"] > 2 * row["brax_forward_mflop_per_env_step"]
+    # Our PPO's copy of brax's network costs what brax's does: the same two MLPs (brax's
+    # policy layer has 2 A outputs to our A, and it normalises every input).
+    assert row["ours_brax_mlp_policy_mflop_per_env_step"] == pytest.approx(
+        row["brax_forward_mflop_per_env_step"], rel=0.02)
+
+
+def test_unknown_network_names_are_refused():
+    with pytest.raises(SystemExit):
+        brax_ppo.main(["--ours", "cnn_lstm,resnet", "--count-only"])
