@@ -7,7 +7,8 @@ Each positional argument after the output is a run directory (its ``metrics.json
 metrics file, or a terminal log of ``python -m legnav_jax.train`` (``*.log``: the progress
 lines, for a run whose metrics file is gone; it has no wall-clock times, so it needs
 ``--x steps``); the label is its name. Each ``--eval`` report of ``legnav_jax.eval`` is
-drawn as a point with its 95% interval at the iteration it evaluated, taken from the run
+drawn as a point with its 95% interval at the iteration it evaluated (a black circle for
+sampled actions, a blue square for ``--deterministic``'s mean action), taken from the run
 that ended at that iteration (else one that logged it). ``--min-episodes N`` leaves out
 the iterations that ended fewer than N episodes: the first iterations of a run end only the
 episodes whose goal is a few steps away, so their success is near 1 and says nothing.
@@ -111,10 +112,13 @@ def main(argv: list[str] | None = None) -> None:
         for ax, (_, metric, _name) in zip(axes, METRICS, strict=True):
             m = report["metrics"][metric]
             low, high = m["ci95"]
+            mean_action = report.get("deterministic", False)
             ax.errorbar([x_of(run, it)], [m["mean"]],
-                        yerr=[[m["mean"] - low], [high - m["mean"]]], fmt="ko", capsize=3,
+                        yerr=[[m["mean"] - low], [high - m["mean"]]],
+                        fmt="bs" if mean_action else "ko", capsize=3,
                         label=f"{report['split']} eval, {report['num_episodes']} episodes x "
-                              f"{report['seeds']} seeds")
+                              f"{report['seeds']} seeds, "
+                              f"{'mean' if mean_action else 'sampled'} actions")
     for ax, (_, _, name) in zip(axes, METRICS, strict=True):
         ax.set_xlabel("wall-clock minutes (compilation included)" if args.x == "minutes"
                       else "million env steps")
