@@ -19,8 +19,8 @@
 #   bench  the other benchmarks: the stage ppo, and kinematic;
 #   ppo    end-to-end training steps/s with a gradient step's CNN / LSTM breakdown; also
 #          32-step training sequences, 2 minibatches, 4 epochs (the preset has 2), and the
-#          epoch/minibatch loops unrolled; the table gives each one's update TFLOP/s (FLOPs
-#          counted on a CPU);
+#          epoch/minibatch loops unrolled, and brax's MLP network in our PPO; the table
+#          gives each CNN + LSTM variant's update TFLOP/s (FLOPs counted on a CPU);
 #          PPO_VARIANTS (comma-separated names, default all) picks the variants;
 #   brax   (not in the default list) our PPO, with our CNN + LSTM and with brax's MLP
 #          network, against brax's PPO on Spot PointNav, the same 50M steps each
@@ -29,7 +29,7 @@
 #
 # Environment: DEADLINE_S (default 560), the seconds the whole call may take; the train
 # stage gets what is left of it after the stages that follow it (eval 35 s a mode, bench
-# 570 s, ppo the sum of its variants' timeouts, 520 s for all, brax BRAX_TIMEOUT_S), and no
+# 570 s, ppo the sum of its variants' timeouts, 600 s for all, brax BRAX_TIMEOUT_S), and no
 # step runs past it (each step's timeout is cut to the time left, and a step with under 20 s
 # left is skipped), so the table below is always printed.
 # OUT receives the run directories (checkpoints removed unless KEEP_CHECKPOINTS=1), JSON
@@ -53,6 +53,7 @@ ppo_variants=(
   "ppo_4epochs 90 --num-epochs 4"
   "ppo_update_unroll 90 --update-unroll"
   "ppo_sequence_unroll8 80 --sequence-unroll 8 --breakdown"
+  "ppo_brax_mlp 80 --encoder flat --core mlp --core-layers 2 --separate-value"
 )
 if [ -n "${PPO_VARIANTS:-}" ]; then
   known=" ${ppo_variants[*]%% *} "
@@ -193,9 +194,12 @@ import sys
 
 count = json.load(open(sys.argv[1]))["rows"][0]
 same = ("num_envs", "rollout_length", "core_size")
+# Network fields that rows written before they existed lack: those rows had the default.
+network = {"core": "lstm", "encoder": "cnn", "core_layers": 1, "separate_value": False}
 for path in sys.argv[2:]:
     for r in json.load(open(path))["rows"]:
-        if any(r[k] != count[k] for k in same):
+        if any(r[k] != count[k] for k in same) or any(
+                r.get(k, v) != count.get(k, v) for k, v in network.items()):
             continue
         update_s = r["iteration_s"] - r["num_envs"] * r["rollout_length"] / r["rollout_steps_per_s"]
         tflop = count["update_tflop"] / count["num_epochs"] * r["num_epochs"]

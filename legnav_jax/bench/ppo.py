@@ -309,8 +309,9 @@ def main(argv: list[str]) -> None:
             print(f"        gradient step {r['grad_step_ms']:.1f} ms x "
                   f"{r['grad_steps_per_iteration']} per iteration "
                   f"({r['minibatch_sequences']} sequences x {r['sequence_length']} steps): "
-                  f"CNN fwd+bwd {r['encoder_ms']:.1f} ms, "
-                  f"LSTM+heads fwd+bwd {r['recurrence_ms']:.1f} ms")
+                  f"{'CNN' if r['encoder'] == 'cnn' else 'encoder'} fwd+bwd "
+                  f"{r['encoder_ms']:.1f} ms, {r['core'].upper()}+heads fwd+bwd "
+                  f"{r['recurrence_ms']:.1f} ms")
         if "update_tflop" in r:
             achieved = r.get("update_tflops_achieved")
             print(f"{r['num_envs']:>7} envs x {r['rollout_length']} steps, "

@@ -55,3 +55,20 @@ def test_count_only_runs_nothing_and_counts_the_looped_lstm_exactly(tmp_path, mi
     unrolled = dataclasses.replace(micro_config, sequence_unroll=8)  # no loop left
     counted = bench_ppo.count_flops(train.TrainConfig(env="toy", ppo=unrolled), *toy_env)
     assert row["grad_step_gflop"] == pytest.approx(counted["grad_step_gflop"], rel=1e-3)
+
+
+def test_network_flags_reach_the_benchmark_and_its_flop_count(tmp_path):
+    """brax's network (policy and value MLPs on the flattened observation) in bench ppo."""
+    from legnav_jax.envs import toy
+
+    out = tmp_path / "flops.json"
+    bench_ppo.main([*FLAGS, "--encoder", "flat", "--core", "mlp", "--core-layers", "2",
+                    "--separate-value", "--count-only", "--out", str(out)])
+    (row,) = json.loads(out.read_text())["rows"]
+    assert (row["encoder"], row["core"], row["core_layers"], row["separate_value"]) == (
+        "flat", "mlp", 2, True)
+    cfg = toy.ToyConfig()
+    inputs, width, actions = cfg.depth_height * cfg.depth_width + 6, 16, 3
+    stack = inputs * width + width * width  # multiply-adds of one MLP of 2 x 16
+    matmuls = 2 * (2 * stack + width * actions + width * 1)  # 2 FLOPs a multiply-add
+    assert row["policy_mflop_per_env_step"] == pytest.approx(matmuls / 1e6, rel=0.05)
