@@ -10,7 +10,7 @@ replaces the LSTM by L dense ReLU layers of ``core_size`` (no memory; the core s
 placeholder of width 1 that is never read), and ``encoder="flat"`` feeds the flattened
 depth pixels, goal and previous action straight to that MLP; with ``separate_value`` the
 value head has a stack of its own, and ``flat`` + ``mlp`` + ``separate_value`` at 2 x 256
-is the network of brax's PPO.
+is the layout and size of brax's PPO network (ReLU where brax uses swish).
 
 The policy is a diagonal Gaussian with a state-independent log std. Its mean is squashed
 into [-1, 1] by ``tanh``; the sample itself is not squashed: log-probabilities and the
