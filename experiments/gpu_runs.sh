@@ -147,13 +147,10 @@ if has train || has eval; then
     fi
     if has eval; then
       for m in "${eval_modes[@]}"; do
-        if [ "$m" = mean ]; then
-          step "eval_${name}_mean" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" \
-            --seeds 3 --deterministic --out "$out/eval_${name}_mean.json"
-        else
-          step "eval_$name" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" --seeds 3 \
-            --out "$out/eval_$name.json"
-        fi
+        suffix='' mode_flags=()
+        [ "$m" = mean ] && suffix=_mean mode_flags=(--deterministic)
+        step "eval_$name$suffix" 60 "$py" -m legnav_jax.eval --checkpoint "$run_dir" \
+          --seeds 3 "${mode_flags[@]}" --out "$out/eval_$name$suffix.json"
       done
     fi
   done

@@ -162,6 +162,14 @@ class DepthEncoder(nn.Module):
         return nn.relu(nn.Dense(cfg.visual_size)(x))
 
 
+def flatten_observation(obs: Any) -> jax.Array:
+    """[..., H W + 6] the depth pixels, goal and previous action of ``obs`` (``depth``
+    [..., H, W], ``goal`` and ``prev_action`` [..., 3]), flattened and concatenated: the
+    input of ``encoder="flat"`` and of brax's MLP in ``bench brax_ppo``."""
+    depth = obs.depth.reshape(obs.depth.shape[:-2] + (-1,))
+    return jnp.concatenate([depth, obs.goal, obs.prev_action], axis=-1)
+
+
 class ObsEncoder(nn.Module):
     """Observation -> [B, visual_size + 2 embed_size] features (no recurrence);
     ``encoder="flat"``: [B, H W + 6], the observation's values, unchanged."""
@@ -172,8 +180,7 @@ class ObsEncoder(nn.Module):
     def __call__(self, obs: Any) -> jax.Array:
         cfg = self.config
         if cfg.encoder == "flat":
-            depth = obs.depth.reshape(obs.depth.shape[0], -1)
-            return jnp.concatenate([depth, obs.goal, obs.prev_action], axis=-1)
+            return flatten_observation(obs)
         visual = DepthEncoder(cfg)(obs.depth)
         goal = nn.relu(nn.Dense(cfg.embed_size)(obs.goal))
         prev = nn.relu(nn.Dense(cfg.embed_size)(obs.prev_action))

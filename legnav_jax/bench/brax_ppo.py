@@ -50,6 +50,7 @@ import numpy as np
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
 from legnav_jax.agents import networks
+from legnav_jax.agents.networks import flatten_observation
 from legnav_jax.bench import ppo as bench_ppo
 from legnav_jax.bench.common import device_info, write_result, xla_flops
 from legnav_jax.logging import RunLogger, read_jsonl
@@ -70,13 +71,6 @@ def device_put_replicated(tree: Any, devices: list[jax.Device]) -> Any:
 def _install_shims() -> None:
     if not hasattr(jax, "device_put_replicated"):
         jax.device_put_replicated = device_put_replicated
-
-
-def flat_obs(obs: Any) -> jax.Array:
-    """[..., D] the observation's fields flattened and concatenated (brax's MLP input)."""
-    return jnp.concatenate(
-        [obs.depth.reshape(obs.depth.shape[:-2] + (-1,)), obs.goal, obs.prev_action], axis=-1
-    )
 
 
 # Brax's PPO policy and value MLPs (its feedforward networks; it has no recurrent policy).
@@ -113,7 +107,7 @@ def brax_forward_mflop_per_env_step(env: Any, env_params: Any) -> float:
     MFLOP (observation normalisation included; compiled only, nothing runs)."""
     from brax.training.acme import running_statistics
 
-    obs = jax.eval_shape(lambda k: flat_obs(env.reset(env_params, k).obs)[None],
+    obs = jax.eval_shape(lambda k: flatten_observation(env.reset(env_params, k).obs)[None],
                          jax.random.PRNGKey(0))
     nets = brax_network_factory()(obs.shape[-1], env.action_size)
     stats = running_statistics.init_state(jax.ShapeDtypeStruct(obs.shape[-1:], jnp.float32))
@@ -150,7 +144,7 @@ def _brax_classes():
             state = self._env.reset(self._params, rng)
             zero = jnp.zeros((), jnp.float32)
             return BraxState(
-                pipeline_state=state, obs=flat_obs(state.obs), reward=zero, done=zero,
+                pipeline_state=state, obs=flatten_observation(state.obs), reward=zero, done=zero,
                 metrics={"success": zero, "spl": zero}, info={"rng": rng},
             )
 
@@ -158,7 +152,7 @@ def _brax_classes():
             inner = self._env.step(self._params, state.pipeline_state, action)
             terminated = inner.done & ~inner.truncated
             return state.replace(
-                pipeline_state=inner, obs=flat_obs(inner.obs), reward=inner.reward,
+                pipeline_state=inner, obs=flatten_observation(inner.obs), reward=inner.reward,
                 done=terminated.astype(jnp.float32),
                 metrics={**state.metrics, **self._metrics(inner)},
             )
@@ -166,7 +160,7 @@ def _brax_classes():
         @property
         def observation_size(self) -> int:
             shape = jax.eval_shape(
-                lambda k: flat_obs(self._env.reset(self._params, k).obs),
+                lambda k: flatten_observation(self._env.reset(self._params, k).obs),
                 jax.random.PRNGKey(0),
             )
             return shape.shape[-1]
@@ -219,7 +213,7 @@ def evaluate_feedforward(env: Any, env_params: Any, policy, episodes: jax.Array)
 
     def step(carry, key):
         state, finished, result = carry
-        action, _ = policy(flat_obs(state.obs), key)
+        action, _ = policy(flatten_observation(state.obs), key)
         state = jax.vmap(env.step, in_axes=(None, 0, 0))(env_params, state, action)
         ends = state.done & ~finished
         result = jax.tree_util.tree_map(lambda n, o: jnp.where(ends, n, o), state.metrics,
