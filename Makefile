@@ -24,7 +24,8 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 lint: venv
-	$(VENV)/bin/ruff check legnav_jax tests
+	$(VENV)/bin/ruff check legnav_jax tests experiments
+	$(VENV)/bin/ruff format --check legnav_jax tests experiments
 
 test: venv lint
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile

@@ -32,8 +32,15 @@ from legnav_jax import train
 def trace(config, env, env_params, policy, episodes, key):
     """Per-step [T, E] collision counts, fall flags and 'still running' masks."""
     carry, step_key = eval_lib.start_episodes(config.ppo, env, env_params, episodes, key)
-    step = functools.partial(eval_lib.eval_step, config.ppo, env, False, env_params,
-                             policy["params"], policy["obs_stats"])
+    step = functools.partial(
+        eval_lib.eval_step,
+        config.ppo,
+        env,
+        False,
+        env_params,
+        policy["params"],
+        policy["obs_stats"],
+    )
 
     def body(carry, k):
         new, _ = step(carry, k)
@@ -66,7 +73,8 @@ def attribute(collisions: np.ndarray, fell: np.ndarray, active: np.ndarray, wind
         "collision_steps": n_collided,
         "fall_per_collision": per_collision,
         "fall_per_collision_ci95": list(eval_lib.wilson_interval(after, n_collided))
-        if n_collided else None,
+        if n_collided
+        else None,
         "fall_rate_per_step_after_collision": float(rate_with),
         "fall_rate_per_step_otherwise": float(rate_without),
         # None: no fall at all without a recent collision (the ratio is unbounded).
@@ -90,15 +98,17 @@ def main() -> None:
     config = dataclasses.replace(trained, sim="dynamic", controller=args.controller)
     env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
     policy, _ = eval_lib.restore_policy(args.checkpoint, None, config.ppo, env, env_params)
-    episodes = eval_lib.episode_subset(eval_lib.num_episodes(env, env_params),
-                                       args.num_episodes)
+    episodes = eval_lib.episode_subset(eval_lib.num_episodes(env, env_params), args.num_episodes)
     out = jax.jit(functools.partial(trace, config, env))(
-        env_params, policy, episodes, jax.random.PRNGKey(args.seed))
+        env_params, policy, episodes, jax.random.PRNGKey(args.seed)
+    )
     collisions, fell, active = (np.asarray(x) for x in out)
-    result = {"checkpoint": str(Path(args.checkpoint).resolve()), "split": args.split,
-              "num_episodes": int(episodes.shape[0]),
-              "by_window": [attribute(collisions, fell, active, w)
-                            for w in range(1, args.window + 1)]}
+    result = {
+        "checkpoint": str(Path(args.checkpoint).resolve()),
+        "split": args.split,
+        "num_episodes": int(episodes.shape[0]),
+        "by_window": [attribute(collisions, fell, active, w) for w in range(1, args.window + 1)],
+    }
     print(json.dumps(result, indent=2))
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))

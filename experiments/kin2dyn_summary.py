@@ -32,8 +32,12 @@ def pooled(reports: list[dict], metric: str) -> dict:
     n = sum(r["metrics"][metric]["n"] for r in reports)
     mean = sum(r["metrics"][metric]["mean"] * r["metrics"][metric]["n"] for r in reports) / n
     seed_means = [r["metrics"][metric]["mean"] for r in reports]
-    entry = {"mean": mean, "n": n, "per_training_seed": seed_means,
-             "seed_std": float(np.std(seed_means, ddof=1)) if len(reports) > 1 else 0.0}
+    entry = {
+        "mean": mean,
+        "n": n,
+        "per_training_seed": seed_means,
+        "seed_std": float(np.std(seed_means, ddof=1)) if len(reports) > 1 else 0.0,
+    }
     if metric in ("success", "fell"):
         entry["ci95"] = list(eval_lib.wilson_interval(mean * n, n))
     return entry
@@ -55,15 +59,19 @@ def summarize(out: Path, seeds: int, models: tuple[str, ...] = MODELS) -> dict:
 
 
 def table(summary: dict) -> str:
-    lines = [f"{'trained with / evaluated in':<28}{'success':>8}{'95% CI':>17}{'SPL':>7}"
-             f"{'fell':>7}{'coll/ep':>9}   per-seed success"]
+    lines = [
+        f"{'trained with / evaluated in':<28}{'success':>8}{'95% CI':>17}{'SPL':>7}"
+        f"{'fell':>7}{'coll/ep':>9}   per-seed success"
+    ]
     for key, row in summary.items():
         s = row["success"]
         fell = row["fell"]["mean"] if "fell" in row else float("nan")
         seeds = " ".join(f"{v:.2f}" for v in s["per_training_seed"])
-        lines.append(f"{key:<28}{s['mean']:>8.3f}  [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]"
-                     f"{row['spl']['mean']:>7.3f}{fell:>7.3f}{row['collisions']['mean']:>9.1f}"
-                     f"   {seeds}")
+        lines.append(
+            f"{key:<28}{s['mean']:>8.3f}  [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]"
+            f"{row['spl']['mean']:>7.3f}{fell:>7.3f}{row['collisions']['mean']:>9.1f}"
+            f"   {seeds}"
+        )
     return "\n".join(lines)
 
 
@@ -85,12 +93,17 @@ def plot(summary: dict, path: Path, models: tuple[str, ...] = MODELS) -> None:
                 err = np.array([r["seed_std"] for r in rows])
                 yerr = np.stack([err, err])
             else:
-                yerr = np.stack([mean - [r["ci95"][0] for r in rows],
-                                 [r["ci95"][1] for r in rows] - mean])
+                yerr = np.stack(
+                    [mean - [r["ci95"][0] for r in rows], [r["ci95"][1] for r in rows] - mean]
+                )
             ax.bar(x + shift, mean, width, yerr=yerr, capsize=3, label=name)
             for xi, r in zip(x, rows, strict=True):
-                ax.plot(xi + shift + np.zeros(len(r["per_training_seed"])),
-                        r["per_training_seed"], "k.", ms=4)
+                ax.plot(
+                    xi + shift + np.zeros(len(r["per_training_seed"])),
+                    r["per_training_seed"],
+                    "k.",
+                    ms=4,
+                )
         ax.set_xticks(x, [f"eval: {s}" for s in SIMS])
         ax.set_title(metric + (" (bars: seed std)" if metric == "spl" else " (Wilson 95%)"))
         ax.set_ylim(0, 1)

@@ -33,8 +33,12 @@ def main(argv=None) -> None:
     parser.add_argument("--sim", default="kinematic", choices=("kinematic", "dynamic"))
     parser.add_argument("--controller", default="raibert", help="MJX controller (--sim dynamic)")
     parser.add_argument("--num-scenes", type=int, default=None, help="first N val scenes")
-    parser.add_argument("--guide-margin", type=float, default=None,
-                        help=f"m; default {SPOT_GUIDE_MARGIN} for Spot, 0 for the others")
+    parser.add_argument(
+        "--guide-margin",
+        type=float,
+        default=None,
+        help=f"m; default {SPOT_GUIDE_MARGIN} for Spot, 0 for the others",
+    )
     parser.add_argument("--out", type=Path, default=None, help="JSON result file")
     args = parser.parse_args(argv)
     if args.num_scenes is not None and args.num_scenes < 1:
@@ -45,8 +49,13 @@ def main(argv=None) -> None:
     if margin < 0:
         parser.error(f"--guide-margin must be >= 0 m, got {margin}")
 
-    config = PointNavConfig(robot=args.robot, sim=args.sim, controller=args.controller,
-                            split="val", num_scenes=args.num_scenes)
+    config = PointNavConfig(
+        robot=args.robot,
+        sim=args.sim,
+        controller=args.controller,
+        split="val",
+        num_scenes=args.num_scenes,
+    )
     env, params = make_env(config)
     guide = None
     if margin > 0:
@@ -54,17 +63,25 @@ def main(argv=None) -> None:
     episodes = jnp.arange(params.episodes.num_episodes, dtype=jnp.int32)
     m = jax.device_get(jax.jit(run_episodes, static_argnums=0)(env, params, episodes, guide))
     result = {
-        "oracle": "geodesic", "robot": args.robot, "sim": args.sim,
+        "oracle": "geodesic",
+        "robot": args.robot,
+        "sim": args.sim,
         "controller": args.controller if args.sim == "dynamic" else None,
-        "split": "val", "episodes": int(episodes.shape[0]), "guide_margin_m": margin,
-        **{name: float(np.mean(getattr(m, name))) for name in
-           ("success", "spl", "fell", "collisions", "episode_length")},
+        "split": "val",
+        "episodes": int(episodes.shape[0]),
+        "guide_margin_m": margin,
+        **{
+            name: float(np.mean(getattr(m, name)))
+            for name in ("success", "spl", "fell", "collisions", "episode_length")
+        },
     }
     where = f"{args.sim}" + (f"/{args.controller}" if args.sim == "dynamic" else "")
-    print(f"{args.robot} {where}, {result['episodes']} val episodes: "
-          f"success {result['success']:.3f}, SPL {result['spl']:.3f}, "
-          f"fell {result['fell']:.3f}, collision steps/episode {result['collisions']:.2f}, "
-          f"length {result['episode_length']:.1f}")
+    print(
+        f"{args.robot} {where}, {result['episodes']} val episodes: "
+        f"success {result['success']:.3f}, SPL {result['spl']:.3f}, "
+        f"fell {result['fell']:.3f}, collision steps/episode {result['collisions']:.2f}, "
+        f"length {result['episode_length']:.1f}"
+    )
     if args.out is not None:
         print(f"wrote {write_result('oracle', result, args.out)}")
 

@@ -33,8 +33,10 @@ def curves(path: Path, min_episodes: float = 0.0) -> dict[str, list[float] | int
     is_log = path.suffix == ".log"
     metrics = path / "metrics.jsonl" if path.is_dir() else path
     if not metrics.is_file():
-        raise SystemExit(f"error: {path} is neither a run directory with a metrics.jsonl, "
-                         "a metrics file nor a terminal log of python -m legnav_jax.train")
+        raise SystemExit(
+            f"error: {path} is neither a run directory with a metrics.jsonl, "
+            "a metrics file nor a terminal log of python -m legnav_jax.train"
+        )
     if is_log:
         try:
             log = read_progress_log(path)
@@ -44,11 +46,15 @@ def curves(path: Path, min_episodes: float = 0.0) -> dict[str, list[float] | int
     else:
         rows = read_jsonl(metrics)
         ended = rows[-1]["iteration"] if rows else None
-    rows = [r for r in rows if "episode/success" in r
-            and r.get("episode/count", math.inf) >= min_episodes]
+    rows = [
+        r
+        for r in rows
+        if "episode/success" in r and r.get("episode/count", math.inf) >= min_episodes
+    ]
     if not rows:
-        raise SystemExit(f"error: {path} has no iterations that ended at least "
-                         f"{min_episodes:g} episodes")
+        raise SystemExit(
+            f"error: {path} has no iterations that ended at least {min_episodes:g} episodes"
+        )
     return {
         "iteration": [r["iteration"] for r in rows],
         "step": [r["step"] for r in rows],
@@ -64,19 +70,31 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("out")
     p.add_argument("runs", nargs="+")
     p.add_argument("--eval", action="append", default=[], help="eval report JSON")
-    p.add_argument("--x", choices=("minutes", "steps"), default="minutes",
-                   help="the x axis: wall-clock minutes (compilation included) or env steps")
-    p.add_argument("--min-episodes", type=float, default=0.0,
-                   help="leave out iterations that ended fewer episodes (default: none)")
+    p.add_argument(
+        "--x",
+        choices=("minutes", "steps"),
+        default="minutes",
+        help="the x axis: wall-clock minutes (compilation included) or env steps",
+    )
+    p.add_argument(
+        "--min-episodes",
+        type=float,
+        default=0.0,
+        help="leave out iterations that ended fewer episodes (default: none)",
+    )
     args = p.parse_args(argv)
 
-    runs = {Path(r).stem if Path(r).is_file() else Path(r).name:
-            curves(Path(r), args.min_episodes) for r in args.runs}
+    runs = {
+        Path(r).stem if Path(r).is_file() else Path(r).name: curves(Path(r), args.min_episodes)
+        for r in args.runs
+    }
     if args.x == "minutes":
         logs = [label for label, c in runs.items() if c["minutes"] is None]
         if logs:
-            raise SystemExit(f"error: {', '.join(logs)}: a terminal log has no wall-clock "
-                             "times; plot it with --x steps")
+            raise SystemExit(
+                f"error: {', '.join(logs)}: a terminal log has no wall-clock "
+                "times; plot it with --x steps"
+            )
 
     def x_of(run: dict, iteration: int) -> float:
         """Where an eval of ``iteration`` is drawn."""
@@ -99,29 +117,40 @@ def main(argv: list[str] | None = None) -> None:
         it = report["iteration"]
         # The run that ended at that iteration (a final checkpoint), else one that logged it;
         # in minutes, only a logged iteration has a time.
-        ended = [c for c in runs.values() if c["ended"] == it and
-                 (args.x == "steps" or it in c["iteration"])]
+        ended = [
+            c
+            for c in runs.values()
+            if c["ended"] == it and (args.x == "steps" or it in c["iteration"])
+        ]
         run = next(iter(ended or [c for c in runs.values() if it in c["iteration"]]), None)
         if run is None:
             if any(c["ended"] == it for c in runs.values()):
                 raise SystemExit(
                     f"error: iteration {it} of {path} ended a run but is not among its plotted "
                     "iterations, so it has no time: --min-episodes left it out or it was not "
-                    "logged; plot with --x steps or a lower --min-episodes")
+                    "logged; plot with --x steps or a lower --min-episodes"
+                )
             raise SystemExit(f"error: no run logged iteration {it} of {path}")
         for ax, (_, metric, _name) in zip(axes, METRICS, strict=True):
             m = report["metrics"][metric]
             low, high = m["ci95"]
             mean_action = report.get("deterministic", False)
-            ax.errorbar([x_of(run, it)], [m["mean"]],
-                        yerr=[[m["mean"] - low], [high - m["mean"]]],
-                        fmt="bs" if mean_action else "ko", capsize=3,
-                        label=f"{report['split']} eval, {report['num_episodes']} episodes x "
-                              f"{report['seeds']} seeds, "
-                              f"{'mean' if mean_action else 'sampled'} actions")
+            ax.errorbar(
+                [x_of(run, it)],
+                [m["mean"]],
+                yerr=[[m["mean"] - low], [high - m["mean"]]],
+                fmt="bs" if mean_action else "ko",
+                capsize=3,
+                label=f"{report['split']} eval, {report['num_episodes']} episodes x "
+                f"{report['seeds']} seeds, "
+                f"{'mean' if mean_action else 'sampled'} actions",
+            )
     for ax, (_, _, name) in zip(axes, METRICS, strict=True):
-        ax.set_xlabel("wall-clock minutes (compilation included)" if args.x == "minutes"
-                      else "million env steps")
+        ax.set_xlabel(
+            "wall-clock minutes (compilation included)"
+            if args.x == "minutes"
+            else "million env steps"
+        )
         ax.set_title(name)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")

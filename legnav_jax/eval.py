@@ -128,7 +128,8 @@ def restore_policy(
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """({"params", "obs_stats"}, checkpoint meta) of a run, shaped for ``env``."""
     shapes = jax.eval_shape(
-        functools.partial(ppo.init_train_state, config, env), env_params,
+        functools.partial(ppo.init_train_state, config, env),
+        env_params,
         jax.random.PRNGKey(0),
     )
     ckpt = checkpoint.Checkpointer(run_dir)
@@ -198,8 +199,9 @@ def episode_subset(total: int, count: int | None) -> jax.Array:
     if count is None:
         return jnp.arange(total, dtype=jnp.int32)
     if not 1 <= count <= total:
-        raise ValueError(f"--num-episodes must be in [1, {total}] (the split's episodes), "
-                         f"got {count}")
+        raise ValueError(
+            f"--num-episodes must be in [1, {total}] (the split's episodes), got {count}"
+        )
     return jnp.asarray(np.linspace(0, total, count, endpoint=False).astype(np.int32))
 
 
@@ -258,13 +260,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", help="low-level controller (default: the training one)")
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
-    p.add_argument("--num-episodes", type=int,
-                   help="an evenly spaced subset of this many episodes (default all)")
+    p.add_argument(
+        "--num-episodes",
+        type=int,
+        help="an evenly spaced subset of this many episodes (default all)",
+    )
     p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--deterministic", action="store_true",
-                   help="take the policy's mean action instead of sampling")
-    p.add_argument("--out",
-                   help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json)")
+    p.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="take the policy's mean action instead of sampling",
+    )
+    p.add_argument("--out", help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json)")
     return p
 
 
@@ -278,14 +285,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
     policy, meta = restore_policy(args.checkpoint, args.iteration, config.ppo, env, env_params)
 
-    evaluate = jax.jit(
-        functools.partial(evaluate_episodes, config.ppo, env, args.deterministic)
-    )
+    evaluate = jax.jit(functools.partial(evaluate_episodes, config.ppo, env, args.deterministic))
     episodes = episode_subset(num_episodes(env, env_params), args.num_episodes)
     per_seed = []
     for seed in range(args.seeds):
         metrics = evaluate(
-            env_params, policy["params"], policy["obs_stats"], episodes,
+            env_params,
+            policy["params"],
+            policy["obs_stats"],
+            episodes,
             jax.random.PRNGKey(seed),
         )
         names = REPORTED + tuple(n for n in REPORTED_IF_PRESENT if hasattr(metrics, n))
@@ -296,10 +304,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "iteration": meta["iteration"],
         "robot": config.robot,
         "env": config.env,
-        "trained_in": {"sim": trained.sim, "noise": trained.noise,
-                       "controller": trained.controller},
-        "evaluated_in": {"sim": config.sim, "noise": config.noise,
-                         "controller": config.controller},
+        "trained_in": {
+            "sim": trained.sim,
+            "noise": trained.noise,
+            "controller": trained.controller,
+        },
+        "evaluated_in": {"sim": config.sim, "noise": config.noise, "controller": config.controller},
         "split": args.split,
         "num_episodes": int(episodes.shape[0]),
         "seeds": args.seeds,
@@ -315,8 +325,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
     evaluated = report["evaluated_in"]
-    out = Path(args.out) if args.out else Path(args.checkpoint) / (
-        f"eval_{args.split}_{evaluated['sim']}_{Path(evaluated['noise']).stem}.json"
+    out = (
+        Path(args.out)
+        if args.out
+        else Path(args.checkpoint)
+        / (f"eval_{args.split}_{evaluated['sim']}_{Path(evaluated['noise']).stem}.json")
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")

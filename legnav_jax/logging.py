@@ -90,24 +90,35 @@ def read_progress_log(path: str | Path) -> dict[str, Any]:
             stopped = int(m[1])
         elif m := _PROGRESS.match(line):
             if steps_per_iteration is None:
-                raise ValueError(f"{path}: a progress line comes before the 'training ...: "
-                                 "N envs x T steps' header, so its iterations are unknown")
+                raise ValueError(
+                    f"{path}: a progress line comes before the 'training ...: "
+                    "N envs x T steps' header, so its iterations are unknown"
+                )
             printed = float(m[1]) * _SCALES[m[2]]
             iteration = max(1, round(printed / steps_per_iteration))
-            records.append({
-                "iteration": iteration,
-                "step": iteration * steps_per_iteration,
-                "perf/sps": float(m[3]) * _SCALES[m[4]],
-                **{key: (math.nan if text == "-" else float(text)) for key, text in
-                   zip(("episode/success", "episode/spl", "episode/return"), m.groups()[4:7],
-                       strict=True)},
-                "episode/count": float(m[8]),
-            })
+            records.append(
+                {
+                    "iteration": iteration,
+                    "step": iteration * steps_per_iteration,
+                    "perf/sps": float(m[3]) * _SCALES[m[4]],
+                    **{
+                        key: (math.nan if text == "-" else float(text))
+                        for key, text in zip(
+                            ("episode/success", "episode/spl", "episode/return"),
+                            m.groups()[4:7],
+                            strict=True,
+                        )
+                    },
+                    "episode/count": float(m[8]),
+                }
+            )
     if not records:
         raise ValueError(f"{path} has no progress lines of python -m legnav_jax.train")
-    return {"steps_per_iteration": steps_per_iteration,
-            "last_iteration": stopped if stopped is not None else records[-1]["iteration"],
-            "records": records}
+    return {
+        "steps_per_iteration": steps_per_iteration,
+        "last_iteration": stopped if stopped is not None else records[-1]["iteration"],
+        "records": records,
+    }
 
 
 def without_empty_episode_means(values: dict[str, float]) -> dict[str, float]:

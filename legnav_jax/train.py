@@ -35,9 +35,15 @@ from legnav_jax.logging import RunLogger
 ENVS = ("pointnav", "toy")
 """Environments the command line trains on."""
 
-RESUME_MAY_CHANGE = frozenset({
-    "total_steps", "checkpoint_every", "print_every", "ppo.sequence_unroll", "ppo.update_unroll",
-})
+RESUME_MAY_CHANGE = frozenset(
+    {
+        "total_steps",
+        "checkpoint_every",
+        "print_every",
+        "ppo.sequence_unroll",
+        "ppo.update_unroll",
+    }
+)
 """Config fields a resumed run may change (the loop unrolls change how XLA runs the update,
 not its result); any other difference is refused."""
 
@@ -109,9 +115,7 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     """Inverse of :meth:`TrainConfig.to_dict` (e.g. a checkpoint's stored config)."""
     data = dict(data)
     ppo_data = dict(data.pop("ppo"))
-    net = {
-        k: tuple(v) if isinstance(v, list) else v for k, v in ppo_data.pop("network").items()
-    }
+    net = {k: tuple(v) if isinstance(v, list) else v for k, v in ppo_data.pop("network").items()}
     ppo_data["normalize_fields"] = tuple(ppo_data["normalize_fields"])
     return TrainConfig(
         **data, ppo=ppo_lib.PPOConfig(**ppo_data, network=networks.NetworkConfig(**net))
@@ -145,15 +149,20 @@ def preset(backend: str, env: str) -> dict[str, Any]:
     loops unrolled (``update_unroll``: XLA:CPU runs convolutions in loops slowly).
     """
     if backend in ("gpu", "tpu", "cuda", "rocm"):
-        gpu = ppo_lib.PPOConfig(num_envs=4096, rollout_length=128, num_minibatches=4,
-                                num_epochs=2, desired_kl=0.01)
+        gpu = ppo_lib.PPOConfig(
+            num_envs=4096, rollout_length=128, num_minibatches=4, num_epochs=2, desired_kl=0.01
+        )
         overrides: dict[str, Any] = {"ppo": gpu}
         if env == "pointnav":
             overrides["total_steps"] = 300_000_000
         return overrides
     cpu = ppo_lib.PPOConfig(
-        num_envs=32, rollout_length=32, num_minibatches=2, learning_rate=1e-3,
-        network=CPU_NETWORK, update_unroll=True,
+        num_envs=32,
+        rollout_length=32,
+        num_minibatches=2,
+        learning_rate=1e-3,
+        network=CPU_NETWORK,
+        update_unroll=True,
     )
     overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 1_000_000, "checkpoint_every": 50}
     if env == "pointnav":
@@ -223,8 +232,7 @@ def run(
     main = parallel.is_main_process()
     own_logger = logger is None
     if logger is None:
-        logger = RunLogger(run_dir, config.total_steps, config.print_every,
-                           tensorboard=main)
+        logger = RunLogger(run_dir, config.total_steps, config.print_every, tensorboard=main)
     ckpt = checkpoint.Checkpointer(run_dir)
     try:
         latest = ckpt.latest()
@@ -241,8 +249,9 @@ def run(
                 saved = config_from_dict(saved).to_dict()
             except (TypeError, KeyError, ValueError):
                 pass  # not a config of this version: check_compatible names the differences
-            checkpoint.check_compatible({**meta, "config": saved}, config.robot,
-                                        config.to_dict(), RESUME_MAY_CHANGE)
+            checkpoint.check_compatible(
+                {**meta, "config": saved}, config.robot, config.to_dict(), RESUME_MAY_CHANGE
+            )
         elif latest is not None:
             raise ValueError(
                 f"{run_dir} already holds a checkpoint (iteration {latest}); pass --resume to "
@@ -309,22 +318,36 @@ def add_network_flags(p: argparse.ArgumentParser) -> None:
     (None where not given), shared by ``train`` and ``bench ppo``."""
     p.add_argument("--core-size", type=int, help="LSTM hidden size (MLP core: layer width)")
     p.add_argument("--core-layers", type=int, help="LSTM layers (MLP core: dense layers)")
-    p.add_argument("--core", choices=networks.CORES,
-                   help="recurrent (lstm, the default) or feedforward (mlp) policy core")
-    p.add_argument("--encoder", choices=networks.ENCODERS,
-                   help="depth CNN (cnn, the default) or the raw flattened observation "
-                        "(flat; needs --core mlp)")
-    p.add_argument("--separate-value", action=argparse.BooleanOptionalAction,
-                   help="MLP core: the value head gets its own dense stack (--encoder flat "
-                        "--core mlp --core-layers 2 --separate-value: brax's PPO network)")
+    p.add_argument(
+        "--core",
+        choices=networks.CORES,
+        help="recurrent (lstm, the default) or feedforward (mlp) policy core",
+    )
+    p.add_argument(
+        "--encoder",
+        choices=networks.ENCODERS,
+        help="depth CNN (cnn, the default) or the raw flattened observation "
+        "(flat; needs --core mlp)",
+    )
+    p.add_argument(
+        "--separate-value",
+        action=argparse.BooleanOptionalAction,
+        help="MLP core: the value head gets its own dense stack (--encoder flat "
+        "--core mlp --core-layers 2 --separate-value: brax's PPO network)",
+    )
 
 
-def network_from_args(network: networks.NetworkConfig,
-                      args: argparse.Namespace) -> networks.NetworkConfig:
+def network_from_args(
+    network: networks.NetworkConfig, args: argparse.Namespace
+) -> networks.NetworkConfig:
     """``network`` with the fields that :func:`add_network_flags`' flags gave."""
-    overrides = {"core_size": args.core_size, "core_layers": args.core_layers,
-                 "core": args.core, "encoder": args.encoder,
-                 "separate_value": args.separate_value}
+    overrides = {
+        "core_size": args.core_size,
+        "core_layers": args.core_layers,
+        "core": args.core,
+        "encoder": args.encoder,
+        "separate_value": args.separate_value,
+    }
     return dataclasses.replace(network, **{k: v for k, v in overrides.items() if v is not None})
 
 
@@ -342,31 +365,52 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rollout-length", type=int)
     p.add_argument("--num-minibatches", type=int)
     p.add_argument("--num-epochs", type=int)
-    p.add_argument("--sequence-unroll", type=int,
-                   help="LSTM time steps per scan iteration of the update (same result)")
-    p.add_argument("--sequence-length", type=int,
-                   help="time steps of the update's training sequences (truncated BPTT; "
-                        "default the whole rollout)")
-    p.add_argument("--update-unroll", action=argparse.BooleanOptionalAction,
-                   help="unroll the update's epoch/minibatch loops (same result; the CPU "
-                        "preset's default)")
+    p.add_argument(
+        "--sequence-unroll",
+        type=int,
+        help="LSTM time steps per scan iteration of the update (same result)",
+    )
+    p.add_argument(
+        "--sequence-length",
+        type=int,
+        help="time steps of the update's training sequences (truncated BPTT; "
+        "default the whole rollout)",
+    )
+    p.add_argument(
+        "--update-unroll",
+        action=argparse.BooleanOptionalAction,
+        help="unroll the update's epoch/minibatch loops (same result; the CPU preset's default)",
+    )
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
     add_network_flags(p)
     p.add_argument("--num-scenes", type=int)
-    p.add_argument("--collision-fall-prob", type=float,
-                   help="kinematic sim: chance that a step with a collision ends in a fall")
+    p.add_argument(
+        "--collision-fall-prob",
+        type=float,
+        help="kinematic sim: chance that a step with a collision ends in a fall",
+    )
     p.add_argument("--seed", type=int, default=TrainConfig.seed)
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--print-every", type=int)
-    p.add_argument("--preset", choices=("auto", "gpu", "cpu", "none"), default="auto",
-                   help="size the run to the device (auto), force one, or use plain defaults")
+    p.add_argument(
+        "--preset",
+        choices=("auto", "gpu", "cpu", "none"),
+        default="auto",
+        help="size the run to the device (auto), force one, or use plain defaults",
+    )
     p.add_argument("--run-dir", help="default runs/<env>_<robot>_<sim>_<noise>_s<seed>")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
-    p.add_argument("--max-minutes", type=float,
-                   help="stop (with a final checkpoint) after this much wall-clock time")
-    p.add_argument("--distributed", action="store_true",
-                   help="multi-host: call jax.distributed.initialize() first")
+    p.add_argument(
+        "--max-minutes",
+        type=float,
+        help="stop (with a final checkpoint) after this much wall-clock time",
+    )
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="multi-host: call jax.distributed.initialize() first",
+    )
     return p
 
 
@@ -390,9 +434,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     network = network_from_args(ppo_config.network, args)
     ppo_config = dataclasses.replace(ppo_config, network=network, **ppo_overrides)
     fields = {
-        "robot": args.robot, "env": args.env, "sim": args.sim, "noise": args.noise,
-        "controller": args.controller, "seed": args.seed, "total_steps": args.total_steps,
-        "num_scenes": args.num_scenes, "collision_fall_prob": args.collision_fall_prob,
+        "robot": args.robot,
+        "env": args.env,
+        "sim": args.sim,
+        "noise": args.noise,
+        "controller": args.controller,
+        "seed": args.seed,
+        "total_steps": args.total_steps,
+        "num_scenes": args.num_scenes,
+        "collision_fall_prob": args.collision_fall_prob,
         "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,
     }

@@ -18,11 +18,21 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
     sleeper.write_text("#!/usr/bin/env bash\nexec sleep 120\n")
     sleeper.chmod(0o755)
     out = tmp_path / "out"
-    env = {"PATH": "/usr/bin:/bin", "PYTHON": str(sleeper), "DEADLINE_S": "31",
-           "PPO_VARIANTS": "ppo,ppo_4epochs"}
+    env = {
+        "PATH": "/usr/bin:/bin",
+        "PYTHON": str(sleeper),
+        "DEADLINE_S": "31",
+        "PPO_VARIANTS": "ppo,ppo_4epochs",
+    }
     t0 = time.monotonic()
-    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=90)
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
     wall = time.monotonic() - t0
     assert proc.returncode == 0, proc.stderr
     steps = (out / "steps.txt").read_text().splitlines()
@@ -39,8 +49,14 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
 def test_an_unknown_ppo_variant_is_refused_before_anything_runs(tmp_path):
     out = tmp_path / "out"
     env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "PPO_VARIANTS": "ppo,ppo_seq_unroll8"}
-    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 2
     assert "'ppo_seq_unroll8', not a ppo variant" in proc.stderr
     assert "ppo_sequence_unroll8" in proc.stderr  # the names it knows
@@ -54,15 +70,25 @@ def test_run_directories_come_back_as_one_archive(tmp_path):
     (out / "spot_kinematic" / "metrics.jsonl").write_text("{}\n")
     (out / "spot_kinematic" / "tb" / "events").write_text("x")
     env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "DEADLINE_S": "60"}
-    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "eval"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "eval"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert not (out / "spot_kinematic").exists()
     assert sorted(p.name for p in out.iterdir()) == ["runs.tar.gz", "steps.txt"]
     with tarfile.open(out / "runs.tar.gz") as archive:
         names = set(archive.getnames())
-    assert {"spot_kinematic/metrics.jsonl", "spot_kinematic/tb/events",
-            "eval_spot_kinematic.log", "eval_spot_kinematic_mean.log"} <= names
+    assert {
+        "spot_kinematic/metrics.jsonl",
+        "spot_kinematic/tb/events",
+        "eval_spot_kinematic.log",
+        "eval_spot_kinematic_mean.log",
+    } <= names
 
 
 def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
@@ -72,11 +98,22 @@ def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
     recorder.write_text(f'#!/usr/bin/env bash\necho "$*" >> {calls}\n')
     recorder.chmod(0o755)
     out = tmp_path / "out"
-    env = {"PATH": "/usr/bin:/bin", "PYTHON": str(recorder), "DEADLINE_S": "600",
-           "TRAIN_RUNS": "spot:coupled", "BRAX_TIMEOUT_S": "200", "BRAX_STEPS": "1234"}
-    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"), str(out),
-                           "train,eval,brax"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    env = {
+        "PATH": "/usr/bin:/bin",
+        "PYTHON": str(recorder),
+        "DEADLINE_S": "600",
+        "TRAIN_RUNS": "spot:coupled",
+        "BRAX_TIMEOUT_S": "200",
+        "BRAX_STEPS": "1234",
+    }
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "train,eval,brax"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     train, sampled, mean, brax = calls.read_text().splitlines()
     # 600 s - 2 x 35 s for the evals - 200 s for brax = 330 s, of which 45 s are start-up.
@@ -92,11 +129,21 @@ def test_one_eval_mode_leaves_its_time_to_training(tmp_path):
     recorder = tmp_path / "recorder"
     recorder.write_text(f'#!/usr/bin/env bash\necho "$*" >> {calls}\n')
     recorder.chmod(0o755)
-    env = {"PATH": "/usr/bin:/bin", "PYTHON": str(recorder), "DEADLINE_S": "600",
-           "TRAIN_RUNS": "a1:none", "EVAL_MODES": "mean"}
-    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"),
-                           str(tmp_path / "out"), "train,eval"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    env = {
+        "PATH": "/usr/bin:/bin",
+        "PYTHON": str(recorder),
+        "DEADLINE_S": "600",
+        "TRAIN_RUNS": "a1:none",
+        "EVAL_MODES": "mean",
+    }
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(tmp_path / "out"), "train,eval"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     train, mean = calls.read_text().splitlines()
     # 600 s - 35 s for the one eval = 565 s, of which 45 s are start-up.
@@ -106,8 +153,13 @@ def test_one_eval_mode_leaves_its_time_to_training(tmp_path):
 
 def test_an_unknown_eval_mode_is_refused(tmp_path):
     env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "EVAL_MODES": "sample,greedy"}
-    proc = subprocess.run(["bash", str(REPO / "experiments/gpu_runs.sh"),
-                           str(tmp_path / "out"), "eval"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(tmp_path / "out"), "eval"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 2
     assert "'greedy'; the modes are sample and mean" in proc.stderr

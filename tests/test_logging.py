@@ -31,13 +31,33 @@ def _log_of_a_run(tmp_path, stream):
     """A RunLogger's terminal output for a run of 3 x 1,000-step iterations, the second
     ending no episode, stopped by a time box after the third."""
     logger = RunLogger(tmp_path / "run", 1_000_000, stream=stream, tensorboard=False)
-    logger.message("training pointnav robot=spot sim=kinematic noise=none: 10 envs x 100 "
-                   "steps on 1 cpu device(s), 1000 iterations")
-    logger.log(1, 1000, {"episode/count": 4.0, "episode/success": 0.25, "episode/spl": 0.125,
-                         "episode/return": -1.5, "perf/sps": 2500.0})
+    logger.message(
+        "training pointnav robot=spot sim=kinematic noise=none: 10 envs x 100 "
+        "steps on 1 cpu device(s), 1000 iterations"
+    )
+    logger.log(
+        1,
+        1000,
+        {
+            "episode/count": 4.0,
+            "episode/success": 0.25,
+            "episode/spl": 0.125,
+            "episode/return": -1.5,
+            "perf/sps": 2500.0,
+        },
+    )
     logger.log(2, 2000, {"episode/count": 0.0, "episode/success": 0.0, "perf/sps": 2600.0})
-    logger.log(3, 3000, {"episode/count": 7.0, "episode/success": 0.75, "episode/spl": 0.5,
-                         "episode/return": 12.25, "perf/sps": 2700.0})
+    logger.log(
+        3,
+        3000,
+        {
+            "episode/count": 7.0,
+            "episode/success": 0.75,
+            "episode/spl": 0.5,
+            "episode/return": 12.25,
+            "perf/sps": 2700.0,
+        },
+    )
     logger.message("stopping at iteration 3: the 60 s budget is spent (--resume continues)")
     logger.close()
 
@@ -52,7 +72,10 @@ def test_progress_log_reads_back_the_logged_curve(tmp_path):
     assert [r["iteration"] for r in log["records"]] == [1, 2, 3]
     assert [r["step"] for r in log["records"]] == [1000, 2000, 3000]
     assert (first["episode/success"], first["episode/spl"], first["episode/return"]) == (
-        0.25, 0.125, -1.5)
+        0.25,
+        0.125,
+        -1.5,
+    )
     assert first["episode/count"] == 4.0 and first["perf/sps"] == 2500.0
     assert math.isnan(empty["episode/success"]) and math.isnan(empty["episode/spl"])
     assert (third["episode/success"], third["episode/spl"]) == (0.75, 0.5)
@@ -60,12 +83,21 @@ def test_progress_log_reads_back_the_logged_curve(tmp_path):
 
 def test_progress_log_rounds_printed_steps_to_whole_iterations(tmp_path):
     # 524,288 steps per iteration; iteration 555 prints as 291.0M (290,979,840 steps).
-    line = progress_line(555 * 524288, 3_000_000_000, 1.1e6,
-                         {"episode/success": 0.999, "episode/spl": 0.801,
-                          "episode/return": 16.9, "episode/count": 20600.0})
+    line = progress_line(
+        555 * 524288,
+        3_000_000_000,
+        1.1e6,
+        {
+            "episode/success": 0.999,
+            "episode/spl": 0.801,
+            "episode/return": 16.9,
+            "episode/count": 20600.0,
+        },
+    )
     (tmp_path / "train.log").write_text(
         "training pointnav robot=spot sim=kinematic noise=none: 4096 envs x 128 steps on "
-        f"1 gpu device(s), 5723 iterations\n{line}\n")
+        f"1 gpu device(s), 5723 iterations\n{line}\n"
+    )
     (record,) = read_progress_log(tmp_path / "train.log")["records"]
     assert "291.0M" in line and record["iteration"] == 555
     assert record["step"] == 555 * 524288

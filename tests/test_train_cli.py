@@ -16,8 +16,22 @@ from legnav_jax import train
 from legnav_jax.logging import read_jsonl
 
 # The same PPO config as tests/agents' MICRO, so the compiled step is shared in-process.
-TINY_FLAGS = ["--env", "toy", "--num-envs", "8", "--rollout-length", "8", "--num-epochs", "2",
-              "--core-size", "16", "--preset", "cpu", "--checkpoint-every", "1"]
+TINY_FLAGS = [
+    "--env",
+    "toy",
+    "--num-envs",
+    "8",
+    "--rollout-length",
+    "8",
+    "--num-epochs",
+    "2",
+    "--core-size",
+    "16",
+    "--preset",
+    "cpu",
+    "--checkpoint-every",
+    "1",
+]
 
 
 def parse_config(flags: list[str]) -> train.TrainConfig:
@@ -37,8 +51,14 @@ def trained_run(tmp_path_factory):
 def test_module_entry_points_parse_flags():
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     for module in ("legnav_jax.train", "legnav_jax.eval"):
-        out = subprocess.run([sys.executable, "-m", module, "--help"], env=env,
-                             capture_output=True, text=True, timeout=300, check=False)
+        out = subprocess.run(
+            [sys.executable, "-m", module, "--help"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+        )
         assert out.returncode == 0, out.stderr[-2000:]
         flag = "--checkpoint" if module.endswith("eval") else "--total-steps"
         assert flag in out.stdout
@@ -50,10 +70,22 @@ def test_train_cli_logs_progress_metrics_and_checkpoints(trained_run):
     assert "steps/s" in stdout and "success" in stdout and "ETA" in stdout
     records = read_jsonl(run_dir / "metrics.jsonl")
     assert [r["step"] for r in records] == [64, 128]
-    for key in ("loss/policy", "loss/value", "loss/entropy", "ppo/approx_kl", "ppo/clipfrac",
-                "ppo/explained_variance", "ppo/lr", "episode/success", "episode/spl",
-                "episode/return", "episode/length", "episode/collisions", "episode/count",
-                "perf/sps"):
+    for key in (
+        "loss/policy",
+        "loss/value",
+        "loss/entropy",
+        "ppo/approx_kl",
+        "ppo/clipfrac",
+        "ppo/explained_variance",
+        "ppo/lr",
+        "episode/success",
+        "episode/spl",
+        "episode/return",
+        "episode/length",
+        "episode/collisions",
+        "episode/count",
+        "perf/sps",
+    ):
         assert key in records[-1], key
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["1", "2"]
     assert any((run_dir / "tb").iterdir())
@@ -77,8 +109,9 @@ def test_eval_cli_reports_confidence_intervals(trained_run, tmp_path, capsys):
 def test_eval_cli_evaluates_an_evenly_spaced_subset(trained_run, tmp_path):
     run_dir, _ = trained_run
     out = tmp_path / "eval.json"
-    eval_cli.main(["--checkpoint", str(run_dir), "--seeds", "1", "--num-episodes", "20",
-                   "--out", str(out)])
+    eval_cli.main(
+        ["--checkpoint", str(run_dir), "--seeds", "1", "--num-episodes", "20", "--out", str(out)]
+    )
     report = json.loads(out.read_text())
     assert report["num_episodes"] == 20 and report["metrics"]["success"]["n"] == 20
 
@@ -86,8 +119,10 @@ def test_eval_cli_evaluates_an_evenly_spaced_subset(trained_run, tmp_path):
 def test_episode_subset_spreads_evenly_and_rejects_bad_counts():
     assert eval_cli.episode_subset(400, 4).tolist() == [0, 100, 200, 300]
     assert eval_cli.episode_subset(5, None).tolist() == [0, 1, 2, 3, 4]
-    assert sorted(set(eval_cli.episode_subset(400, 60).tolist())) == \
-        eval_cli.episode_subset(400, 60).tolist()
+    assert (
+        sorted(set(eval_cli.episode_subset(400, 60).tolist()))
+        == eval_cli.episode_subset(400, 60).tolist()
+    )
     for bad in (0, 401):
         with pytest.raises(ValueError, match="--num-episodes"):
             eval_cli.episode_subset(400, bad)
@@ -96,8 +131,18 @@ def test_episode_subset_spreads_evenly_and_rejects_bad_counts():
 def test_resume_with_another_robot_is_refused(trained_run):
     run_dir, _ = trained_run
     with pytest.raises(SystemExit, match="robot 'spot'.*robot 'a1'"):
-        train.main([*TINY_FLAGS, "--robot", "a1", "--total-steps", "256", "--run-dir",
-                    str(run_dir), "--resume"])
+        train.main(
+            [
+                *TINY_FLAGS,
+                "--robot",
+                "a1",
+                "--total-steps",
+                "256",
+                "--run-dir",
+                str(run_dir),
+                "--resume",
+            ]
+        )
     with pytest.raises(SystemExit, match="--resume"):
         train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(run_dir)])
 
@@ -121,8 +166,19 @@ def test_gpu_preset_layers_under_the_flags():
 
 
 def test_network_flags_choose_the_architecture():
-    brax_like = parse_config(["--preset", "gpu", "--encoder", "flat", "--core", "mlp",
-                              "--core-layers", "2", "--separate-value"])
+    brax_like = parse_config(
+        [
+            "--preset",
+            "gpu",
+            "--encoder",
+            "flat",
+            "--core",
+            "mlp",
+            "--core-layers",
+            "2",
+            "--separate-value",
+        ]
+    )
     network = brax_like.ppo.network
     assert (network.encoder, network.core, network.core_layers) == ("flat", "mlp", 2)
     assert network.separate_value
@@ -150,8 +206,10 @@ def test_wilson_interval_against_known_values_and_at_the_bounds():
 def test_summarize_uses_wilson_for_binary_metrics_and_normal_otherwise():
     import numpy as np
 
-    per_seed = [{"success": np.zeros(20), "collisions": np.arange(20.0)},
-                {"success": np.zeros(20), "collisions": np.arange(20.0)}]
+    per_seed = [
+        {"success": np.zeros(20), "collisions": np.arange(20.0)},
+        {"success": np.zeros(20), "collisions": np.arange(20.0)},
+    ]
     summary = eval_cli.summarize(per_seed)
     assert summary["success"]["ci95"][0] == 0.0 and summary["success"]["ci95"][1] > 0.05
     low, high = summary["collisions"]["ci95"]
@@ -166,8 +224,9 @@ def test_run_keeps_its_noise_model_and_eval_finds_it_after_the_file_moves(tmp_pa
     model.write_text('{"kind": "extended_actuation", "note": "contents are copied verbatim"}')
     run_dir = tmp_path / "run"
     with contextlib.redirect_stdout(io.StringIO()):
-        train.main([*TINY_FLAGS, "--total-steps", "64", "--noise", str(model),
-                    "--run-dir", str(run_dir)])
+        train.main(
+            [*TINY_FLAGS, "--total-steps", "64", "--noise", str(model), "--run-dir", str(run_dir)]
+        )
     kept = run_dir / train.NOISE_MODEL_COPY
     assert kept.read_text() == model.read_text()
     model.unlink()
@@ -188,8 +247,7 @@ def test_collision_fall_prob_reaches_the_kinematic_backend_and_is_checked():
         train.main([*TINY_FLAGS, "--collision-fall-prob", "1.5", "--run-dir", "/nonexistent/x"])
 
 
-def test_resume_accepts_a_checkpoint_written_before_a_config_field_existed(trained_run,
-                                                                            tmp_path):
+def test_resume_accepts_a_checkpoint_written_before_a_config_field_existed(trained_run, tmp_path):
     import glob
     import shutil
 
@@ -213,8 +271,18 @@ def test_feedforward_run_checkpoints_resumes_and_evaluates(tmp_path, capsys):
     """brax's network through the whole command line: its placeholder core state goes
     into orbax checkpoints (which refuse zero-size arrays) and back."""
     run_dir = tmp_path / "mlp"
-    flags = [*TINY_FLAGS, "--encoder", "flat", "--core", "mlp", "--core-layers", "2",
-             "--separate-value", "--run-dir", str(run_dir)]
+    flags = [
+        *TINY_FLAGS,
+        "--encoder",
+        "flat",
+        "--core",
+        "mlp",
+        "--core-layers",
+        "2",
+        "--separate-value",
+        "--run-dir",
+        str(run_dir),
+    ]
     with contextlib.redirect_stdout(io.StringIO()):
         train.main([*flags, "--total-steps", "64"])
         train.main([*flags, "--total-steps", "128", "--resume"])

@@ -48,9 +48,7 @@ class Checkpointer:
         meta = {**meta, "format": FORMAT_VERSION, "iteration": int(iteration)}
         self._manager.save(
             int(iteration),
-            args=ocp.args.Composite(
-                state=ocp.args.PyTreeSave(state), meta=ocp.args.JsonSave(meta)
-            ),
+            args=ocp.args.Composite(state=ocp.args.PyTreeSave(state), meta=ocp.args.JsonSave(meta)),
             force=True,
         )
         self._manager.wait_until_finished()

@@ -76,9 +76,9 @@ def minibatch_indices(
     """
     num_blocks = num_local // num_minibatches
     blocks = collectives.global_indices(num_blocks, axis_name)
-    perms = jax.vmap(
-        lambda b: jax.random.permutation(jax.random.fold_in(key, b), num_minibatches)
-    )(blocks)
+    perms = jax.vmap(lambda b: jax.random.permutation(jax.random.fold_in(key, b), num_minibatches))(
+        blocks
+    )
     local = jnp.arange(num_blocks, dtype=jnp.int32)[:, None] * num_minibatches + perms
     return local.T
 
@@ -123,4 +123,3 @@ def make_minibatches(experience: Experience, indices: jax.Array) -> Minibatch:
         target=by_env(experience.target),
         core=jax.tree_util.tree_map(core_by_env, chunk_core),
     )
-

@@ -78,11 +78,14 @@ class NetworkConfig:
 
     def __post_init__(self):
         if self.encoder not in ENCODERS:
-            raise ValueError(f"NetworkConfig encoder {self.encoder!r} is unknown; use one of "
-                             f"{', '.join(ENCODERS)}")
+            raise ValueError(
+                f"NetworkConfig encoder {self.encoder!r} is unknown; use one of "
+                f"{', '.join(ENCODERS)}"
+            )
         if self.core not in CORES:
-            raise ValueError(f"NetworkConfig core {self.core!r} is unknown; use one of "
-                             f"{', '.join(CORES)}")
+            raise ValueError(
+                f"NetworkConfig core {self.core!r} is unknown; use one of {', '.join(CORES)}"
+            )
         if self.encoder == "flat" and self.core != "mlp":
             raise ValueError(
                 "NetworkConfig encoder='flat' feeds raw pixels to the core and needs "
@@ -190,8 +193,10 @@ class ObsEncoder(nn.Module):
 def _blockwise_orthogonal(key: jax.Array, shape: tuple[int, ...], dtype: Any = jnp.float32):
     """[H, 4H] recurrent kernel: four independent orthogonal [H, H] blocks, one per gate."""
     rows, cols = shape
-    blocks = [nn.initializers.orthogonal()(k, (rows, rows), dtype)
-              for k in jax.random.split(key, cols // rows)]
+    blocks = [
+        nn.initializers.orthogonal()(k, (rows, rows), dtype)
+        for k in jax.random.split(key, cols // rows)
+    ]
     return jnp.concatenate(blocks, axis=-1)
 
 
@@ -255,19 +260,23 @@ class ActorCritic(nn.Module):
         feature_size = cfg.visual_size + 2 * cfg.embed_size
         if cfg.core == "lstm":
             self.cells = [
-                LSTMLayer(feature_size if layer == 0 else cfg.core_size, cfg.core_size,
-                          name=f"lstm_{layer}")
+                LSTMLayer(
+                    feature_size if layer == 0 else cfg.core_size,
+                    cfg.core_size,
+                    name=f"lstm_{layer}",
+                )
                 for layer in range(cfg.core_layers)
             ]
         else:
-            self.dense = [nn.Dense(cfg.core_size, name=f"mlp_{layer}")
-                          for layer in range(cfg.core_layers)]
+            self.dense = [
+                nn.Dense(cfg.core_size, name=f"mlp_{layer}") for layer in range(cfg.core_layers)
+            ]
             if cfg.separate_value:
-                self.value_dense = [nn.Dense(cfg.core_size, name=f"value_mlp_{layer}")
-                                    for layer in range(cfg.core_layers)]
-        self.policy_head = nn.Dense(
-            self.action_size, kernel_init=nn.initializers.orthogonal(0.01)
-        )
+                self.value_dense = [
+                    nn.Dense(cfg.core_size, name=f"value_mlp_{layer}")
+                    for layer in range(cfg.core_layers)
+                ]
+        self.policy_head = nn.Dense(self.action_size, kernel_init=nn.initializers.orthogonal(0.01))
         self.value_head = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0))
         self.log_std = self.param(
             "log_std", nn.initializers.constant(cfg.init_log_std), (self.action_size,)
@@ -276,7 +285,7 @@ class ActorCritic(nn.Module):
     def encode(self, obs: Any) -> jax.Array:
         """Features [..., F] of observations with any leading batch axes."""
         lead = obs.goal.shape[:-1]
-        flat = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[len(lead):]), obs)
+        flat = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[len(lead) :]), obs)
         features = self.encoder(flat)
         return features.reshape(lead + features.shape[-1:])
 
@@ -344,7 +353,11 @@ class ActorCritic(nn.Module):
 
 
 def sequence_forward(
-    model: ActorCritic, params: Any, core: CoreState, obs: Any, start: jax.Array,
+    model: ActorCritic,
+    params: Any,
+    core: CoreState,
+    obs: Any,
+    start: jax.Array,
     unroll: int = 1,
 ) -> PolicyOutput:
     """Runs the recurrent policy over sequences, resetting on episode starts.
@@ -369,7 +382,11 @@ def sequence_forward(
 
 
 def recurrent_forward(
-    model: ActorCritic, params: Any, core: CoreState, features: jax.Array, start: jax.Array,
+    model: ActorCritic,
+    params: Any,
+    core: CoreState,
+    features: jax.Array,
+    start: jax.Array,
     unroll: int = 1,
 ) -> PolicyOutput:
     """The LSTM stack and heads over encoded sequences ``features`` [T, n, F].
@@ -390,12 +407,18 @@ def recurrent_forward(
 
         def step(carry, inputs, layer=layer):
             gates_t, keep_t = inputs
-            carry = model.apply(params, layer, (carry[0] * keep_t, carry[1] * keep_t), gates_t,
-                                method=ActorCritic.recur)
+            carry = model.apply(
+                params,
+                layer,
+                (carry[0] * keep_t, carry[1] * keep_t),
+                gates_t,
+                method=ActorCritic.recur,
+            )
             return carry, carry[1]
 
-        _, x = jax.lax.scan(step, (core.cell[layer], core.hidden[layer]), (gates_x, keep),
-                            unroll=unroll)
+        _, x = jax.lax.scan(
+            step, (core.cell[layer], core.hidden[layer]), (gates_x, keep), unroll=unroll
+        )
     return model.apply(params, x, method=ActorCritic.heads)
 
 

@@ -230,8 +230,9 @@ def ppo_loss(
 ) -> tuple[jax.Array, LossInfo]:
     """Total PPO loss of one sequence minibatch and its diagnostics (local means)."""
     obs = normalize.normalize(obs_stats, batch.obs, config.obs_clip)
-    out = networks.sequence_forward(model, params, batch.core, obs, batch.start,
-                                   config.sequence_unroll)
+    out = networks.sequence_forward(
+        model, params, batch.core, obs, batch.start, config.sequence_unroll
+    )
     log_std = out.log_std
     log_prob = networks.gaussian_log_prob(out.mean, log_std, batch.action)
     log_ratio = log_prob - batch.log_prob
@@ -283,13 +284,29 @@ def collect_experience(
       (carry, experience): the rollout carry after the last step, and the experience.
     """
     carry, tr, last_value, chunk_core = rollout.rollout(
-        config, rollout.batched_env(env), model, env_params, state.params, state.obs_stats,
-        state.rollout_carry, key, axis_name,
+        config,
+        rollout.batched_env(env),
+        model,
+        env_params,
+        state.params,
+        state.obs_stats,
+        state.rollout_carry,
+        key,
+        axis_name,
     )
-    advantage, target = losses.gae(tr.reward, tr.value, last_value, tr.done, tr.truncated,
-                                   tr.bootstrap_value, config.gamma, config.gae_lambda)
-    return carry, minibatch.Experience(transitions=tr, advantage=advantage, target=target,
-                                        chunk_core=chunk_core)
+    advantage, target = losses.gae(
+        tr.reward,
+        tr.value,
+        last_value,
+        tr.done,
+        tr.truncated,
+        tr.bootstrap_value,
+        config.gamma,
+        config.gae_lambda,
+    )
+    return carry, minibatch.Experience(
+        transitions=tr, advantage=advantage, target=target, chunk_core=chunk_core
+    )
 
 
 # ----------------------------------------------------------------------------- update
@@ -381,14 +398,15 @@ def train_iteration(
     """
     model = make_model(config, env.action_size)
     k_rollout, k_update = jax.random.split(key)
-    carry, experience = collect_experience(config, env, model, env_params, state, k_rollout,
-                                           axis_name)
+    carry, experience = collect_experience(
+        config, env, model, env_params, state, k_rollout, axis_name
+    )
     transitions = experience.transitions
-    epoch = functools.partial(update_epoch, config, model, state.obs_stats, axis_name,
-                              experience)
+    epoch = functools.partial(update_epoch, config, model, state.obs_stats, axis_name, experience)
     update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
-    update, infos = jax.lax.scan(epoch, update, jax.random.split(k_update, config.num_epochs),
-                                 unroll=config.update_unroll)
+    update, infos = jax.lax.scan(
+        epoch, update, jax.random.split(k_update, config.num_epochs), unroll=config.update_unroll
+    )
     obs_stats = normalize.update_stats(state.obs_stats, transitions.obs, axis_name)
 
     metrics = {
@@ -398,8 +416,9 @@ def train_iteration(
         "ppo/approx_kl": jnp.mean(infos.approx_kl),
         "ppo/kl": jnp.mean(infos.kl),
         "ppo/clipfrac": jnp.mean(infos.clipfrac),
-        "ppo/explained_variance": explained_variance(transitions.value, experience.target,
-                                                      axis_name),
+        "ppo/explained_variance": explained_variance(
+            transitions.value, experience.target, axis_name
+        ),
         "ppo/lr": update.lr,
         "rollout/reward": collectives.pmean(jnp.mean(transitions.reward), axis_name),
         **rollout.episode_metrics(transitions.metrics, transitions.done, axis_name),
@@ -417,9 +436,7 @@ def train_iteration(
     return new_state, metrics
 
 
-def init_train_state(
-    config: PPOConfig, env: Env, env_params: Any, key: jax.Array
-) -> TrainState:
+def init_train_state(config: PPOConfig, env: Env, env_params: Any, key: jax.Array) -> TrainState:
     """A fresh train state: initial parameters, reset environments, zero core.
 
     Pure and jittable (and vmappable over ``key`` to train several seeds at once).

@@ -83,8 +83,11 @@ OUR_NETWORKS = {
     # one for the policy and one for the value. It isolates the learners' own speed from
     # the networks' cost (its forward FLOPs are brax's to within 2%).
     "brax_mlp": networks.NetworkConfig(
-        encoder="flat", core="mlp", core_size=BRAX_HIDDEN_LAYERS[0],
-        core_layers=len(BRAX_HIDDEN_LAYERS), separate_value=True,
+        encoder="flat",
+        core="mlp",
+        core_size=BRAX_HIDDEN_LAYERS[0],
+        core_layers=len(BRAX_HIDDEN_LAYERS),
+        separate_value=True,
     ),
 }
 """Our PPO's networks that ``--ours`` may pick, by name (None: the preset's network)."""
@@ -107,16 +110,19 @@ def brax_forward_mflop_per_env_step(env: Any, env_params: Any) -> float:
     MFLOP (observation normalisation included; compiled only, nothing runs)."""
     from brax.training.acme import running_statistics
 
-    obs = jax.eval_shape(lambda k: flatten_observation(env.reset(env_params, k).obs)[None],
-                         jax.random.PRNGKey(0))
+    obs = jax.eval_shape(
+        lambda k: flatten_observation(env.reset(env_params, k).obs)[None], jax.random.PRNGKey(0)
+    )
     nets = brax_network_factory()(obs.shape[-1], env.action_size)
     stats = running_statistics.init_state(jax.ShapeDtypeStruct(obs.shape[-1:], jnp.float32))
     policy = jax.eval_shape(nets.policy_network.init, jax.random.PRNGKey(1))
     value = jax.eval_shape(nets.value_network.init, jax.random.PRNGKey(2))
 
     def forward(stats, policy, value, obs):
-        return (nets.policy_network.apply(stats, policy, obs),
-                nets.value_network.apply(stats, value, obs))
+        return (
+            nets.policy_network.apply(stats, policy, obs),
+            nets.value_network.apply(stats, value, obs),
+        )
 
     return xla_flops(forward, stats, policy, value, obs) / 1e6
 
@@ -144,15 +150,21 @@ def _brax_classes():
             state = self._env.reset(self._params, rng)
             zero = jnp.zeros((), jnp.float32)
             return BraxState(
-                pipeline_state=state, obs=flatten_observation(state.obs), reward=zero, done=zero,
-                metrics={"success": zero, "spl": zero}, info={"rng": rng},
+                pipeline_state=state,
+                obs=flatten_observation(state.obs),
+                reward=zero,
+                done=zero,
+                metrics={"success": zero, "spl": zero},
+                info={"rng": rng},
             )
 
         def step(self, state: BraxState, action: jax.Array) -> BraxState:
             inner = self._env.step(self._params, state.pipeline_state, action)
             terminated = inner.done & ~inner.truncated
             return state.replace(
-                pipeline_state=inner, obs=flatten_observation(inner.obs), reward=inner.reward,
+                pipeline_state=inner,
+                obs=flatten_observation(inner.obs),
+                reward=inner.reward,
                 done=terminated.astype(jnp.float32),
                 metrics={**state.metrics, **self._metrics(inner)},
             )
@@ -177,8 +189,7 @@ def _brax_classes():
         """Auto-reset that starts a freshly sampled episode (brax's reuses the first)."""
 
         def step(self, state: BraxState, action: jax.Array) -> BraxState:
-            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]),
-                              state.info["steps"])
+            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
             state.info.update(steps=steps)
             state = state.replace(done=jnp.zeros_like(state.done))
             state = self.env.step(state, action)
@@ -199,8 +210,7 @@ def _brax_classes():
 
     def wrap(env, episode_length: int, action_repeat: int = 1, randomization_fn=None):
         del randomization_fn
-        return ResamplingAutoReset(EpisodeWrapper(VmapWrapper(env), episode_length,
-                                                  action_repeat))
+        return ResamplingAutoReset(EpisodeWrapper(VmapWrapper(env), episode_length, action_repeat))
 
     return NavAdapter, wrap
 
@@ -216,8 +226,7 @@ def evaluate_feedforward(env: Any, env_params: Any, policy, episodes: jax.Array)
         action, _ = policy(flatten_observation(state.obs), key)
         state = jax.vmap(env.step, in_axes=(None, 0, 0))(env_params, state, action)
         ends = state.done & ~finished
-        result = jax.tree_util.tree_map(lambda n, o: jnp.where(ends, n, o), state.metrics,
-                                        result)
+        result = jax.tree_util.tree_map(lambda n, o: jnp.where(ends, n, o), state.metrics, result)
         return (state, finished | state.done, result), None
 
     steps = eval_lib.max_steps(env)
@@ -250,7 +259,13 @@ def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
         records = read_jsonl(Path(tmp) / "metrics.jsonl")
     sps = [r["perf/sps"] for r in records[1:]] or [records[0]["perf/sps"]]
     final = eval_lib.evaluate_episodes(
-        config.ppo, eval_env, True, eval_params, state.params, state.obs_stats, episodes,
+        config.ppo,
+        eval_env,
+        True,
+        eval_params,
+        state.params,
+        state.obs_stats,
+        episodes,
         jax.random.PRNGKey(0),
     )
     return {
@@ -258,8 +273,14 @@ def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
         "first_iteration_s": records[0]["perf/iteration_s"],
         "train_steps_per_s": float(np.median(sps)),
         "env_steps": records[-1]["step"],
-        "curve": [{"step": r["step"], "success": r.get("episode/success"),
-                   "return": r.get("episode/return")} for r in records],
+        "curve": [
+            {
+                "step": r["step"],
+                "success": r.get("episode/success"),
+                "return": r.get("episode/return"),
+            }
+            for r in records
+        ],
         "final": _summary(final),
     }
 
@@ -275,10 +296,14 @@ def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
     curve: list[dict[str, Any]] = []
 
     def progress(step: int, metrics: dict[str, Any]) -> None:
-        curve.append({"step": int(step),
-                      "success": float(metrics.get("eval/episode_success", math.nan)),
-                      "return": float(metrics.get("eval/episode_reward", math.nan)),
-                      "sps": float(metrics.get("training/sps", math.nan))})
+        curve.append(
+            {
+                "step": int(step),
+                "success": float(metrics.get("eval/episode_success", math.nan)),
+                "return": float(metrics.get("eval/episode_reward", math.nan)),
+                "sps": float(metrics.get("training/sps", math.nan)),
+            }
+        )
 
     network_factory = brax_network_factory()
     t0 = time.perf_counter()
@@ -325,23 +350,32 @@ def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench brax_ppo")
     parser.add_argument("--env", default="pointnav", choices=train.ENVS)
     parser.add_argument("--robot", default="spot")
-    parser.add_argument("--total-steps", type=int,
-                        default=20_000_000 if backend == "gpu" else 40_000)
+    parser.add_argument(
+        "--total-steps", type=int, default=20_000_000 if backend == "gpu" else 40_000
+    )
     parser.add_argument("--num-envs", type=int)
     parser.add_argument("--rollout-length", type=int)
     parser.add_argument("--num-scenes", type=int)
     parser.add_argument("--eval-scenes", type=int, help="val scenes to evaluate on (all)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
-    parser.add_argument("--preset", choices=("cpu", "gpu"), default=None,
-                        help="the train command's preset that sizes the run (default: the "
-                             "device's)")
-    parser.add_argument("--ours", default="cnn_lstm,brax_mlp",
-                        help="comma-separated networks our PPO trains, of "
-                             f"{', '.join(OUR_NETWORKS)} (default both)")
-    parser.add_argument("--count-only", action="store_true",
-                        help="only count both networks' forward FLOPs per env step (XLA's "
-                             "count; nothing trains)")
+    parser.add_argument(
+        "--preset",
+        choices=("cpu", "gpu"),
+        default=None,
+        help="the train command's preset that sizes the run (default: the device's)",
+    )
+    parser.add_argument(
+        "--ours",
+        default="cnn_lstm,brax_mlp",
+        help="comma-separated networks our PPO trains, of "
+        f"{', '.join(OUR_NETWORKS)} (default both)",
+    )
+    parser.add_argument(
+        "--count-only",
+        action="store_true",
+        help="only count both networks' forward FLOPs per env step (XLA's count; nothing trains)",
+    )
     args = parser.parse_args(argv)
     ours_names = [n for n in args.ours.split(",") if n]
     unknown = [n for n in ours_names if n not in OUR_NETWORKS]
@@ -355,8 +389,7 @@ def main(argv: list[str]) -> None:
         num_envs=args.num_envs or ppo_config.num_envs,
         rollout_length=args.rollout_length or ppo_config.rollout_length,
     )
-    overrides.update(total_steps=args.total_steps, seed=args.seed,
-                     checkpoint_every=10**9)
+    overrides.update(total_steps=args.total_steps, seed=args.seed, checkpoint_every=10**9)
     if args.num_scenes is not None:
         overrides["num_scenes"] = args.num_scenes
     config = train.TrainConfig(env=args.env, robot=args.robot, ppo=ppo_config, **overrides)
@@ -365,19 +398,23 @@ def main(argv: list[str]) -> None:
         payload = {
             "env": args.env,
             "robot": args.robot,
-            "ours_policy_mflop_per_env_step":
-                bench_ppo.count_flops(config, env, env_params)["policy_mflop_per_env_step"],
+            "ours_policy_mflop_per_env_step": bench_ppo.count_flops(config, env, env_params)[
+                "policy_mflop_per_env_step"
+            ],
             "ours_brax_mlp_policy_mflop_per_env_step": bench_ppo.count_flops(
                 with_network(config, "brax_mlp"), env, env_params
             )["policy_mflop_per_env_step"],
             "brax_forward_mflop_per_env_step": brax_forward_mflop_per_env_step(env, env_params),
         }
-        path = write_result(f"brax_ppo_{args.env}_flops_{args.preset or backend}", payload,
-                            args.out)
-        print(f"forward MFLOP per env step: ours (CNN + LSTM) "
-              f"{payload['ours_policy_mflop_per_env_step']:.3f}, ours with brax's network "
-              f"{payload['ours_brax_mlp_policy_mflop_per_env_step']:.3f}, brax (MLP "
-              f"{BRAX_HIDDEN_LAYERS}) {payload['brax_forward_mflop_per_env_step']:.3f}")
+        path = write_result(
+            f"brax_ppo_{args.env}_flops_{args.preset or backend}", payload, args.out
+        )
+        print(
+            f"forward MFLOP per env step: ours (CNN + LSTM) "
+            f"{payload['ours_policy_mflop_per_env_step']:.3f}, ours with brax's network "
+            f"{payload['ours_brax_mlp_policy_mflop_per_env_step']:.3f}, brax (MLP "
+            f"{BRAX_HIDDEN_LAYERS}) {payload['brax_forward_mflop_per_env_step']:.3f}"
+        )
         print(f"written to {path}")
         return
     eval_env, eval_params = train.make_env(config, split="val", num_scenes=args.eval_scenes)
@@ -389,11 +426,17 @@ def main(argv: list[str]) -> None:
         run_config = with_network(config, name)
         results[key] = run_ours(run_config, eval_env, eval_params, episodes)
         results[key]["network"] = dataclasses.asdict(run_config.ppo.network)
-        print(f"{key}: {results[key]['train_steps_per_s']:,.0f} steps/s, final "
-              f"{results[key]['final']}", flush=True)
+        print(
+            f"{key}: {results[key]['train_steps_per_s']:,.0f} steps/s, final "
+            f"{results[key]['final']}",
+            flush=True,
+        )
     results["brax"] = run_brax(config, eval_env, eval_params, episodes)
-    print(f"brax: {results['brax']['train_steps_per_s']:,.0f} steps/s, final "
-          f"{results['brax']['final']}", flush=True)
+    print(
+        f"brax: {results['brax']['train_steps_per_s']:,.0f} steps/s, final "
+        f"{results['brax']['final']}",
+        flush=True,
+    )
     payload = {
         "env": args.env,
         "robot": args.robot,
@@ -401,15 +444,19 @@ def main(argv: list[str]) -> None:
         "eval_episodes": int(episodes.shape[0]),
         **results,
         "notes": "ours: CNN+LSTM; ours_brax_mlp: our PPO with brax's network (policy and "
-                 "value MLP(256,256) on the flattened obs); brax: MLP(256,256) on flattened "
-                 "obs, tanh-normal policy; same env, steps, envs, rollout, minibatches, "
-                 "epochs, gamma, lambda, clip",
+        "value MLP(256,256) on the flattened obs); brax: MLP(256,256) on flattened "
+        "obs, tanh-normal policy; same env, steps, envs, rollout, minibatches, "
+        "epochs, gamma, lambda, clip",
     }
     path = write_result(f"brax_ppo_{args.env}", payload, args.out)
-    print(f"\n{device_info()['device_kind']}: {args.env} {args.robot}, "
-          f"{config.total_steps:,} steps, {ppo_config.num_envs} envs")
+    print(
+        f"\n{device_info()['device_kind']}: {args.env} {args.robot}, "
+        f"{config.total_steps:,} steps, {ppo_config.num_envs} envs"
+    )
     print(f"{'':15}{'steps/s':>12}{'wall s':>10}{'success':>10}{'SPL':>8}")
     for name, r in results.items():
-        print(f"{name:15}{r['train_steps_per_s']:>12,.0f}{r['wall_s']:>10.1f}"
-              f"{r['final']['success']:>10.3f}{r['final']['spl']:>8.3f}")
+        print(
+            f"{name:15}{r['train_steps_per_s']:>12,.0f}{r['wall_s']:>10.1f}"
+            f"{r['final']['success']:>10.3f}{r['final']['spl']:>8.3f}"
+        )
     print(f"written to {path}")

@@ -77,11 +77,13 @@ def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench kinematic")
     parser.add_argument("--robot", default="spot")
     parser.add_argument(
-        "--batch-sizes", type=_ints,
+        "--batch-sizes",
+        type=_ints,
         default=_ints("16384,131072,524288" if on_gpu else "256,2048"),
     )
     parser.add_argument(
-        "--resolutions", type=_resolutions,
+        "--resolutions",
+        type=_resolutions,
         default=_resolutions("32x24,64x48,128x96" if on_gpu else "32x24,64x48"),
     )
     parser.add_argument("--steps", type=int, default=100 if on_gpu else 20)
@@ -101,6 +103,8 @@ def main(argv: list[str]) -> None:
     print(f"\n{device_info()['device_kind']}: kinematic PointNav ({args.robot}, val scenes)")
     print(f"{'depth':>9} {'batch':>9} {'compile s':>10} {'env steps/s':>14}")
     for r in rows:
-        print(f"{r['depth']:>9} {r['batch_size']:>9} {r['compile_s']:>10.2f} "
-              f"{r['env_steps_per_s']:>14,.0f}")
+        print(
+            f"{r['depth']:>9} {r['batch_size']:>9} {r['compile_s']:>10.2f} "
+            f"{r['env_steps_per_s']:>14,.0f}"
+        )
     print(f"written to {path}")

@@ -82,8 +82,9 @@ class BenchConfig:
         if self.warmup_ticks < 1:
             raise ValueError(f"--warmup-ticks must be >= 1, got {self.warmup_ticks}")
         qp_lib.ADMMConfig(iterations=self.iterations, rho_updates=self.rho_updates)
-        qp_lib.ADMMConfig(iterations=self.controller_iterations,
-                          rho_updates=self.controller_rho_updates)
+        qp_lib.ADMMConfig(
+            iterations=self.controller_iterations, rho_updates=self.controller_rho_updates
+        )
         _ = self.sizes
 
     @property
@@ -92,8 +93,9 @@ class BenchConfig:
         try:
             sizes = [int(s) for s in self.batch_sizes.split(",") if s.strip()]
         except ValueError as e:
-            raise ValueError(f"--batch-sizes needs comma-separated integers, got "
-                             f"{self.batch_sizes!r}") from e
+            raise ValueError(
+                f"--batch-sizes needs comma-separated integers, got {self.batch_sizes!r}"
+            ) from e
         if not sizes or min(sizes) < 1:
             raise ValueError(f"--batch-sizes needs positive integers, got {self.batch_sizes!r}")
         return sizes
@@ -110,19 +112,22 @@ class Instances:
     x_ref: jax.Array
 
 
-def random_instances(key: jax.Array, config: srb.SrbConfig, hips: jax.Array, height: float,
-                     speed: float, batch: int) -> Instances:
+def random_instances(
+    key: jax.Array, config: srb.SrbConfig, hips: jax.Array, height: float, speed: float, batch: int
+) -> Instances:
     """Perturbed trunk states, feet near the hips, a trot at a random phase with random
     extra stance feet, and random commands up to ``speed`` (m/s, rad/s)."""
     k = jax.random.split(key, 8)
     normal = jax.random.normal
     rpy = 0.1 * normal(k[0], (batch, 3))
-    pos = jnp.stack([jnp.zeros(batch), jnp.zeros(batch), height + 0.02 * normal(k[1], (batch,))],
-                    -1)
+    pos = jnp.stack(
+        [jnp.zeros(batch), jnp.zeros(batch), height + 0.02 * normal(k[1], (batch,))], -1
+    )
     omega = 0.3 * normal(k[2], (batch, 3))
     vel = 0.3 * normal(k[3], (batch, 3))
     x0 = jax.vmap(lambda a, b, c, d: srb.make_state(a, b, c, d, config.gravity))(
-        rpy, pos, omega, vel)
+        rpy, pos, omega, vel
+    )
     feet = hips.at[:, 2].set(-height) + 0.03 * normal(k[4], (batch, 4, 3))
     offset = jax.random.randint(k[5], (batch, 1), 0, 12)
     phase = (jnp.arange(config.horizon)[None, :] + offset) % 12 < 7  # [B, N]
@@ -137,13 +142,16 @@ def random_instances(key: jax.Array, config: srb.SrbConfig, hips: jax.Array, hei
 def build_batch(config: srb.SrbConfig, body: srb.Body, inst: Instances) -> qp_lib.QP:
     """The batch's QPs; the constraint matrix (the same for all) stays unbatched."""
     qps = jax.vmap(lambda x0, f, c, r: srb.build_qp(config, body, x0, f, c, r))(
-        inst.x0, inst.feet, inst.contacts, inst.x_ref)
+        inst.x0, inst.feet, inst.contacts, inst.x_ref
+    )
     return qps.replace(A=srb.constraint_matrix(config))
 
 
 def _quality(qps: qp_lib.QP, x: jax.Array, x_ref: jax.Array | None) -> dict[str, float]:
-    per = jax.vmap(lambda p, xi: (p.violation(xi), p.objective(xi)),
-                   in_axes=(qp_lib.QP(P=0, q=0, A=None, l=0, u=0), 0))
+    per = jax.vmap(
+        lambda p, xi: (p.violation(xi), p.objective(xi)),
+        in_axes=(qp_lib.QP(P=0, q=0, A=None, l=0, u=0), 0),
+    )
     violation, objective = per(qps, x)
     out = {"max_violation": float(jnp.max(violation))}
     if x_ref is not None:
@@ -154,31 +162,46 @@ def _quality(qps: qp_lib.QP, x: jax.Array, x_ref: jax.Array | None) -> dict[str,
 
 
 def _entry(batch: int, compile_s: float, run_s: float, **extra: Any) -> dict[str, Any]:
-    return {"batch": batch, "compile_s": compile_s, "run_s": run_s,
-            "per_s": batch / run_s, **extra}
+    return {"batch": batch, "compile_s": compile_s, "run_s": run_s, "per_s": batch / run_s, **extra}
 
 
-def bench_qp(cfg: BenchConfig, problem: srb.SrbConfig, body: srb.Body, hips: jax.Array,
-             height: float, speed: float, batch: int) -> dict[str, Any]:
+def bench_qp(
+    cfg: BenchConfig,
+    problem: srb.SrbConfig,
+    body: srb.Body,
+    hips: jax.Array,
+    height: float,
+    speed: float,
+    batch: int,
+) -> dict[str, Any]:
     key = jax.random.PRNGKey(cfg.seed)
     inst = jax.jit(random_instances, static_argnums=(1, 3, 4, 5))(
-        key, problem, hips, height, speed, batch)
+        key, problem, hips, height, speed, batch
+    )
     qps = jax.jit(lambda i: build_batch(problem, body, i))(inst)
     results: dict[str, Any] = {}
     reference = None
     for name, explicit in (("qp_cholesky", False), ("qp_explicit_inverse", True)):
-        solver = qp_lib.ADMMConfig(iterations=cfg.iterations, rho_updates=cfg.rho_updates,
-                                   explicit_inverse=explicit)
+        solver = qp_lib.ADMMConfig(
+            iterations=cfg.iterations, rho_updates=cfg.rho_updates, explicit_inverse=explicit
+        )
         solve = jax.jit(lambda q, s=solver: qp_lib.solve_batch(s, q))
         compile_s, run_s = time_compiled(solve, qps, repeats=cfg.repeats)
         sol = solve(qps)
         reference = sol.x if reference is None else reference
-        results[name] = _entry(batch, compile_s, run_s,
-                               converged=float(jnp.mean(sol.converged)),
-                               **_quality(qps, sol.x, None))
+        results[name] = _entry(
+            batch,
+            compile_s,
+            run_s,
+            converged=float(jnp.mean(sol.converged)),
+            **_quality(qps, sol.x, None),
+        )
 
-    solver = qp_lib.ADMMConfig(iterations=cfg.iterations, rho_updates=cfg.rho_updates,
-                               explicit_inverse=cfg.explicit_inverse)
+    solver = qp_lib.ADMMConfig(
+        iterations=cfg.iterations,
+        rho_updates=cfg.rho_updates,
+        explicit_inverse=cfg.explicit_inverse,
+    )
     build_solve = jax.jit(lambda i: qp_lib.solve_batch(solver, build_batch(problem, body, i)).x)
     compile_s, run_s = time_compiled(build_solve, inst, repeats=cfg.repeats)
     results["build_and_solve"] = _entry(batch, compile_s, run_s)
@@ -188,8 +211,9 @@ def bench_qp(cfg: BenchConfig, problem: srb.SrbConfig, body: srb.Body, hips: jax
     return results
 
 
-def bench_jaxopt(cfg: BenchConfig, qps: qp_lib.QP, reference: jax.Array,
-                 batch: int) -> dict[str, Any]:
+def bench_jaxopt(
+    cfg: BenchConfig, qps: qp_lib.QP, reference: jax.Array, batch: int
+) -> dict[str, Any]:
     """jaxopt's BoxOSQP (dense LU linear solves, OSQP's adaptive rho, while_loop)."""
     from jaxopt import BoxOSQP  # optional dependency of the comparison only
 
@@ -202,15 +226,25 @@ def bench_jaxopt(cfg: BenchConfig, qps: qp_lib.QP, reference: jax.Array,
     run = jax.jit(jax.vmap(one))
     compile_s, run_s = time_compiled(run, qps.P, qps.q, qps.l, qps.u, repeats=cfg.repeats)
     x, iters = run(qps.P, qps.q, qps.l, qps.u)
-    return _entry(batch, compile_s, run_s, mean_iterations=float(jnp.mean(iters)),
-                  max_iterations=int(jnp.max(iters)), **_quality(qps, x, reference))
+    return _entry(
+        batch,
+        compile_s,
+        run_s,
+        mean_iterations=float(jnp.mean(iters)),
+        max_iterations=int(jnp.max(iters)),
+        **_quality(qps, x, reference),
+    )
 
 
-def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
-                     batch: int) -> dict[str, Any]:
+def bench_controller(
+    cfg: BenchConfig, controller: mpc.Mpc, speed: float, batch: int
+) -> dict[str, Any]:
     """Full MPC ticks (``Mpc.act``), warm-started after a closed-loop walk (module docstring)."""
-    backend = dynamic.make(controller.robot, controller, dynamic.DynamicConfig(
-        nav_dt=cfg.warmup_ticks * controller.control_dt, walls=False))
+    backend = dynamic.make(
+        controller.robot,
+        controller,
+        dynamic.DynamicConfig(nav_dt=cfg.warmup_ticks * controller.control_dt, walls=False),
+    )
     params = backend.default_params()
     boxes = tracking.flat_ground_boxes()
     k_push, k_cmd = jax.random.split(jax.random.PRNGKey(cfg.seed + 1))
@@ -229,11 +263,15 @@ def bench_controller(cfg: BenchConfig, controller: mpc.Mpc, speed: float,
     state, joint = act(cstate, data, command)
     cold = jax.vmap(lambda _: controller.init(params.controller))(jnp.arange(batch))
     cold_state, _ = act(cold, data, command)
-    return _entry(batch, compile_s, run_s,
-                  iterations=controller.solver.iterations,
-                  converged=float(jnp.mean(state.converged)),
-                  converged_cold=float(jnp.mean(cold_state.converged)),
-                  finite_torques=bool(jnp.all(jnp.isfinite(joint.tau_ff))))
+    return _entry(
+        batch,
+        compile_s,
+        run_s,
+        iterations=controller.solver.iterations,
+        converged=float(jnp.mean(state.converged)),
+        converged_cold=float(jnp.mean(cold_state.converged)),
+        finite_torques=bool(jnp.all(jnp.isfinite(joint.tau_ff))),
+    )
 
 
 def _summary(entry: dict[str, Any]) -> str:
@@ -241,27 +279,38 @@ def _summary(entry: dict[str, Any]) -> str:
     return text + (f" ({entry['converged']:.1%} converged)" if "converged" in entry else "")
 
 
-def run(cfg: BenchConfig,
-        on_row: Callable[[dict[str, Any]], Any] | None = None) -> dict[str, Any]:
+def run(cfg: BenchConfig, on_row: Callable[[dict[str, Any]], Any] | None = None) -> dict[str, Any]:
     """All entries for every batch size; returns the JSON payload.
 
     ``on_row`` gets the payload so far after every batch size (``main`` writes it, so a
     run cut short keeps the sizes it finished).
     """
-    controller = mpc.make(cfg.robot, solver=qp_lib.ADMMConfig(
-        iterations=cfg.controller_iterations, rho_updates=cfg.controller_rho_updates,
-        explicit_inverse=cfg.explicit_inverse))
+    controller = mpc.make(
+        cfg.robot,
+        solver=qp_lib.ADMMConfig(
+            iterations=cfg.controller_iterations,
+            rho_updates=cfg.controller_rho_updates,
+            explicit_inverse=cfg.explicit_inverse,
+        ),
+    )
     params = controller.default_params()
     leg = controller.leg
-    hips = jnp.asarray(leg.hip_positions()).at[:, 1].add(
-        jnp.asarray(robot_model.LEG_SIDE) * leg.abduction_offset)
+    hips = (
+        jnp.asarray(leg.hip_positions())
+        .at[:, 1]
+        .add(jnp.asarray(robot_model.LEG_SIDE) * leg.abduction_offset)
+    )
     height = float(params.body_height)
     speed = 0.5
     rows: list[dict[str, Any]] = []
-    payload = {"config": dataclasses.asdict(cfg),
-               "problem": {"variables": controller.problem.num_variables,
-                           "constraints": controller.problem.num_constraints},
-               "results": rows}
+    payload = {
+        "config": dataclasses.asdict(cfg),
+        "problem": {
+            "variables": controller.problem.num_variables,
+            "constraints": controller.problem.num_constraints,
+        },
+        "results": rows,
+    }
     for batch in cfg.sizes:
         row = bench_qp(cfg, controller.problem, params.body, hips, height, speed, batch)
         if not cfg.skip_controller:
@@ -275,8 +324,9 @@ def run(cfg: BenchConfig,
 
 
 def _parse(argv: list[str] | None) -> BenchConfig:
-    parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench mpc",
-                                     description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m legnav_jax.bench mpc", description=__doc__.split("\n\n")[0]
+    )
     for f in dataclasses.fields(BenchConfig):
         flag = "--" + f.name.replace("_", "-")
         if isinstance(f.default, bool):

@@ -37,25 +37,35 @@ from legnav_jax.bench.common import block, device_info, time_compiled, write_res
 def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
     """The rollout of one iteration, with a checksum so XLA keeps all of it."""
     _, transitions, last_value, _ = rollout.rollout(
-        config, rollout.batched_env(env), ppo.make_model(config, env.action_size), env_params,
-        state.params, state.obs_stats, state.rollout_carry, key, ppo.AXIS,
+        config,
+        rollout.batched_env(env),
+        ppo.make_model(config, env.action_size),
+        env_params,
+        state.params,
+        state.obs_stats,
+        state.rollout_carry,
+        key,
+        ppo.AXIS,
     )
     total = transitions.reward.sum() + transitions.value.sum() + last_value.sum()
     return jax.lax.psum(total, ppo.AXIS)
 
 
-def _first_minibatch(config: ppo.PPOConfig, env, model, env_params, state: ppo.TrainState,
-                     key) -> minibatch.Minibatch:
+def _first_minibatch(
+    config: ppo.PPOConfig, env, model, env_params, state: ppo.TrainState, key
+) -> minibatch.Minibatch:
     """The first minibatch of one iteration's rollout of ``state`` (one device)."""
     rollout_key, shuffle_key = jax.random.split(key)
     _, experience = ppo.collect_experience(config, env, model, env_params, state, rollout_key)
-    indices = minibatch.minibatch_indices(shuffle_key, state.start.shape[0],
-                                          config.num_minibatches, None)
+    indices = minibatch.minibatch_indices(
+        shuffle_key, state.start.shape[0], config.num_minibatches, None
+    )
     return jax.tree_util.tree_map(lambda x: x[0], minibatch.make_minibatches(experience, indices))
 
 
-def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
-              repeats: int = 5) -> dict:
+def breakdown(
+    config: train.TrainConfig, env, env_params, state: ppo.TrainState, repeats: int = 5
+) -> dict:
     """Times of one gradient step and of its parts on the first minibatch of a rollout.
 
     Returns ms for ``grad_step`` (loss + gradient + Adam), ``encoder`` (CNN and
@@ -78,12 +88,14 @@ def breakdown(config: train.TrainConfig, env, env_params, state: ppo.TrainState,
         return model.apply(params, obs, method=networks.ActorCritic.encode).sum()
 
     def recurrence_loss(params, features):
-        out = networks.recurrent_forward(model, params, batch.core, features, batch.start,
-                                         cfg.sequence_unroll)
+        out = networks.recurrent_forward(
+            model, params, batch.core, features, batch.start, cfg.sequence_unroll
+        )
         return out.value.sum() + out.mean.sum()
 
     features = jax.jit(functools.partial(model.apply, method=networks.ActorCritic.encode))(
-        params, obs)
+        params, obs
+    )
 
     def ms(fn, *args) -> float:  # median of ``repeats`` runs after the compiling one
         return round(1e3 * time_compiled(fn, *args, repeats=repeats)[1], 3)
@@ -114,17 +126,28 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
     """
     cfg = config.ppo
     model = ppo.make_model(cfg, env.action_size)
-    state = jax.eval_shape(functools.partial(ppo.init_train_state, cfg, env, env_params),
-                           jax.random.PRNGKey(0))
+    state = jax.eval_shape(
+        functools.partial(ppo.init_train_state, cfg, env, env_params), jax.random.PRNGKey(0)
+    )
 
-    batch = jax.eval_shape(functools.partial(_first_minibatch, cfg, env, model), env_params,
-                           state, jax.random.PRNGKey(1))
+    batch = jax.eval_shape(
+        functools.partial(_first_minibatch, cfg, env, model),
+        env_params,
+        state,
+        jax.random.PRNGKey(1),
+    )
     carry = ppo.UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
 
     def grad_step_flops(unroll: int) -> float:
         step_cfg = dataclasses.replace(cfg, sequence_unroll=unroll)
-        return xla_flops(lambda stats, carry, batch: ppo.update_minibatch(
-            step_cfg, model, stats, None, carry, batch), state.obs_stats, carry, batch)
+        return xla_flops(
+            lambda stats, carry, batch: ppo.update_minibatch(
+                step_cfg, model, stats, None, carry, batch
+            ),
+            state.obs_stats,
+            carry,
+            batch,
+        )
 
     length = cfg.chunk_length
     once = grad_step_flops(1)
@@ -139,8 +162,9 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
         obs = normalize.normalize(stats, obs, cfg.obs_clip)
         return model.apply(params, core, obs, start)
 
-    policy = xla_flops(policy_step, state.params, state.obs_stats, state.core, state.env_state.obs,
-                    state.start)
+    policy = xla_flops(
+        policy_step, state.params, state.obs_stats, state.core, state.env_state.obs, state.start
+    )
     steps = cfg.steps_per_iteration
     return {
         "grad_step_gflop": grad_step / 1e9,
@@ -172,8 +196,13 @@ def describe(config: train.TrainConfig) -> dict:
     }
 
 
-def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = False,
-            with_flops: bool = False, timed: bool = True) -> dict:
+def measure(
+    config: train.TrainConfig,
+    iterations: int,
+    with_breakdown: bool = False,
+    with_flops: bool = False,
+    timed: bool = True,
+) -> dict:
     """Compile time and steps/s of training iterations and of rollouts alone.
 
     ``with_flops`` adds :func:`count_flops` and, when timed, the TFLOP/s that the update
@@ -202,27 +231,31 @@ def measure(config: train.TrainConfig, iterations: int, with_breakdown: bool = F
     times.sort()
     iteration_s = times[len(times) // 2]
 
-    rollout = jax.jit(jax.shard_map(
-        functools.partial(_rollout_only, config.ppo, env),
-        mesh=mesh,
-        in_specs=(P(), ppo.state_specs(None), P()),
-        out_specs=P(),
-        check_vma=False,
-    ))
+    rollout = jax.jit(
+        jax.shard_map(
+            functools.partial(_rollout_only, config.ppo, env),
+            mesh=mesh,
+            in_specs=(P(), ppo.state_specs(None), P()),
+            out_specs=P(),
+            check_vma=False,
+        )
+    )
     # The median of as many rollouts as timed iterations (a single run was once measured
     # at twice the whole iteration's median on a loaded 2-core CPU).
     _, rollout_s = time_compiled(rollout, env_params, state, keys[1], repeats=max(iterations, 3))
 
     steps = config.ppo.steps_per_iteration
-    row.update({
-        "devices": len(mesh.devices.flat),
-        "compile_s": round(compile_s, 3),
-        "iteration_s": round(iteration_s, 4),
-        "train_steps_per_s": steps / iteration_s,
-        "rollout_steps_per_s": steps / rollout_s,
-        "update_share": max(0.0, 1.0 - rollout_s / iteration_s),
-        "last_success": float(metrics["episode/success"]),
-    })
+    row.update(
+        {
+            "devices": len(mesh.devices.flat),
+            "compile_s": round(compile_s, 3),
+            "iteration_s": round(iteration_s, 4),
+            "train_steps_per_s": steps / iteration_s,
+            "rollout_steps_per_s": steps / rollout_s,
+            "update_share": max(0.0, 1.0 - rollout_s / iteration_s),
+            "last_success": float(metrics["episode/success"]),
+        }
+    )
     if with_breakdown:
         row.update(breakdown(config, env, env_params, state))
     if with_flops and iteration_s > rollout_s:
@@ -238,9 +271,12 @@ def _ints(text: str) -> list[int]:
 
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench ppo")
-    parser.add_argument("--preset", choices=("cpu", "gpu"), default=None,
-                        help="the train command's preset that sizes the defaults "
-                             "(default: the device's)")
+    parser.add_argument(
+        "--preset",
+        choices=("cpu", "gpu"),
+        default=None,
+        help="the train command's preset that sizes the defaults (default: the device's)",
+    )
     preset, _ = parser.parse_known_args(argv)
     backend = jax.default_backend()
     defaults = train.preset(preset.preset or backend, "pointnav")
@@ -253,22 +289,42 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--num-minibatches", type=int, default=base_ppo.num_minibatches)
     parser.add_argument("--num-epochs", type=int, default=base_ppo.num_epochs)
     train.add_network_flags(parser)
-    parser.add_argument("--sequence-unroll", type=int, default=base_ppo.sequence_unroll,
-                        help="LSTM time steps per scan iteration of the update")
-    parser.add_argument("--sequence-length", type=int, default=base_ppo.sequence_length,
-                        help="time steps of the update's training sequences (truncated BPTT)")
-    parser.add_argument("--update-unroll", action=argparse.BooleanOptionalAction,
-                        default=base_ppo.update_unroll,
-                        help="unroll the update's epoch and minibatch loops")
+    parser.add_argument(
+        "--sequence-unroll",
+        type=int,
+        default=base_ppo.sequence_unroll,
+        help="LSTM time steps per scan iteration of the update",
+    )
+    parser.add_argument(
+        "--sequence-length",
+        type=int,
+        default=base_ppo.sequence_length,
+        help="time steps of the update's training sequences (truncated BPTT)",
+    )
+    parser.add_argument(
+        "--update-unroll",
+        action=argparse.BooleanOptionalAction,
+        default=base_ppo.update_unroll,
+        help="unroll the update's epoch and minibatch loops",
+    )
     parser.add_argument("--num-scenes", type=int, default=defaults.get("num_scenes"))
     parser.add_argument("--iterations", type=int, default=5 if backend == "gpu" else 2)
-    parser.add_argument("--breakdown", action="store_true",
-                        help="also time a gradient step and its CNN / LSTM parts")
-    parser.add_argument("--flops", action="store_true",
-                        help="also count the update's and the policy's FLOPs (XLA's count) "
-                             "and the TFLOP/s achieved")
-    parser.add_argument("--count-only", action="store_true",
-                        help="only count FLOPs, run nothing (e.g. a GPU preset on a CPU)")
+    parser.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="also time a gradient step and its CNN / LSTM parts",
+    )
+    parser.add_argument(
+        "--flops",
+        action="store_true",
+        help="also count the update's and the policy's FLOPs (XLA's count) "
+        "and the TFLOP/s achieved",
+    )
+    parser.add_argument(
+        "--count-only",
+        action="store_true",
+        help="only count FLOPs, run nothing (e.g. a GPU preset on a CPU)",
+    )
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
 
@@ -286,11 +342,19 @@ def main(argv: list[str]) -> None:
             network=train.network_from_args(base_ppo.network, args),
         )
         config = train.TrainConfig(
-            robot=args.robot, env=args.env, sim=args.sim, num_scenes=args.num_scenes,
+            robot=args.robot,
+            env=args.env,
+            sim=args.sim,
+            num_scenes=args.num_scenes,
             ppo=ppo_config,
         )
-        row = measure(config, args.iterations, args.breakdown,
-                      with_flops=args.flops or args.count_only, timed=not args.count_only)
+        row = measure(
+            config,
+            args.iterations,
+            args.breakdown,
+            with_flops=args.flops or args.count_only,
+            timed=not args.count_only,
+        )
         rows.append(row)
         print(json.dumps(row), flush=True)
     name = f"ppo_{args.env}"
@@ -299,26 +363,33 @@ def main(argv: list[str]) -> None:
     path = write_result(name, {"rows": rows}, args.out)
     print(f"\n{device_info()['device_kind']}: PPO training ({args.env}, {args.robot}, {args.sim})")
     if not args.count_only:
-        print(f"{'envs':>7} {'T':>5} {'compile s':>10} {'train steps/s':>15} "
-              f"{'rollout steps/s':>16}")
+        print(
+            f"{'envs':>7} {'T':>5} {'compile s':>10} {'train steps/s':>15} {'rollout steps/s':>16}"
+        )
     for r in rows:
         if not args.count_only:
-            print(f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['compile_s']:>10.2f} "
-                  f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}")
+            print(
+                f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['compile_s']:>10.2f} "
+                f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}"
+            )
         if "grad_step_ms" in r:
-            print(f"        gradient step {r['grad_step_ms']:.1f} ms x "
-                  f"{r['grad_steps_per_iteration']} per iteration "
-                  f"({r['minibatch_sequences']} sequences x {r['sequence_length']} steps): "
-                  f"{'CNN' if r['encoder'] == 'cnn' else 'encoder'} fwd+bwd "
-                  f"{r['encoder_ms']:.1f} ms, {r['core'].upper()}+heads fwd+bwd "
-                  f"{r['recurrence_ms']:.1f} ms")
+            print(
+                f"        gradient step {r['grad_step_ms']:.1f} ms x "
+                f"{r['grad_steps_per_iteration']} per iteration "
+                f"({r['minibatch_sequences']} sequences x {r['sequence_length']} steps): "
+                f"{'CNN' if r['encoder'] == 'cnn' else 'encoder'} fwd+bwd "
+                f"{r['encoder_ms']:.1f} ms, {r['core'].upper()}+heads fwd+bwd "
+                f"{r['recurrence_ms']:.1f} ms"
+            )
         if "update_tflop" in r:
             achieved = r.get("update_tflops_achieved")
-            print(f"{r['num_envs']:>7} envs x {r['rollout_length']} steps, "
-                  f"{r['num_epochs']} epochs x {r['num_minibatches']} minibatches: update "
-                  f"{r['update_tflop']:.2f} TFLOP per iteration "
-                  f"({r['update_mflop_per_env_step']:.1f} MFLOP per env step, one gradient "
-                  f"step {r['grad_step_gflop']:.0f} GFLOP); rollout policy "
-                  f"{r['policy_mflop_per_env_step']:.2f} MFLOP per env step"
-                  + (f"; update ran at {achieved:.1f} TFLOP/s" if achieved else ""))
+            print(
+                f"{r['num_envs']:>7} envs x {r['rollout_length']} steps, "
+                f"{r['num_epochs']} epochs x {r['num_minibatches']} minibatches: update "
+                f"{r['update_tflop']:.2f} TFLOP per iteration "
+                f"({r['update_mflop_per_env_step']:.1f} MFLOP per env step, one gradient "
+                f"step {r['grad_step_gflop']:.0f} GFLOP); rollout policy "
+                f"{r['policy_mflop_per_env_step']:.2f} MFLOP per env step"
+                + (f"; update ran at {achieved:.1f} TFLOP/s" if achieved else "")
+            )
     print(f"written to {path}")

@@ -105,8 +105,9 @@ def srb_config(name: str) -> srb.SrbConfig:
     )
 
 
-def composite_body(mj_model: mujoco.MjModel,
-                   qpos: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+def composite_body(
+    mj_model: mujoco.MjModel, qpos: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Total mass, CoM and rotational inertia about the CoM of the whole robot at ``qpos``.
 
     Args:
@@ -131,8 +132,9 @@ def composite_body(mj_model: mujoco.MjModel,
     return float(mass.sum()), com, inertia
 
 
-def contact_schedule(params: raibert.RaibertParams, time: jax.Array, v_cmd: jax.Array,
-                     dt: float, horizon: int) -> jax.Array:
+def contact_schedule(
+    params: raibert.RaibertParams, time: jax.Array, v_cmd: jax.Array, dt: float, horizon: int
+) -> jax.Array:
     """[N, 4] stance flags of the Raibert trot clock at time + k dt, k = 0 .. N-1.
 
     The same rule as :class:`legnav_jax.control.raibert.Raibert`: a leg is in stance for
@@ -145,8 +147,9 @@ def contact_schedule(params: raibert.RaibertParams, time: jax.Array, v_cmd: jax.
     return (phase < params.duty_factor) | ~walking
 
 
-def clip_forces(config: srb.SrbConfig, forces: jax.Array, stance: jax.Array,
-                mg: jax.Array) -> jax.Array:
+def clip_forces(
+    config: srb.SrbConfig, forces: jax.Array, stance: jax.Array, mg: jax.Array
+) -> jax.Array:
     """Forces [4, 3] (N, world) moved into the stance feet's bounds and friction pyramid."""
     fz = jnp.clip(forces[:, 2], config.fz_min * mg, config.fz_max * mg) * stance
     limit = (config.mu * fz)[:, None]
@@ -202,8 +205,10 @@ class Mpc:
         mass, com, inertia = composite_body(mj_model, qpos)
         kd = [float(v) for v in table["stance_kd"]]
         if len(kd) != robot_model.JOINTS_PER_LEG:
-            raise ValueError(f"robots/{self.robot}/params.toml [mpc] stance_kd needs "
-                             f"{robot_model.JOINTS_PER_LEG} values (abduction, hip, knee)")
+            raise ValueError(
+                f"robots/{self.robot}/params.toml [mpc] stance_kd needs "
+                f"{robot_model.JOINTS_PER_LEG} values (abduction, hip, knee)"
+            )
         leash = [float(v) for v in table["leash"]]
         if len(leash) != 2:
             raise ValueError(f"robots/{self.robot}/params.toml [mpc] leash needs (m, rad)")
@@ -217,8 +222,9 @@ class Mpc:
 
     def init(self, params: MpcParams) -> MpcState:
         n, m = self.problem.num_variables, self.problem.num_constraints
-        contacts = contact_schedule(params.swing, jnp.zeros(()), jnp.zeros(3), self.problem.dt,
-                                    self.problem.horizon)
+        contacts = contact_schedule(
+            params.swing, jnp.zeros(()), jnp.zeros(3), self.problem.dt, self.problem.horizon
+        )
         # Start from the weight shared by the stance feet at every step.
         share = contacts / jnp.maximum(contacts.sum(-1, keepdims=True), 1)
         x = jnp.zeros((self.problem.horizon, srb.NUM_FEET, 3)).at[..., 2].set(share)
@@ -251,8 +257,7 @@ class Mpc:
         feet = trunk + feet_body @ rot.T - com
         return x0, feet, rot
 
-    def leashed_reference(self, params: MpcParams, cstate: MpcState,
-                          x0: jax.Array) -> jax.Array:
+    def leashed_reference(self, params: MpcParams, cstate: MpcState, x0: jax.Array) -> jax.Array:
         """[3] reference (x, y, yaw) of this tick: the held one, pulled within the leash.
 
         The yaw is expressed next to the measured yaw (no 2 pi jumps in the QP).
@@ -268,8 +273,9 @@ class Mpc:
         # A non-finite state must not poison the held reference.
         return jnp.where(jnp.all(jnp.isfinite(start)), start, jnp.nan_to_num(held))
 
-    def act(self, params: MpcParams, cstate: MpcState, data,
-            v_cmd: jax.Array) -> tuple[MpcState, JointCommand]:
+    def act(
+        self, params: MpcParams, cstate: MpcState, data, v_cmd: jax.Array
+    ) -> tuple[MpcState, JointCommand]:
         """Joint command for body velocity ``v_cmd`` ([3] vx, vy m/s; wz rad/s)."""
         cfg = self.problem
         contacts = contact_schedule(params.swing, cstate.swing.time, v_cmd, cfg.dt, cfg.horizon)
@@ -306,12 +312,19 @@ class Mpc:
             tau_ff=jnp.where(on_ground, tau, 0.0),
         )
         rows = srb.NUM_FEET * srb.ROWS_PER_FOOT
-        warm = qp_lib.WarmStart(x=_shift(sol.x, srb.FORCE_SIZE), z=_shift(sol.z, rows),
-                                y=_shift(sol.y, rows))
-        state = MpcState(swing=swing_state, warm=warm, forces=forces, converged=sol.converged,
-                         solver_ok=sol.finite, torque_ok=torque_ok,
-                         reference=advance_reference(start, v_cmd, self.control_dt),
-                         anchored=jnp.ones((), bool))
+        warm = qp_lib.WarmStart(
+            x=_shift(sol.x, srb.FORCE_SIZE), z=_shift(sol.z, rows), y=_shift(sol.y, rows)
+        )
+        state = MpcState(
+            swing=swing_state,
+            warm=warm,
+            forces=forces,
+            converged=sol.converged,
+            solver_ok=sol.finite,
+            torque_ok=torque_ok,
+            reference=advance_reference(start, v_cmd, self.control_dt),
+            anchored=jnp.ones((), bool),
+        )
         return state, command
 
 
@@ -326,8 +339,7 @@ and every controller bar was still met.
 """
 
 
-def make(robot: str, solver: qp_lib.ADMMConfig | None = None,
-         control_dt: float = 0.02) -> Mpc:
+def make(robot: str, solver: qp_lib.ADMMConfig | None = None, control_dt: float = 0.02) -> Mpc:
     """The MPC controller of robot ``robot`` (registry factory)."""
     mj_model = robot_model.load_mj_model(robot)
     trunk_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY)

@@ -61,6 +61,7 @@ def full_float32(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     return wrapped
 
+
 _NORM_MIN = 1e-4
 _NORM_MAX = 1e4
 _RHO_MIN = 1e-6
@@ -172,8 +173,9 @@ class WarmStart:
     @classmethod
     def zeros(cls, n: int, m: int) -> WarmStart:
         """A cold start for a QP with ``n`` variables and ``m`` rows."""
-        return cls(x=jnp.zeros(n, jnp.float32), z=jnp.zeros(m, jnp.float32),
-                   y=jnp.zeros(m, jnp.float32))
+        return cls(
+            x=jnp.zeros(n, jnp.float32), z=jnp.zeros(m, jnp.float32), y=jnp.zeros(m, jnp.float32)
+        )
 
 
 @struct.dataclass
@@ -284,8 +286,9 @@ def _kkt_solve(factor, rhs: jax.Array, config: ADMMConfig) -> jax.Array:
     return cho_solve(factor, rhs)
 
 
-def _admm_step(sqp: _Scaled, factor, rho_vec: jax.Array, config: ADMMConfig,
-               it: _Iterate) -> _Iterate:
+def _admm_step(
+    sqp: _Scaled, factor, rho_vec: jax.Array, config: ADMMConfig, it: _Iterate
+) -> _Iterate:
     rhs = config.sigma * it.x - sqp.q + sqp.aty(rho_vec * it.z - it.y)
     x_tilde = _kkt_solve(factor, rhs, config)
     z_tilde = sqp.ax(x_tilde)
@@ -296,8 +299,15 @@ def _admm_step(sqp: _Scaled, factor, rho_vec: jax.Array, config: ADMMConfig,
     return _Iterate(x=x, z=z, y=y)
 
 
-def _residuals(p: jax.Array, q: jax.Array, lower: jax.Array, upper: jax.Array, ax: jax.Array,
-               aty: jax.Array, it: _Iterate):
+def _residuals(
+    p: jax.Array,
+    q: jax.Array,
+    lower: jax.Array,
+    upper: jax.Array,
+    ax: jax.Array,
+    aty: jax.Array,
+    it: _Iterate,
+):
     """Primal/dual residuals and their normalisers (infinity norms)."""
     px = p @ it.x
     outside = jnp.maximum(jnp.maximum(lower - it.z, it.z - upper), 0.0)
@@ -310,11 +320,13 @@ def _residuals(p: jax.Array, q: jax.Array, lower: jax.Array, upper: jax.Array, a
     return prim, dual, prim_norm, dual_norm
 
 
-def _within_tolerances(config: ADMMConfig, prim: jax.Array, dual: jax.Array,
-                       prim_norm: jax.Array, dual_norm: jax.Array) -> jax.Array:
+def _within_tolerances(
+    config: ADMMConfig, prim: jax.Array, dual: jax.Array, prim_norm: jax.Array, dual_norm: jax.Array
+) -> jax.Array:
     """Both residuals meet the convergence test of :class:`ADMMConfig` (module docstring)."""
-    return ((prim <= config.eps_abs + config.eps_rel * prim_norm)
-            & (dual <= config.eps_abs + config.eps_rel * dual_norm))
+    return (prim <= config.eps_abs + config.eps_rel * prim_norm) & (
+        dual <= config.eps_abs + config.eps_rel * dual_norm
+    )
 
 
 def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate, config: ADMMConfig) -> jax.Array:
@@ -326,8 +338,9 @@ def _adapt_rho(rho: jax.Array, sqp: _Scaled, it: _Iterate, config: ADMMConfig) -
     zero primal residual sent it to ``_RHO_MIN``, and the 2-variable QP of the tests drifted
     from an exact solution to a 3e-4 violation (not converged) in the next segment.
     """
-    prim, dual, prim_norm, dual_norm = _residuals(sqp.P, sqp.q, sqp.l, sqp.u, sqp.ax(it.x),
-                                                  sqp.aty(it.y), it)
+    prim, dual, prim_norm, dual_norm = _residuals(
+        sqp.P, sqp.q, sqp.l, sqp.u, sqp.ax(it.x), sqp.aty(it.y), it
+    )
     met = _within_tolerances(config, prim, dual, prim_norm, dual_norm)
     # A residual below float32 rounding of its normaliser is rounding, whatever its value.
     floor = jnp.finfo(prim.dtype).eps
@@ -348,7 +361,7 @@ def _check(qp: QP) -> None:
     n, m = qp.q.shape[-1], qp.l.shape[-1]
     expected = {"P": (n, n), "A": (m, n), "u": (m,)}
     for name, shape in expected.items():
-        got = getattr(qp, name).shape[-len(shape):]
+        got = getattr(qp, name).shape[-len(shape) :]
         if got != shape:
             raise ValueError(
                 f"QP.{name} has trailing shape {got}, expected {shape} for n={n} variables and "
@@ -391,15 +404,24 @@ def solve(config: ADMMConfig, qp: QP, warm: WarmStart | None = None) -> Solution
         return (it, _adapt_rho(rho, sqp, it, config), finite & ok), None
 
     rho0 = jnp.asarray(config.rho, qp.q.dtype)
-    (it, _, finite), _ = jax.lax.scan(segment, (it, rho0, finite), None,
-                                      length=config.rho_updates + 1)
+    (it, _, finite), _ = jax.lax.scan(
+        segment, (it, rho0, finite), None, length=config.rho_updates + 1
+    )
     it, ok = _finite(_Iterate(x=sqp.d * it.x, z=it.z / sqp.e, y=sqp.e * it.y / sqp.c))
     ok = ok & finite
-    prim, dual, prim_norm, dual_norm = _residuals(qp.P, qp.q, qp.l, qp.u, qp.A @ it.x,
-                                                  qp.A.T @ it.y, it)
+    prim, dual, prim_norm, dual_norm = _residuals(
+        qp.P, qp.q, qp.l, qp.u, qp.A @ it.x, qp.A.T @ it.y, it
+    )
     converged = ok & _within_tolerances(config, prim, dual, prim_norm, dual_norm)
-    return Solution(x=it.x, z=it.z, y=it.y, primal_residual=prim, dual_residual=dual,
-                    converged=converged, finite=ok)
+    return Solution(
+        x=it.x,
+        z=it.z,
+        y=it.y,
+        primal_residual=prim,
+        dual_residual=dual,
+        converged=converged,
+        finite=ok,
+    )
 
 
 @full_float32

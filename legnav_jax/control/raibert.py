@@ -218,7 +218,10 @@ class Raibert:
         settled = stand_time >= period
         next_time = jnp.where(settled, params.duty_factor * period, t + self.control_dt)
         next_state = RaibertState(
-            time=next_time, anchor=anchor, anchor_time=anchor_time, in_stance=stance,
+            time=next_time,
+            anchor=anchor,
+            anchor_time=anchor_time,
+            in_stance=stance,
             stand_time=stand_time,
         )
         return next_state, command

@@ -124,15 +124,21 @@ def rot_z(yaw: jax.Array) -> jax.Array:
     """[3, 3] rotation about z by ``yaw`` (rad)."""
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     zero, one = jnp.zeros_like(yaw), jnp.ones_like(yaw)
-    return jnp.stack([jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]),
-                      jnp.stack([zero, zero, one])])
+    return jnp.stack(
+        [jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])]
+    )
 
 
 def skew(v: jax.Array) -> jax.Array:
     """[3, 3] matrix [v]x with [v]x w = v x w."""
     zero = jnp.zeros_like(v[0])
-    return jnp.stack([jnp.stack([zero, -v[2], v[1]]), jnp.stack([v[2], zero, -v[0]]),
-                      jnp.stack([-v[1], v[0], zero])])
+    return jnp.stack(
+        [
+            jnp.stack([zero, -v[2], v[1]]),
+            jnp.stack([v[2], zero, -v[0]]),
+            jnp.stack([-v[1], v[0], zero]),
+        ]
+    )
 
 
 def make_state(rpy, pos, omega, vel, gravity: float) -> jax.Array:
@@ -199,8 +205,13 @@ def condense(ad: jax.Array, bd: jax.Array, horizon: int):
     return aqp, bqp
 
 
-def reference_trajectory(config: SrbConfig, x0: jax.Array, v_cmd: jax.Array,
-                         height: jax.Array, start: jax.Array | None = None) -> jax.Array:
+def reference_trajectory(
+    config: SrbConfig,
+    x0: jax.Array,
+    v_cmd: jax.Array,
+    height: jax.Array,
+    start: jax.Array | None = None,
+) -> jax.Array:
     """Desired states over the horizon from a body-frame velocity command.
 
     Roll and pitch are levelled, the height is held at ``height``, the yaw advances at the
@@ -225,8 +236,9 @@ def reference_trajectory(config: SrbConfig, x0: jax.Array, v_cmd: jax.Array,
     t = config.dt * jnp.arange(1, n + 1, dtype=jnp.float32)
     yaw = start[2] + v_cmd[2] * t
     c, s = jnp.cos(yaw), jnp.sin(yaw)
-    vel = jnp.stack([c * v_cmd[0] - s * v_cmd[1], s * v_cmd[0] + c * v_cmd[1],
-                     jnp.zeros(n)], axis=-1)
+    vel = jnp.stack(
+        [c * v_cmd[0] - s * v_cmd[1], s * v_cmd[0] + c * v_cmd[1], jnp.zeros(n)], axis=-1
+    )
     xy = start[:2] + jnp.cumsum(vel[:, :2], axis=0) * config.dt
     pos = jnp.concatenate([xy, jnp.full((n, 1), height)], axis=-1)
     zeros = jnp.zeros(n)
@@ -239,8 +251,10 @@ def reference_trajectory(config: SrbConfig, x0: jax.Array, v_cmd: jax.Array,
 def constraint_matrix(config: SrbConfig) -> jax.Array:
     """[20 N, 12 N] constraint rows, block diagonal per foot (4 pyramid rows, then f_z)."""
     mu = config.mu
-    foot = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu],
-                     [0.0, 0.0, 1.0]], np.float32)
+    foot = np.array(
+        [[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0.0, 0.0, 1.0]],
+        np.float32,
+    )
     blocks = config.horizon * NUM_FEET
     return jnp.asarray(np.kron(np.eye(blocks, dtype=np.float32), foot))
 
@@ -267,8 +281,14 @@ def force_scale(config: SrbConfig, body: Body) -> jax.Array:
 
 
 @qp_lib.full_float32
-def build_qp(config: SrbConfig, body: Body, x0: jax.Array, feet: jax.Array,
-             contacts: jax.Array, x_ref: jax.Array) -> qp_lib.QP:
+def build_qp(
+    config: SrbConfig,
+    body: Body,
+    x0: jax.Array,
+    feet: jax.Array,
+    contacts: jax.Array,
+    x_ref: jax.Array,
+) -> qp_lib.QP:
     """The condensed MPC QP over the scaled forces U / (m g).
 
     Args:
@@ -286,12 +306,18 @@ def build_qp(config: SrbConfig, body: Body, x0: jax.Array, feet: jax.Array,
       ValueError: an argument has the wrong shape.
     """
     n = config.horizon
-    shapes = {"x0": (x0, (STATE_SIZE,)), "feet": (feet, (NUM_FEET, 3)),
-              "contacts": (contacts, (n, NUM_FEET)), "x_ref": (x_ref, (n, STATE_SIZE))}
+    shapes = {
+        "x0": (x0, (STATE_SIZE,)),
+        "feet": (feet, (NUM_FEET, 3)),
+        "contacts": (contacts, (n, NUM_FEET)),
+        "x_ref": (x_ref, (n, STATE_SIZE)),
+    }
     for name, (arr, shape) in shapes.items():
         if jnp.shape(arr) != shape:
-            raise ValueError(f"build_qp: {name} has shape {jnp.shape(arr)}, expected {shape} "
-                             f"(horizon N={n}); vmap over batch axes")
+            raise ValueError(
+                f"build_qp: {name} has shape {jnp.shape(arr)}, expected {shape} "
+                f"(horizon N={n}); vmap over batch axes"
+            )
     a, b = continuous_dynamics(body, x0[YAW], feet)
     ad, bd = discretise(a, b, config.dt)
     aqp, bqp = condense(ad, bd, n)
@@ -306,8 +332,9 @@ def build_qp(config: SrbConfig, body: Body, x0: jax.Array, feet: jax.Array,
     return qp_lib.QP(P=0.5 * (p + p.T), q=q, A=constraint_matrix(config), l=lower, u=upper)
 
 
-def rollout(config: SrbConfig, body: Body, x0: jax.Array, feet: jax.Array,
-            forces: jax.Array) -> jax.Array:
+def rollout(
+    config: SrbConfig, body: Body, x0: jax.Array, feet: jax.Array, forces: jax.Array
+) -> jax.Array:
     """Predicted states x_1 .. x_N [N, 13] under forces [N, 12] (N) of the discrete model."""
     a, b = continuous_dynamics(body, x0[YAW], feet)
     ad, bd = discretise(a, b, config.dt)

@@ -212,8 +212,10 @@ def write_tracking_log(path: str | Path, cmd: np.ndarray, vel: np.ndarray, dt: f
     finite = np.cumprod(np.isfinite(cmd).all(-1) & np.isfinite(vel).all(-1), axis=1) > 0
     keep = np.flatnonzero(finite.sum(1) >= MIN_STEPS)
     if keep.size == 0:
-        raise ValueError(f"no episode has {MIN_STEPS} finite steps to log; every rollout "
-                         "went non-finite (see the run's invalid_episodes)")
+        raise ValueError(
+            f"no episode has {MIN_STEPS} finite steps to log; every rollout "
+            "went non-finite (see the run's invalid_episodes)"
+        )
     # write_log checks and writes only the masked-in steps; the NaNs after them stay out.
     return write_log(path, cmd[keep], vel[keep], dt, finite[keep], [str(e) for e in keep])
 
@@ -275,8 +277,13 @@ def _plot(
         ax.errorbar(mid, mean, yerr=std, marker="o", capsize=3)
         ax.axhline(0.0, color="k", lw=0.5)
         for sign in (-1, 1):
-            ax.axhline(sign * 0.25 * limit, color="r", lw=0.5, ls="--",
-                       label="25% of the limit" if sign > 0 else None)
+            ax.axhline(
+                sign * 0.25 * limit,
+                color="r",
+                lw=0.5,
+                ls="--",
+                label="25% of the limit" if sign > 0 else None,
+            )
         ax.set_xlabel("commanded planar speed (m/s)")
         ax.set_ylabel(f"{axis} error ({'rad/s' if axis == 'wz' else 'm/s'})")
     axes[0].set_title(title, loc="left")

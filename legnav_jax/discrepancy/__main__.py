@@ -1,12 +1,12 @@
 """Command line of the discrepancy analysis.
 
-    python -m legnav_jax.discrepancy analyze LOG.csv --out DIR
-        [--base none|coupled|decoupled|model.json]
-    python -m legnav_jax.discrepancy synth --effect NAME[:AXIS[:key=value,...]] ... --out LOG.csv
-        [--seed S --episodes N --steps T --base coupled]
-    python -m legnav_jax.discrepancy collect --robot spot --controller raibert --out LOG.csv
-        [--episodes N --steps T --hold H --seed S]
-    python -m legnav_jax.discrepancy bench [--batch B --steps T --out FILE]
+python -m legnav_jax.discrepancy analyze LOG.csv --out DIR
+    [--base none|coupled|decoupled|model.json]
+python -m legnav_jax.discrepancy synth --effect NAME[:AXIS[:key=value,...]] ... --out LOG.csv
+    [--seed S --episodes N --steps T --base coupled]
+python -m legnav_jax.discrepancy collect --robot spot --controller raibert --out LOG.csv
+    [--episodes N --steps T --hold H --seed S]
+python -m legnav_jax.discrepancy bench [--batch B --steps T --out FILE]
 """
 
 from __future__ import annotations
@@ -28,8 +28,10 @@ def _analyze(args: argparse.Namespace) -> None:
     found = ", ".join(f"{e.name}({e.axis})" for e in result.diagnosis.effects) or "none"
     h = result.heldout
     print(f"effects: {found}")
-    print(f"held-out NLL/step {h['base_nll']:.4f} -> {h['extended_nll']:.4f}, "
-          f"RMSE {h['base_rmse']:.4f} -> {h['extended_rmse']:.4f}")
+    print(
+        f"held-out NLL/step {h['base_nll']:.4f} -> {h['extended_nll']:.4f}, "
+        f"RMSE {h['base_rmse']:.4f} -> {h['extended_rmse']:.4f}"
+    )
     print(f"wrote {path}")
 
 
@@ -43,13 +45,22 @@ def _synth(args: argparse.Namespace) -> None:
 def _collect(args: argparse.Namespace) -> None:
     from legnav_jax.discrepancy.collect import CollectConfig, collect_to_csv
 
-    cfg = CollectConfig(robot=args.robot, controller=args.controller, episodes=args.episodes,
-                        steps=args.steps, hold=args.hold, p_zero=args.p_zero,
-                        batch=min(args.batch, args.episodes), seed=args.seed)
+    cfg = CollectConfig(
+        robot=args.robot,
+        controller=args.controller,
+        episodes=args.episodes,
+        steps=args.steps,
+        hold=args.hold,
+        p_zero=args.p_zero,
+        batch=min(args.batch, args.episodes),
+        seed=args.seed,
+    )
     path, summary = collect_to_csv(cfg, args.out)
-    print(f"{cfg.robot}/{cfg.controller}: {summary['episodes']} episodes, "
-          f"{summary['steps']} steps ({summary['episodes_ended_early']} ended early by a fall, "
-          f"{summary['dropped_episodes']} too short to keep) in {summary['wall_s']:.1f} s")
+    print(
+        f"{cfg.robot}/{cfg.controller}: {summary['episodes']} episodes, "
+        f"{summary['steps']} steps ({summary['episodes_ended_early']} ended early by a fall, "
+        f"{summary['dropped_episodes']} too short to keep) in {summary['wall_s']:.1f} s"
+    )
     print(f"wrote {path}")
 
 
@@ -60,21 +71,35 @@ def _bench(args: argparse.Namespace) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m legnav_jax.discrepancy", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m legnav_jax.discrepancy",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = p.add_subparsers(dest="command", required=True)
     a = sub.add_parser("analyze", help="diagnose a measured log and fit an extended model")
     a.add_argument("log", help="measured log (CSV: episode, t, cmd_vx, ..., wz)")
     a.add_argument("--out", required=True, help="report folder")
-    a.add_argument("--base", default="coupled",
-                   help="simulator model: none, coupled, decoupled or a model .json")
-    a.add_argument("--alpha", type=float, default=DiagnosisConfig.alpha,
-                   help="family-wise error rate of the tests")
+    a.add_argument(
+        "--base",
+        default="coupled",
+        help="simulator model: none, coupled, decoupled or a model .json",
+    )
+    a.add_argument(
+        "--alpha",
+        type=float,
+        default=DiagnosisConfig.alpha,
+        help="family-wise error rate of the tests",
+    )
     a.add_argument("--seed", type=int, default=0, help="seed of the episode split")
     a.set_defaults(run=_analyze)
     s = sub.add_parser("synth", help="write a synthetic log with hidden effects")
-    s.add_argument("--effect", action="append", default=[],
-                   help="NAME[:AXIS[:key=value,...]], repeatable; none = base noise only")
+    s.add_argument(
+        "--effect",
+        action="append",
+        default=[],
+        help="NAME[:AXIS[:key=value,...]], repeatable; none = base noise only",
+    )
     s.add_argument("--out", required=True, help="output CSV")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--episodes", type=int, default=30)
@@ -89,8 +114,9 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--episodes", type=int, default=64)
     c.add_argument("--steps", type=int, default=30, help="1 s navigation steps per episode")
     c.add_argument("--hold", type=int, default=3, help="steps each random command is held")
-    c.add_argument("--p-zero", type=float, default=0.25,
-                   help="probability that an axis of a command is zero")
+    c.add_argument(
+        "--p-zero", type=float, default=0.25, help="probability that an axis of a command is zero"
+    )
     c.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
     c.add_argument("--seed", type=int, default=0)
     c.set_defaults(run=_collect)

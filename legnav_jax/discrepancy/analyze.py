@@ -45,8 +45,9 @@ def base_model(spec: str | Path, dt: float = 1.0) -> ExtendedModel:
     )
 
 
-def split(log: Log, fraction: float = HELDOUT_FRACTION, seed: int = 0
-          ) -> tuple[np.ndarray, np.ndarray]:
+def split(
+    log: Log, fraction: float = HELDOUT_FRACTION, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Episode indices (train, held out), shuffled with ``seed``; at least one held out."""
     n = len(log.episodes)
     if not 0.0 < fraction < 1.0:
@@ -76,8 +77,9 @@ class Analysis:
     heldout_episodes: tuple[str, ...]
 
 
-def analyze(log: Log, base: ExtendedModel, config: DiagnosisConfig | None = None,
-            seed: int = 0) -> Analysis:
+def analyze(
+    log: Log, base: ExtendedModel, config: DiagnosisConfig | None = None, seed: int = 0
+) -> Analysis:
     """Splits ``log`` by episode, diagnoses the training part, scores the held-out part.
 
     Args:
@@ -98,8 +100,14 @@ def analyze(log: Log, base: ExtendedModel, config: DiagnosisConfig | None = None
     train, test = log.subset(train_idx), log.subset(test_idx)
     diagnosis = diagnose(train, base, config)
     scored_base = effective_base(base, train)
-    return Analysis(diagnosis, base, scored_base, heldout(scored_base, diagnosis.model, test),
-                    train.episodes, test.episodes)
+    return Analysis(
+        diagnosis,
+        base,
+        scored_base,
+        heldout(scored_base, diagnosis.model, test),
+        train.episodes,
+        test.episodes,
+    )
 
 
 def _clean(x: Any) -> Any:
@@ -117,23 +125,26 @@ def _clean(x: Any) -> Any:
 
 def report_dict(a: Analysis, source: str, base_spec: str) -> dict[str, Any]:
     """The content of report.json."""
-    return _clean({
-        "log": source,
-        "base": base_spec,
-        "dt": a.base.dt,
-        "train_episodes": list(a.train_episodes),
-        "heldout_episodes": list(a.heldout_episodes),
-        "effects": [e.to_dict() for e in a.diagnosis.effects],
-        "heldout": a.heldout,
-        "noise_scale": {
-            axis: {"base": b.std0, "scored_base": s.std0, "fitted": x.std0}
-            for axis, b, s, x in zip(AXES, a.declared.axes, a.base.axes, a.diagnosis.model.axes,
-                                     strict=True)
-        },
-        "tests": [t.to_dict() for t in a.diagnosis.tests],
-        "base_model": a.base.to_dict(),
-        "extended_model": a.diagnosis.model.to_dict(),
-    })
+    return _clean(
+        {
+            "log": source,
+            "base": base_spec,
+            "dt": a.base.dt,
+            "train_episodes": list(a.train_episodes),
+            "heldout_episodes": list(a.heldout_episodes),
+            "effects": [e.to_dict() for e in a.diagnosis.effects],
+            "heldout": a.heldout,
+            "noise_scale": {
+                axis: {"base": b.std0, "scored_base": s.std0, "fitted": x.std0}
+                for axis, b, s, x in zip(
+                    AXES, a.declared.axes, a.base.axes, a.diagnosis.model.axes, strict=True
+                )
+            },
+            "tests": [t.to_dict() for t in a.diagnosis.tests],
+            "base_model": a.base.to_dict(),
+            "extended_model": a.diagnosis.model.to_dict(),
+        }
+    )
 
 
 def _fmt(x: Any) -> str:
@@ -146,60 +157,93 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
     """A readable report.md from the report.json content."""
     h = report["heldout"]
     lines = [
-        "# Discrepancy report", "",
+        "# Discrepancy report",
+        "",
         f"Log `{report['log']}`, base model `{report['base']}`, dt {report['dt']} s; "
         f"{len(report['train_episodes'])} training and {len(report['heldout_episodes'])} "
-        "held-out episodes.", "",
-        "## Effects found (most explanatory first)", "",
+        "held-out episodes.",
+        "",
+        "## Effects found (most explanatory first)",
+        "",
     ]
     if report["effects"]:
-        lines += ["| effect | axis | parameters | LR statistic | p (Holm) | NLL gain/step |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "| effect | axis | parameters | LR statistic | p (Holm) | NLL gain/step |",
+            "|---|---|---|---|---|---|",
+        ]
         for e in report["effects"]:
             params = ", ".join(f"{k} = {_fmt(v)}" for k, v in e["params"].items())
             ev = e["evidence"]
-            lines.append(f"| {e['name']} | {e['axis']} | {params} | {_fmt(ev['statistic'])} | "
-                         f"{ev['p_holm']:.2g} | {_fmt(ev['nll_gain_per_step'])} |")
+            lines.append(
+                f"| {e['name']} | {e['axis']} | {params} | {_fmt(ev['statistic'])} | "
+                f"{ev['p_holm']:.2g} | {_fmt(ev['nll_gain_per_step'])} |"
+            )
         for e in report["effects"]:
             if e["evidence"]["alternatives"]:
-                lines.append(f"\n{e['name']} on {e['axis']} explains the data as well as "
-                             f"{', '.join(e['evidence']['alternatives'])}: the log cannot tell "
-                             "them apart (vary the commands on that axis).")
+                lines.append(
+                    f"\n{e['name']} on {e['axis']} explains the data as well as "
+                    f"{', '.join(e['evidence']['alternatives'])}: the log cannot tell "
+                    "them apart (vary the commands on that axis)."
+                )
     else:
-        lines.append("None: the base model explains the data (no test significant after "
-                     "Holm-Bonferroni, or no cross-validated gain).")
+        lines.append(
+            "None: the base model explains the data (no test significant after "
+            "Holm-Bonferroni, or no cross-validated gain)."
+        )
     lines += [
-        "", "## Held-out gain", "",
-        "| | base | extended |", "|---|---|---|",
+        "",
+        "## Held-out gain",
+        "",
+        "| | base | extended |",
+        "|---|---|---|",
         f"| NLL per step | {_fmt(h['base_nll'])} | {_fmt(h['extended_nll'])} |",
         f"| velocity RMSE | {_fmt(h['base_rmse'])} | {_fmt(h['extended_rmse'])} |",
         f"| position error after {h['pose_window_s']:g} s (m) | {_fmt(h['base_pose_error_m'])} "
         f"| {_fmt(h['extended_pose_error_m'])} |",
         f"| heading error after {h['pose_window_s']:g} s (rad) | "
         f"{_fmt(h['base_yaw_error_rad'])} | {_fmt(h['extended_yaw_error_rad'])} |",
-        "", f"{h['steps']} held-out steps, {h['pose_windows']} pose windows.", "",
-        "## Noise scale", "",
-        "Base as declared, as scored (a declared 0 is fitted on the training episodes, "
-        "else a likelihood is undefined) and as fitted in the extended model.", "",
-        "| axis | base | scored base | fitted |", "|---|---|---|---|",
-        *(f"| {k} | {_fmt(v['base'])} | {_fmt(v['scored_base'])} | {_fmt(v['fitted'])} |"
-          for k, v in report["noise_scale"].items()),
         "",
-        "## First-round tests (every effect x axis against the base)", "",
-        "| effect | axis | LR | df | p | p (Holm) |", "|---|---|---|---|---|---|",
+        f"{h['steps']} held-out steps, {h['pose_windows']} pose windows.",
+        "",
+        "## Noise scale",
+        "",
+        "Base as declared, as scored (a declared 0 is fitted on the training episodes, "
+        "else a likelihood is undefined) and as fitted in the extended model.",
+        "",
+        "| axis | base | scored base | fitted |",
+        "|---|---|---|---|",
+        *(
+            f"| {k} | {_fmt(v['base'])} | {_fmt(v['scored_base'])} | {_fmt(v['fitted'])} |"
+            for k, v in report["noise_scale"].items()
+        ),
+        "",
+        "## First-round tests (every effect x axis against the base)",
+        "",
+        "| effect | axis | LR | df | p | p (Holm) |",
+        "|---|---|---|---|---|---|",
     ]
     for t in report["tests"]:
         if t["round"] == 0:
-            lines.append(f"| {t['name']} | {t['axis']} | {_fmt(t['statistic'])} | {t['df']} | "
-                         f"{t['p_value']:.2g} | {t['p_holm']:.2g} |")
+            lines.append(
+                f"| {t['name']} | {t['axis']} | {_fmt(t['statistic'])} | {t['df']} | "
+                f"{t['p_value']:.2g} | {t['p_holm']:.2g} |"
+            )
     lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]
-    lines += ["", "## Extended model", "", "Use it with `NOISE=<this dir>/model.json`.", "",
-              "```json", json.dumps(report["extended_model"], indent=2), "```", ""]
+    lines += [
+        "",
+        "## Extended model",
+        "",
+        "Use it with `NOISE=<this dir>/model.json`.",
+        "",
+        "```json",
+        json.dumps(report["extended_model"], indent=2),
+        "```",
+        "",
+    ]
     return "\n".join(lines)
 
 
-def write_report(a: Analysis, log: Log, out: str | Path, source: str, base_spec: str
-                 ) -> Path:
+def write_report(a: Analysis, log: Log, out: str | Path, source: str, base_spec: str) -> Path:
     """Writes report.json, report.md, model.json and residual PNGs into ``out``.
 
     Files are written into a temporary folder first and moved into ``out`` only when all

@@ -19,8 +19,17 @@ from legnav_jax.noise import PRESETS
 
 def full_model() -> ExtendedModel:
     """Every effect on every axis (the most expensive extended model)."""
-    p = AxisParams(delay=2, deadband=0.1, saturation=0.4, gain=0.9, bias=0.01, alpha=0.5,
-                   std0=0.05, slope=0.1, dof=3.0)
+    p = AxisParams(
+        delay=2,
+        deadband=0.1,
+        saturation=0.4,
+        gain=0.9,
+        bias=0.01,
+        alpha=0.5,
+        std0=0.05,
+        slope=0.1,
+        dof=3.0,
+    )
     return ExtendedModel(
         vx=dataclasses.replace(p, coupling=(0.0, 0.1, 0.1), coupling_abs=(0.0, -0.1, -0.1)),
         vy=dataclasses.replace(p, coupling=(0.1, 0.0, 0.1), coupling_abs=(-0.1, 0.0, -0.1)),
@@ -53,10 +62,15 @@ def run(batch: int, steps: int, out: str | None) -> None:
     results = {}
     for name, model in (("gaussian", PRESETS["coupled"]), ("extended_full", full_model())):
         compile_s, run_s = time_compiled(rollout_fn(model, batch, steps), key)
-        results[name] = {"compile_s": compile_s, "run_s": run_s,
-                         "model_steps_per_s": batch * steps / max(run_s, math.ulp(1.0))}
-        print(f"{name}: {results[name]['model_steps_per_s']:.3g} model steps/s "
-              f"(compile {compile_s:.2f} s)")
+        results[name] = {
+            "compile_s": compile_s,
+            "run_s": run_s,
+            "model_steps_per_s": batch * steps / max(run_s, math.ulp(1.0)),
+        }
+        print(
+            f"{name}: {results[name]['model_steps_per_s']:.3g} model steps/s "
+            f"(compile {compile_s:.2f} s)"
+        )
     path = write_result("discrepancy_apply", {"batch": batch, "steps": steps, **results}, out)
     print(f"wrote {path}")
 

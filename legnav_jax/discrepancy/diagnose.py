@@ -148,8 +148,10 @@ def effect_params(name: str, p: AxisParams, axis: int, dt: float) -> dict[str, f
         return {"slope": p.slope, "std0": p.std0}
     if name == "coupling":
         others = [b for b in range(3) if b != axis]
-        return {**{AXES[b]: p.coupling[b] for b in others},
-                **{f"abs_{AXES[b]}": p.coupling_abs[b] for b in others}}
+        return {
+            **{AXES[b]: p.coupling[b] for b in others},
+            **{f"abs_{AXES[b]}": p.coupling_abs[b] for b in others},
+        }
     if name == "latency":
         return {"steps": p.delay, "seconds": p.delay * dt}
     if name == "lag":
@@ -178,8 +180,9 @@ def cv_nll(log: Log, axis: int, start: AxisParams, effects: frozenset[str], fold
     return total
 
 
-def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisConfig()
-             ) -> Diagnosis:
+def diagnose(
+    log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisConfig()
+) -> Diagnosis:
     """Finds the effects in ``log`` (training episodes) relative to ``base``.
 
     Args:
@@ -213,20 +216,36 @@ def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisC
                     continue
                 params, alt_nll = fit_axis(data[a], base.axes[a], chosen[a] | {name})
                 lr = max(2.0 * (fits[a][1] - alt_nll), 0.0)
-                candidates.append(_Candidate(a, name, lr, float(stats.chi2.sf(lr, DOF[name])),
-                                             0.0, params, alt_nll))
+                candidates.append(
+                    _Candidate(
+                        a, name, lr, float(stats.chi2.sf(lr, DOF[name])), 0.0, params, alt_nll
+                    )
+                )
         if not candidates:
             break
         adjusted = holm(np.array([c.p_value for c in candidates]))
-        candidates = [c._replace(p_holm=float(q)) for c, q in zip(candidates, adjusted,
-                                                                    strict=True)]
-        tests += [Test(rnd, c.name, AXES[c.axis], c.lr, DOF[c.name], c.p_value, c.p_holm,
-                       c.lr / 2.0 / steps) for c in candidates]
+        candidates = [
+            c._replace(p_holm=float(q)) for c, q in zip(candidates, adjusted, strict=True)
+        ]
+        tests += [
+            Test(
+                rnd,
+                c.name,
+                AXES[c.axis],
+                c.lr,
+                DOF[c.name],
+                c.p_value,
+                c.p_holm,
+                c.lr / 2.0 / steps,
+            )
+            for c in candidates
+        ]
         added = False
         for a in range(3):
             significant = sorted(
                 (c for c in candidates if c.axis == a and c.p_holm < config.alpha),
-                key=lambda c: -c.lr)
+                key=lambda c: -c.lr,
+            )
             accepted = False
             for c in significant:
                 if math.isnan(cv[a]):
@@ -234,13 +253,25 @@ def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisC
                 cv_alt = cv_nll(log, a, base.axes[a], chosen[a] | {c.name}, config.folds)
                 if cv_alt >= cv[a]:
                     continue
-                effects.append(Effect(c.name, AXES[a], {}, {
-                    "round": rnd, "statistic": c.lr, "df": DOF[c.name], "p_value": c.p_value,
-                    "p_holm": c.p_holm, "nll_gain_per_step": c.lr / 2.0 / steps,
-                    "cv_nll_gain_per_step": (cv[a] - cv_alt) / steps,
-                    "alternatives": [o.name for o in significant
-                                     if o is not c and c.lr - o.lr < TIE_LR],
-                }))
+                effects.append(
+                    Effect(
+                        c.name,
+                        AXES[a],
+                        {},
+                        {
+                            "round": rnd,
+                            "statistic": c.lr,
+                            "df": DOF[c.name],
+                            "p_value": c.p_value,
+                            "p_holm": c.p_holm,
+                            "nll_gain_per_step": c.lr / 2.0 / steps,
+                            "cv_nll_gain_per_step": (cv[a] - cv_alt) / steps,
+                            "alternatives": [
+                                o.name for o in significant if o is not c and c.lr - o.lr < TIE_LR
+                            ],
+                        },
+                    )
+                )
                 chosen[a], fits[a], cv[a] = chosen[a] | {c.name}, (c.params, c.nll), cv_alt
                 accepted = added = True
                 break
@@ -250,8 +281,12 @@ def diagnose(log: Log, base: ExtendedModel, config: DiagnosisConfig = DiagnosisC
     # Every axis keeps its fitted noise scale, with or without effects.
     axes = tuple(f[0] for f in fits)
     model = ExtendedModel.from_axes(axes, log.dt)
-    effects = [dataclasses.replace(e, params=effect_params(
-        e.name, axes[AXES.index(e.axis)], AXES.index(e.axis), log.dt)) for e in effects]
+    effects = [
+        dataclasses.replace(
+            e, params=effect_params(e.name, axes[AXES.index(e.axis)], AXES.index(e.axis), log.dt)
+        )
+        for e in effects
+    ]
     effects.sort(key=lambda e: -e.evidence["nll_gain_per_step"])
     return Diagnosis(tuple(effects), model, tuple(tests))
 
@@ -267,4 +302,5 @@ def _effective_base(p: AxisParams, d: AxisData) -> AxisParams:
 def effective_base(base: ExtendedModel, log: Log) -> ExtendedModel:
     """``base`` with a fitted noise scale on axes that declare zero noise (e.g. ``none``)."""
     return ExtendedModel.from_axes(
-        tuple(_effective_base(p, AxisData.of(log, a)) for a, p in enumerate(base.axes)), log.dt)
+        tuple(_effective_base(p, AxisData.of(log, a)) for a, p in enumerate(base.axes)), log.dt
+    )

@@ -29,21 +29,39 @@ from legnav_jax.discrepancy.model import (
 )
 
 EFFECTS = (
-    "bias", "scale", "heteroscedastic", "coupling", "latency", "lag", "deadband",
-    "saturation", "heavy_tail",
+    "bias",
+    "scale",
+    "heteroscedastic",
+    "coupling",
+    "latency",
+    "lag",
+    "deadband",
+    "saturation",
+    "heavy_tail",
 )
 """The discrepancy vocabulary (part of the API)."""
 
 DOF = {
-    "bias": 1, "scale": 1, "heteroscedastic": 1, "coupling": 4, "latency": 1, "lag": 1,
+    "bias": 1,
+    "scale": 1,
+    "heteroscedastic": 1,
+    "coupling": 4,
+    "latency": 1,
+    "lag": 1,
     # A threshold is a change point: its likelihood ratio runs above chi2(1), so two
     # degrees of freedom (checked on null data by tests/discrepancy).
-    "deadband": 2, "saturation": 2, "heavy_tail": 1,
+    "deadband": 2,
+    "saturation": 2,
+    "heavy_tail": 1,
 }
 """Degrees of freedom of each effect's likelihood-ratio test (chi-square reference)."""
 
-SHAPE_PARAM = {"latency": "delay", "lag": "alpha", "deadband": "deadband",
-               "saturation": "saturation"}
+SHAPE_PARAM = {
+    "latency": "delay",
+    "lag": "alpha",
+    "deadband": "deadband",
+    "saturation": "saturation",
+}
 """Effects whose parameter is searched on a grid."""
 
 ALPHA_GRID = np.linspace(0.05, 1.0, 20)
@@ -99,8 +117,11 @@ def residual_logpdf(r: np.ndarray, scale: np.ndarray, dof: float) -> np.ndarray:
     z = r / scale
     if math.isinf(dof):
         return -_HALF_LOG_2PI - np.log(scale) - 0.5 * z * z
-    const = special.gammaln(0.5 * (dof + 1.0)) - special.gammaln(0.5 * dof) - 0.5 * math.log(
-        dof * math.pi)
+    const = (
+        special.gammaln(0.5 * (dof + 1.0))
+        - special.gammaln(0.5 * dof)
+        - 0.5 * math.log(dof * math.pi)
+    )
     return const - np.log(scale) - 0.5 * (dof + 1.0) * np.log1p(z * z / dof)
 
 
@@ -146,15 +167,15 @@ def fit_linear(p: AxisParams, d: AxisData, effects: frozenset[str]) -> AxisParam
     )
     columns = []
     if "scale" in effects:
-        unit = dataclasses.replace(off, gain=1.0, coupling=(0.0, 0.0, 0.0),
-                                   coupling_abs=(0.0, 0.0, 0.0), bias=0.0)
+        unit = dataclasses.replace(
+            off, gain=1.0, coupling=(0.0, 0.0, 0.0), coupling_abs=(0.0, 0.0, 0.0), bias=0.0
+        )
         columns.append(lag_filter(axis_target(unit, d.axis, d.cmd), p.alpha))
         names.append("gain")
     others = [b for b in range(3) if b != d.axis]
     if "coupling" in effects:
         x = delayed(d.cmd, p.delay)
-        columns += [lag_filter(f(x[..., b]), p.alpha) for f in (np.asarray, np.abs)
-                    for b in others]
+        columns += [lag_filter(f(x[..., b]), p.alpha) for f in (np.asarray, np.abs) for b in others]
         names += ["coupling"] * 4
     if "bias" in effects:
         columns.append(lag_filter(np.ones_like(d.y), p.alpha))
@@ -261,8 +282,9 @@ def _search(p: AxisParams, d: AxisData, effects: frozenset[str], name: str) -> A
     best_nll, q = scored[best]
     if name == "alpha":
         lo, hi = ALPHA_GRID[max(best - 1, 0)], ALPHA_GRID[min(best + 1, len(ALPHA_GRID) - 1)]
-        res = optimize.minimize_scalar(lambda a: score(a)[0], bounds=(lo, hi), method="bounded",
-                                       options={"xatol": 1e-3})
+        res = optimize.minimize_scalar(
+            lambda a: score(a)[0], bounds=(lo, hi), method="bounded", options={"xatol": 1e-3}
+        )
         if res.fun < best_nll:
             q = score(res.x)[1]
     elif name in ("deadband", "saturation"):

@@ -70,8 +70,9 @@ def windows(log: Log, window: int) -> tuple[np.ndarray, np.ndarray]:
     return e, s
 
 
-def pose_error(model: ExtendedModel, log: Log, window_s: float = POSE_WINDOW_S
-               ) -> dict[str, float | int | None]:
+def pose_error(
+    model: ExtendedModel, log: Log, window_s: float = POSE_WINDOW_S
+) -> dict[str, float | int | None]:
     """Mean end-of-window position (m) and heading (rad) error of the model's mean motion."""
     window = max(int(round(window_s / log.dt)), 1)
     e, s = windows(log, window)

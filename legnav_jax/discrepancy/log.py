@@ -78,8 +78,14 @@ class Log:
     def subset(self, index: np.ndarray) -> Log:
         """The episodes at ``index`` ([K] ints)."""
         index = np.asarray(index)
-        return Log(tuple(self.episodes[i] for i in index), self.dt, self.cmd[index],
-                   self.vel[index], self.mask[index], self.lines[index])
+        return Log(
+            tuple(self.episodes[i] for i in index),
+            self.dt,
+            self.cmd[index],
+            self.vel[index],
+            self.mask[index],
+            self.lines[index],
+        )
 
 
 def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
@@ -176,7 +182,7 @@ def read_log(path: str | Path) -> Log:
         dt = float(np.median(steps))
         off = np.abs(steps - dt) > DT_RTOL * abs(dt)
         if dt <= 0 or off.any():
-            rows = all_lines[a + 1:b][off] if off.any() else all_lines[a:b]
+            rows = all_lines[a + 1 : b][off] if off.any() else all_lines[a:b]
             raise ValueError(
                 f"log {path}: episode {e!r} has non-uniform or non-increasing t at "
                 f"{_lines(rows)} (median dt {dt:.4g} s); resample to one dt per control step"
@@ -235,22 +241,26 @@ def log_from_arrays(
     prefix = np.arange(mask.shape[1])[None] < lengths[:, None]
     gaps = np.flatnonzero((mask != prefix).any(1))
     if gaps.size:
-        raise ValueError(f"episodes {gaps[:_SHOWN].tolist()} have gaps in their mask; real "
-                         "steps must come first")
+        raise ValueError(
+            f"episodes {gaps[:_SHOWN].tolist()} have gaps in their mask; real steps must come first"
+        )
     short = np.flatnonzero(lengths < MIN_STEPS)
     if short.size:
         raise ValueError(f"episodes {short[:_SHOWN].tolist()} have fewer than {MIN_STEPS} steps")
     bad = np.flatnonzero((~np.isfinite(cmd).all(-1) | ~np.isfinite(vel).all(-1))[mask])
     if bad.size:
-        raise ValueError(f"non-finite commands or velocities at real steps {bad[:_SHOWN]} "
-                         "(flattened over episodes)")
+        raise ValueError(
+            f"non-finite commands or velocities at real steps {bad[:_SHOWN]} "
+            "(flattened over episodes)"
+        )
     flat = np.arange(1, mask.sum() + 1)
     _check_units(cmd[mask], vel[mask], flat)
     lines = np.zeros(mask.shape, np.int64)
     lines[mask] = flat + 1  # the CSV line write_log gives the step
     zero = ~mask[..., None]
-    return Log(tuple(episodes), float(dt), np.where(zero, 0.0, cmd), np.where(zero, 0.0, vel),
-               mask, lines)
+    return Log(
+        tuple(episodes), float(dt), np.where(zero, 0.0, cmd), np.where(zero, 0.0, vel), mask, lines
+    )
 
 
 def write_log(
@@ -274,7 +284,13 @@ def write_log(
         w.writerow(COLUMNS)
         for e, name in enumerate(log.episodes):
             for t in np.flatnonzero(log.mask[e]):
-                w.writerow([name, f"{t * log.dt:.6g}", *(f"{x:.6g}" for x in log.cmd[e, t]),
-                            *(f"{x:.6g}" for x in log.vel[e, t])])
+                w.writerow(
+                    [
+                        name,
+                        f"{t * log.dt:.6g}",
+                        *(f"{x:.6g}" for x in log.cmd[e, t]),
+                        *(f"{x:.6g}" for x in log.vel[e, t]),
+                    ]
+                )
     os.replace(tmp, path)
     return path

@@ -79,8 +79,10 @@ class AxisParams:
         if not (isinstance(self.delay, int) and 0 <= self.delay <= MAX_DELAY):
             problems.append(f"delay must be an int in 0..{MAX_DELAY}, got {self.delay!r}")
         if len(self.coupling) != 3 or len(self.coupling_abs) != 3:
-            problems.append(f"coupling and coupling_abs need 3 entries (vx, vy, wz), got "
-                            f"{self.coupling}, {self.coupling_abs}")
+            problems.append(
+                f"coupling and coupling_abs need 3 entries (vx, vy, wz), got "
+                f"{self.coupling}, {self.coupling_abs}"
+            )
         if not 0.0 < self.alpha <= 1.0:
             problems.append(f"alpha must be in (0, 1], got {self.alpha}")
         if self.deadband < 0 or self.saturation <= 0:
@@ -91,8 +93,16 @@ class AxisParams:
             problems.append(
                 f"std0, slope must be >= 0 and dof > 0, got {self.std0}, {self.slope}, {self.dof}"
             )
-        values = (self.deadband, self.gain, self.bias, self.alpha, self.std0, self.slope,
-                  *self.coupling, *self.coupling_abs)
+        values = (
+            self.deadband,
+            self.gain,
+            self.bias,
+            self.alpha,
+            self.std0,
+            self.slope,
+            *self.coupling,
+            *self.coupling_abs,
+        )
         if not all(math.isfinite(v) for v in values):
             problems.append(f"parameters must be finite (saturation, dof may be inf): {self}")
         if problems:
@@ -169,8 +179,10 @@ class ExtendedModel:
     def from_gaussian(cls, base: GaussianNoise, dt: float = 1.0) -> ExtendedModel:
         """The extended model equal to a Table 2 Gaussian (every effect off)."""
         return cls.from_axes(
-            tuple(AxisParams(bias=float(m), std0=float(s)) for m, s in zip(
-                base.mean, base.std, strict=True)),
+            tuple(
+                AxisParams(bias=float(m), std0=float(s))
+                for m, s in zip(base.mean, base.std, strict=True)
+            ),
             dt,
         )
 
@@ -183,8 +195,9 @@ class ExtendedModel:
             response=jnp.zeros((3,), jnp.float32),
         )
 
-    def apply(self, mstate: ExtendedState, v_cmd: jax.Array, key: jax.Array
-              ) -> tuple[ExtendedState, jax.Array]:
+    def apply(
+        self, mstate: ExtendedState, v_cmd: jax.Array, key: jax.Array
+    ) -> tuple[ExtendedState, jax.Array]:
         """One control step.
 
         Args:
@@ -212,17 +225,23 @@ class ExtendedModel:
         target = f32("gain") * clipped + cross + f32("bias")
         response = mstate.response + f32("alpha") * (target - mstate.response)
         keys = jax.random.split(key, 3)
-        eps = jnp.stack([
-            jax.random.normal(k, (), jnp.float32) if math.isinf(p.dof)
-            else jax.random.t(k, p.dof, (), jnp.float32)
-            for k, p in zip(keys, axes, strict=True)
-        ])
+        eps = jnp.stack(
+            [
+                jax.random.normal(k, (), jnp.float32)
+                if math.isinf(p.dof)
+                else jax.random.t(k, p.dof, (), jnp.float32)
+                for k, p in zip(keys, axes, strict=True)
+            ]
+        )
         scale = f32("std0") + f32("slope") * jnp.abs(v_cmd)
         return ExtendedState(history=history, response=response), response + scale * eps
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": KIND, "dt": self.dt, "axes": {a: p.to_dict() for a, p in zip(
-            AXES, self.axes, strict=True)}}
+        return {
+            "kind": KIND,
+            "dt": self.dt,
+            "axes": {a: p.to_dict() for a, p in zip(AXES, self.axes, strict=True)},
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ExtendedModel:
@@ -261,27 +280,35 @@ def axis_target(p: AxisParams, axis: int, cmd: np.ndarray) -> np.ndarray:
     x = delayed(cmd, p.delay)
     own = x[..., axis]
     moving = np.where(np.abs(own) < p.deadband, 0.0, own)
-    return p.gain * np.clip(moving, -p.saturation, p.saturation) + x @ np.asarray(
-        p.coupling) + np.abs(x) @ np.asarray(p.coupling_abs) + p.bias
+    return (
+        p.gain * np.clip(moving, -p.saturation, p.saturation)
+        + x @ np.asarray(p.coupling)
+        + np.abs(x) @ np.asarray(p.coupling_abs)
+        + p.bias
+    )
 
 
 def predict_mean(model: ExtendedModel, cmd: np.ndarray) -> np.ndarray:
     """Noise-free response [E, T, 3] to commands ``cmd`` [E, T, 3], each episode from rest."""
     return np.stack(
-        [lag_filter(axis_target(p, i, cmd), p.alpha) for i, p in enumerate(model.axes)], -1)
+        [lag_filter(axis_target(p, i, cmd), p.alpha) for i, p in enumerate(model.axes)], -1
+    )
 
 
 def predict_scale(model: ExtendedModel, cmd: np.ndarray) -> np.ndarray:
     """Noise scale [E, T, 3] (std for Gaussian axes, t scale otherwise) for ``cmd`` [E, T, 3]."""
-    return np.stack(
-        [p.std0 + p.slope * np.abs(cmd[..., i]) for i, p in enumerate(model.axes)], -1)
+    return np.stack([p.std0 + p.slope * np.abs(cmd[..., i]) for i, p in enumerate(model.axes)], -1)
 
 
 def sample(model: ExtendedModel, cmd: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Achieved velocities [E, T, 3] drawn from the model for commands ``cmd`` [E, T, 3]."""
-    eps = np.stack([
-        rng.standard_normal(cmd.shape[:2]) if math.isinf(p.dof)
-        else rng.standard_t(p.dof, cmd.shape[:2])
-        for p in model.axes
-    ], -1)
+    eps = np.stack(
+        [
+            rng.standard_normal(cmd.shape[:2])
+            if math.isinf(p.dof)
+            else rng.standard_t(p.dof, cmd.shape[:2])
+            for p in model.axes
+        ],
+        -1,
+    )
     return predict_mean(model, cmd) + predict_scale(model, cmd) * eps

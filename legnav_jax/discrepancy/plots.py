@@ -17,8 +17,7 @@ from legnav_jax.discrepancy.model import AXES, MAX_DELAY, ExtendedModel, predict
 _UNITS = ("m/s", "m/s", "rad/s")
 
 
-def residual_plots(log: Log, base: ExtendedModel, extended: ExtendedModel, out: Path
-                   ) -> list[str]:
+def residual_plots(log: Log, base: ExtendedModel, extended: ExtendedModel, out: Path) -> list[str]:
     """Writes three PNGs into ``out`` and returns their file names.
 
     ``residual_vs_command.png``: measured minus base prediction against each axis's
@@ -37,11 +36,11 @@ def residual_plots(log: Log, base: ExtendedModel, extended: ExtendedModel, out: 
         c, r = log.cmd[..., a][m], resid[..., a][m]
         ax.scatter(c, r, s=4, alpha=0.4, label="measured - base")
         order = np.argsort(c)
-        ax.plot(c[order], (ext_mean - base_mean)[..., a][m][order], "r.", ms=2,
-                label="extended - base")
+        ax.plot(
+            c[order], (ext_mean - base_mean)[..., a][m][order], "r.", ms=2, label="extended - base"
+        )
         ax.axhline(0.0, color="k", lw=0.5)
-        ax.set(xlabel=f"cmd_{AXES[a]} ({_UNITS[a]})", ylabel=f"residual {AXES[a]}",
-               title=AXES[a])
+        ax.set(xlabel=f"cmd_{AXES[a]} ({_UNITS[a]})", ylabel=f"residual {AXES[a]}", title=AXES[a])
     axs[0].legend(fontsize=7)
     fig.tight_layout()
     names.append("residual_vs_command.png")

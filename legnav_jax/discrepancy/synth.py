@@ -102,8 +102,7 @@ class EffectSpec:
         """The effect with parameters drawn from PARAM_RANGES (signs random where symmetric)."""
         if name == "coupling":
             key = coupling_keys(axis)[int(rng.integers(4))]
-            return cls(name, axis, {key: float(
-                rng.choice([-1, 1]) * rng.uniform(*COUPLING_RANGE))})
+            return cls(name, axis, {key: float(rng.choice([-1, 1]) * rng.uniform(*COUPLING_RANGE))})
         if name == "latency":
             lo, hi = PARAM_RANGES[name]["steps"]
             return cls(name, axis, {"steps": int(rng.integers(lo, hi + 1))})
@@ -143,8 +142,9 @@ class EffectSpec:
         return r(p, dof=v["dof"])
 
 
-def commands(rng: np.random.Generator, episodes: int, steps: int,
-             config: CommandConfig = CommandConfig()) -> np.ndarray:
+def commands(
+    rng: np.random.Generator, episodes: int, steps: int, config: CommandConfig = CommandConfig()
+) -> np.ndarray:
     """Command sequences [episodes, steps, 3]; m/s, m/s, rad/s."""
     limits = np.asarray(config.limits)
     fresh = rng.uniform(-1.0, 1.0, (episodes, steps, 3)) * limits
@@ -166,9 +166,14 @@ def hidden_model(base: ExtendedModel, effects: list[EffectSpec]) -> ExtendedMode
     return ExtendedModel.from_axes(tuple(axes), base.dt)
 
 
-def synth(base: ExtendedModel, effects: list[EffectSpec], episodes: int, steps: int,
-          seed: int, config: CommandConfig = CommandConfig()
-          ) -> tuple[np.ndarray, np.ndarray, ExtendedModel]:
+def synth(
+    base: ExtendedModel,
+    effects: list[EffectSpec],
+    episodes: int,
+    steps: int,
+    seed: int,
+    config: CommandConfig = CommandConfig(),
+) -> tuple[np.ndarray, np.ndarray, ExtendedModel]:
     """A synthetic log.
 
     Returns:

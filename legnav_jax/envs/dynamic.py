@@ -308,8 +308,9 @@ class DynamicBackend:
         """
         data = data.replace(qpos=self._standing_qpos(pose), qvel=jnp.zeros_like(data.qvel))
         return jax.tree_util.tree_map(
-            lambda x: jnp.where(jnp.isfinite(x), x, 0.0)
-            if jnp.issubdtype(x.dtype, jnp.floating) else x,
+            lambda x: (
+                jnp.where(jnp.isfinite(x), x, 0.0) if jnp.issubdtype(x.dtype, jnp.floating) else x
+            ),
             data,
         )
 

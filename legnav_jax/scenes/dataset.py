@@ -181,9 +181,7 @@ def load_split(
             )
         layouts = layouts[:num_scenes]
     eps = spec.episodes_per_scene if episodes_per_scene is None else episodes_per_scene
-    return build_bank(
-        layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps)
-    )
+    return build_bank(layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps))
 
 
 def generate_split(split: str, num_scenes: int | None = None) -> list[Layout]:

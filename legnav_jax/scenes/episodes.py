@@ -150,9 +150,7 @@ def _draw_goals(rng, cells, boxes, footprint, n: int) -> np.ndarray:
     raise RuntimeError("found no goal where the robot can stand; is the scene too cramped?")
 
 
-def _draw_starts(
-    rng, cells, boxes, field, goal, robot, body, count, config
-) -> np.ndarray | None:
+def _draw_starts(rng, cells, boxes, field, goal, robot, body, count, config) -> np.ndarray | None:
     """[count, 4] accepted (x, y, yaw, geodesic) starts for one goal, or None; ``body`` is
     the footprint that must fit at the start."""
     lo, hi = config.min_geodesic, max_geodesic(robot, config)

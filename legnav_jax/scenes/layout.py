@@ -241,13 +241,21 @@ class _Builder:
         for part_lo, part_hi in ((lo_edge, low_end), (high_start, hi_edge)):
             if vertical:
                 child = _Region(
-                    part_lo, region.y0, part_hi, region.y1,
-                    region.doors_x, region.doors_y + tuple(new_doors),
+                    part_lo,
+                    region.y0,
+                    part_hi,
+                    region.y1,
+                    region.doors_x,
+                    region.doors_y + tuple(new_doors),
                 )
             else:
                 child = _Region(
-                    region.x0, part_lo, region.x1, part_hi,
-                    region.doors_x + tuple(new_doors), region.doors_y,
+                    region.x0,
+                    part_lo,
+                    region.x1,
+                    part_hi,
+                    region.doors_x + tuple(new_doors),
+                    region.doors_y,
                 )
             self.split(child)
 

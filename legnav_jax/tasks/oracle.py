@@ -59,8 +59,9 @@ def guide_fields(params: NavParams, radius: float) -> np.ndarray:
         members = members[free[cells[:, 0], cells[:, 1]]]
         if members.size == 0:
             continue
-        fields = geodesic.cached_distance_fields(boxes, tuple(extents[s]), radius,
-                                                 eps.goal[members], res)
+        fields = geodesic.cached_distance_fields(
+            boxes, tuple(extents[s]), radius, eps.goal[members], res
+        )
         start_cells = grid.point_to_cell(eps.start[members, :2], res)
         at_start = fields[np.arange(members.size), start_cells[:, 0], start_cells[:, 1]]
         ok = at_start < 0.5 * UNREACHABLE
@@ -69,8 +70,12 @@ def guide_fields(params: NavParams, radius: float) -> np.ndarray:
 
 
 def oracle_action(
-    env: PointNav, params: NavParams, state: State, guide: jax.Array | None = None,
-    heading_weight: float = 2.0, substeps: int = 8,
+    env: PointNav,
+    params: NavParams,
+    state: State,
+    guide: jax.Array | None = None,
+    heading_weight: float = 2.0,
+    substeps: int = 8,
 ) -> jax.Array:
     """The oracle's action [3] for one environment's state (jittable, vmappable).
 

@@ -174,8 +174,16 @@ class NavSim:
 def _zero_metrics(geodesic_now: jax.Array) -> NavMetrics:
     z = jnp.zeros((), jnp.float32)
     return NavMetrics(
-        success=z, spl=z, collisions=z, distance_to_goal=geodesic_now, path_length=z,
-        episode_length=z, episode_return=z, fell=z, invalid_action=z, sim_invalid=z,
+        success=z,
+        spl=z,
+        collisions=z,
+        distance_to_goal=geodesic_now,
+        path_length=z,
+        episode_length=z,
+        episode_return=z,
+        fell=z,
+        invalid_action=z,
+        sim_invalid=z,
         reward_terms=RewardTerms(z, z, z, z, z, z),
     )
 
@@ -244,15 +252,26 @@ class PointNav:
         prev_action = jnp.zeros(3, jnp.float32)
         metrics = _zero_metrics(geo)
         sim = NavSim(
-            episode=jnp.asarray(episode, jnp.int32), field=field, goal=goal,
-            start_geodesic=eps.start_geodesic[episode], geodesic=geo,
-            steps=jnp.zeros((), jnp.int32), prev_action=prev_action, metrics=metrics,
+            episode=jnp.asarray(episode, jnp.int32),
+            field=field,
+            goal=goal,
+            start_geodesic=eps.start_geodesic[episode],
+            geodesic=geo,
+            steps=jnp.zeros((), jnp.int32),
+            prev_action=prev_action,
+            metrics=metrics,
             backend=bstate,
         )
         obs = self.observe(boxes, pose, goal, prev_action)
         return State(
-            obs=obs, reward=jnp.zeros((), jnp.float32), done=jnp.zeros((), bool),
-            truncated=jnp.zeros((), bool), final_obs=obs, metrics=metrics, sim=sim, key=key,
+            obs=obs,
+            reward=jnp.zeros((), jnp.float32),
+            done=jnp.zeros((), bool),
+            truncated=jnp.zeros((), bool),
+            final_obs=obs,
+            metrics=metrics,
+            sim=sim,
+            key=key,
         )
 
     def reset(self, params: NavParams, key: jax.Array) -> State:
@@ -297,10 +316,16 @@ class PointNav:
         path_length = m.path_length + jnp.linalg.norm(pose[:2] - old_pose[:2])
         spl = f32(success) * sim.start_geodesic / jnp.maximum(sim.start_geodesic, path_length)
         metrics = NavMetrics(
-            success=f32(success), spl=spl, collisions=m.collisions + f32(motion.collided),
-            distance_to_goal=geo, path_length=path_length, episode_length=f32(steps),
-            episode_return=m.episode_return + reward, fell=f32(motion.fell),
-            invalid_action=m.invalid_action + f32(flagged), sim_invalid=f32(motion.invalid),
+            success=f32(success),
+            spl=spl,
+            collisions=m.collisions + f32(motion.collided),
+            distance_to_goal=geo,
+            path_length=path_length,
+            episode_length=f32(steps),
+            episode_return=m.episode_return + reward,
+            fell=f32(motion.fell),
+            invalid_action=m.invalid_action + f32(flagged),
+            sim_invalid=f32(motion.invalid),
             reward_terms=jax.tree_util.tree_map(jnp.add, m.reward_terms, terms),
         )
         sim = sim.replace(
@@ -309,8 +334,14 @@ class PointNav:
         boxes = params.scenes.boxes[params.episodes.scene[sim.episode]]
         obs = self.observe(boxes, pose, sim.goal, action)
         return State(
-            obs=obs, reward=reward, done=terminated | truncated, truncated=truncated,
-            final_obs=obs, metrics=metrics, sim=sim, key=key,
+            obs=obs,
+            reward=reward,
+            done=terminated | truncated,
+            truncated=truncated,
+            final_obs=obs,
+            metrics=metrics,
+            sim=sim,
+            key=key,
         )
 
 
@@ -364,8 +395,11 @@ def make_env(
         raise ValueError("pass both scenes and episodes, or neither")
     if scenes is None:
         scenes, episodes = dataset.load_split(
-            config.split, robot, num_scenes=config.num_scenes,
-            episodes_per_scene=config.episodes_per_scene, seed=config.scene_seed,
+            config.split,
+            robot,
+            num_scenes=config.num_scenes,
+            episodes_per_scene=config.episodes_per_scene,
+            seed=config.scene_seed,
         )
     backend, backend_params = make_backend(config, robot)
     env = PointNav(robot=robot, backend=backend, config=config)

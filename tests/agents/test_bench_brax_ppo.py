@@ -18,14 +18,14 @@ def test_count_only_counts_brax_mlp_on_the_flattened_observation(tmp_path):
     policy = 2 * (obs * h1 + h1 * h2 + h2 * 2 * actions)  # tanh-normal: mean and scale
     value = 2 * (obs * h1 + h1 * h2 + h2)
     # The matmuls, plus biases, activations and the observation normaliser (under 2%).
-    assert row["brax_forward_mflop_per_env_step"] == pytest.approx(
-        (policy + value) / 1e6, rel=0.02)
+    assert row["brax_forward_mflop_per_env_step"] == pytest.approx((policy + value) / 1e6, rel=0.02)
     # The paper's CNN + LSTM at the GPU preset costs more than twice brax's MLP.
     assert row["ours_policy_mflop_per_env_step"] > 2 * row["brax_forward_mflop_per_env_step"]
     # Our PPO's copy of brax's network costs what brax's does: the same two MLPs (brax's
     # policy layer has 2 A outputs to our A, and it normalises every input).
     assert row["ours_brax_mlp_policy_mflop_per_env_step"] == pytest.approx(
-        row["brax_forward_mflop_per_env_step"], rel=0.02)
+        row["brax_forward_mflop_per_env_step"], rel=0.02
+    )
 
 
 def test_unknown_network_names_are_refused():

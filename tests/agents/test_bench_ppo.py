@@ -11,8 +11,20 @@ from legnav_jax import train
 from legnav_jax.bench import ppo as bench_ppo
 
 # The tests' MICRO config (see conftest), so the compiled train step is shared.
-FLAGS = ["--env", "toy", "--num-envs", "8", "--rollout-length", "8", "--num-epochs", "2",
-         "--core-size", "16", "--iterations", "1"]
+FLAGS = [
+    "--env",
+    "toy",
+    "--num-envs",
+    "8",
+    "--rollout-length",
+    "8",
+    "--num-epochs",
+    "2",
+    "--core-size",
+    "16",
+    "--iterations",
+    "1",
+]
 
 
 @pytest.mark.slow
@@ -34,7 +46,8 @@ def test_bench_ppo_reports_throughput_the_gradient_step_breakdown_and_flops(tmp_
         assert row[part] > 0, part
     # TFLOP/s achieved: the count over the measured time.
     assert row["grad_step_tflops_achieved"] == pytest.approx(
-        row["grad_step_gflop"] / row["grad_step_ms"])
+        row["grad_step_gflop"] / row["grad_step_ms"]
+    )
     update_s = iteration_s - rollout_s
     if update_s > 0:
         assert row["update_tflops_achieved"] == pytest.approx(row["update_tflop"] / update_s)
@@ -43,8 +56,9 @@ def test_bench_ppo_reports_throughput_the_gradient_step_breakdown_and_flops(tmp_
     assert "gradient step" in capsys.readouterr().out
 
 
-def test_count_only_runs_nothing_and_counts_the_looped_lstm_exactly(tmp_path, micro_config,
-                                                                    toy_env):
+def test_count_only_runs_nothing_and_counts_the_looped_lstm_exactly(
+    tmp_path, micro_config, toy_env
+):
     """XLA counts a loop body once; the count extrapolated from two unrolls is exact."""
     out = tmp_path / "flops.json"
     bench_ppo.main([*FLAGS, "--count-only", "--out", str(out)])
@@ -62,11 +76,28 @@ def test_network_flags_reach_the_benchmark_and_its_flop_count(tmp_path):
     from legnav_jax.envs import toy
 
     out = tmp_path / "flops.json"
-    bench_ppo.main([*FLAGS, "--encoder", "flat", "--core", "mlp", "--core-layers", "2",
-                    "--separate-value", "--count-only", "--out", str(out)])
+    bench_ppo.main(
+        [
+            *FLAGS,
+            "--encoder",
+            "flat",
+            "--core",
+            "mlp",
+            "--core-layers",
+            "2",
+            "--separate-value",
+            "--count-only",
+            "--out",
+            str(out),
+        ]
+    )
     (row,) = json.loads(out.read_text())["rows"]
     assert (row["encoder"], row["core"], row["core_layers"], row["separate_value"]) == (
-        "flat", "mlp", 2, True)
+        "flat",
+        "mlp",
+        2,
+        True,
+    )
     cfg = toy.ToyConfig()
     inputs, width, actions = cfg.depth_height * cfg.depth_width + 6, 16, 3
     stack = inputs * width + width * width  # multiply-adds of one MLP of 2 x 16

@@ -17,8 +17,11 @@ from legnav_jax.logging import RunLogger
 
 def _config(micro_config, iterations, **changes):
     return train.TrainConfig(
-        env="toy", total_steps=iterations * micro_config.steps_per_iteration,
-        checkpoint_every=2, ppo=micro_config, **changes,
+        env="toy",
+        total_steps=iterations * micro_config.steps_per_iteration,
+        checkpoint_every=2,
+        ppo=micro_config,
+        **changes,
     )
 
 

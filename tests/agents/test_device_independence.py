@@ -59,5 +59,6 @@ def test_minibatches_reshuffle_with_key():
     assert not np.array_equal(np.asarray(a), np.asarray(b))
     # Every minibatch takes exactly one environment from each block of K consecutive ones.
     blocks = np.sort(np.asarray(a) // NUM_MINIBATCHES, axis=1)
-    np.testing.assert_array_equal(blocks, np.tile(np.arange(NUM_ENVS // NUM_MINIBATCHES),
-                                                  (NUM_MINIBATCHES, 1)))
+    np.testing.assert_array_equal(
+        blocks, np.tile(np.arange(NUM_ENVS // NUM_MINIBATCHES), (NUM_MINIBATCHES, 1))
+    )

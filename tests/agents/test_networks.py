@@ -28,7 +28,10 @@ def _model_and_params(network):
     model = networks.ActorCritic(network, 3)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(0), 1, 2))
     params = model.init(
-        jax.random.PRNGKey(1), networks.initial_core(network, 2), obs, jnp.ones(2, bool),
+        jax.random.PRNGKey(1),
+        networks.initial_core(network, 2),
+        obs,
+        jnp.ones(2, bool),
     )
     return model, params
 
@@ -44,8 +47,9 @@ def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll, layer
         cell=jax.random.normal(jax.random.PRNGKey(3), (layers, batch, 32)),
         hidden=jax.random.normal(jax.random.PRNGKey(4), (layers, batch, 32)),
     )
-    seq = jax.jit(networks.sequence_forward, static_argnums=(0, 5))(model, params, core0, obs,
-                                                                   start, unroll)
+    seq = jax.jit(networks.sequence_forward, static_argnums=(0, 5))(
+        model, params, core0, obs, start, unroll
+    )
 
     apply = jax.jit(model.apply)
     core = core0
@@ -73,8 +77,9 @@ def test_episode_start_resets_the_core(tiny_config):
 def test_policy_mean_is_inside_the_action_box(tiny_config):
     model, params = _model_and_params(tiny_config.network)
     obs = jax.tree_util.tree_map(lambda x: 100.0 * x[0], _obs(jax.random.PRNGKey(6), 1, 2))
-    _, out = model.apply(params, networks.initial_core(tiny_config.network, 2), obs,
-                         jnp.ones(2, bool))
+    _, out = model.apply(
+        params, networks.initial_core(tiny_config.network, 2), obs, jnp.ones(2, bool)
+    )
     assert out.mean.shape == (2, 3) and np.all(np.abs(out.mean) <= 1.0)
 
 
@@ -83,20 +88,28 @@ def test_lstm_layer_is_the_standard_lstm():
     size, features, batch = 5, 4, 3
     layer = networks.LSTMLayer(size, features)
     x = jax.random.normal(jax.random.PRNGKey(7), (batch, size))
-    carry = (jax.random.normal(jax.random.PRNGKey(8), (batch, features)),
-             jax.random.normal(jax.random.PRNGKey(9), (batch, features)))
+    carry = (
+        jax.random.normal(jax.random.PRNGKey(8), (batch, features)),
+        jax.random.normal(jax.random.PRNGKey(9), (batch, features)),
+    )
     params = layer.init(jax.random.PRNGKey(10), x, method=networks.LSTMLayer.input_gates)
     params = jax.tree_util.tree_map(
         lambda p: p + jax.random.uniform(jax.random.PRNGKey(11), p.shape), params
     )  # non-zero bias
-    ours = layer.apply(params, carry, layer.apply(params, x, method=layer.input_gates),
-                       method=layer.recur)
+    ours = layer.apply(
+        params, carry, layer.apply(params, x, method=layer.input_gates), method=layer.recur
+    )
 
     p = params["params"]
     blocks = lambda w: jnp.split(w, 4, axis=-1)  # noqa: E731
     flax_params = {}
-    for name, wx, wh, b in zip("ifgo", blocks(p["input_kernel"]), blocks(p["recurrent_kernel"]),
-                               blocks(p["bias"]), strict=True):
+    for name, wx, wh, b in zip(
+        "ifgo",
+        blocks(p["input_kernel"]),
+        blocks(p["recurrent_kernel"]),
+        blocks(p["bias"]),
+        strict=True,
+    ):
         flax_params["i" + name] = {"kernel": wx}
         flax_params["h" + name] = {"kernel": wh, "bias": b}
     reference, _ = nn.LSTMCell(features).apply({"params": flax_params}, carry, x)
@@ -112,8 +125,7 @@ def test_recurrent_kernel_blocks_are_orthogonal():
 
 @pytest.mark.parametrize("encoder", ["cnn", "flat"])
 def test_feedforward_core_is_memoryless_and_its_sequence_forward_matches(tiny_config, encoder):
-    network = dataclasses.replace(tiny_config.network, encoder=encoder, core="mlp",
-                                  core_layers=2)
+    network = dataclasses.replace(tiny_config.network, encoder=encoder, core="mlp", core_layers=2)
     model, params = _model_and_params(network)
     core = networks.initial_core(network, 3)
     assert core.cell.shape == (2, 3, 1) and core.hidden.shape == (2, 3, 1)
@@ -143,18 +155,23 @@ def test_flat_encoder_feeds_the_raw_observation_to_the_mlp(tiny_config):
     features = model.apply(params, obs, method=networks.ActorCritic.encode)
     cfg = toy.ToyConfig()
     np.testing.assert_array_equal(
-        features, jnp.concatenate([obs.depth.reshape(2, -1), obs.goal, obs.prev_action], -1))
+        features, jnp.concatenate([obs.depth.reshape(2, -1), obs.goal, obs.prev_action], -1)
+    )
     kernel = params["params"]["mlp_0"]["kernel"]
     assert kernel.shape == (cfg.depth_height * cfg.depth_width + 6, 32)
     assert "encoder" not in params["params"] or not jax.tree_util.tree_leaves(
-        params["params"]["encoder"])
+        params["params"]["encoder"]
+    )
 
 
-@pytest.mark.parametrize(("fields", "message"), [
-    ({"encoder": "resnet"}, "encoder 'resnet' is unknown; use one of cnn, flat"),
-    ({"core": "gru"}, "core 'gru' is unknown; use one of lstm, mlp"),
-    ({"encoder": "flat", "core": "lstm"}, "needs core='mlp'"),
-])
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"encoder": "resnet"}, "encoder 'resnet' is unknown; use one of cnn, flat"),
+        ({"core": "gru"}, "core 'gru' is unknown; use one of lstm, mlp"),
+        ({"encoder": "flat", "core": "lstm"}, "needs core='mlp'"),
+    ],
+)
 def test_unknown_or_unsupported_architectures_are_refused(fields, message):
     with pytest.raises(ValueError, match=message):
         networks.NetworkConfig(**fields)
@@ -163,8 +180,9 @@ def test_unknown_or_unsupported_architectures_are_refused(fields, message):
 def test_separate_value_stack_leaves_the_policy_alone(tiny_config):
     """With its own stack, changing the value network's weights cannot move the policy
     mean, and changing the policy's cannot move the value (shared: both move)."""
-    network = dataclasses.replace(tiny_config.network, encoder="flat", core="mlp",
-                                  core_layers=2, separate_value=True)
+    network = dataclasses.replace(
+        tiny_config.network, encoder="flat", core="mlp", core_layers=2, separate_value=True
+    )
     model, params = _model_and_params(network)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(9), 1, 2))
     core, start = networks.initial_core(network, 2), jnp.ones(2, bool)
@@ -180,8 +198,9 @@ def test_separate_value_stack_leaves_the_policy_alone(tiny_config):
     assert not np.allclose(value_bumped.value, base.value)
     np.testing.assert_array_equal(policy_bumped.value, base.value)
     assert not np.allclose(policy_bumped.mean, base.mean)
-    seq = networks.sequence_forward(model, params, core, jax.tree_util.tree_map(
-        lambda x: x[None], obs), start[None])
+    seq = networks.sequence_forward(
+        model, params, core, jax.tree_util.tree_map(lambda x: x[None], obs), start[None]
+    )
     np.testing.assert_allclose(seq.value[0], base.value, rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="separate_value=True .* needs core='mlp'"):
         networks.NetworkConfig(separate_value=True)

@@ -39,8 +39,14 @@ def test_gae_matches_numpy_reference_with_mixed_episode_ends():
     assert done.any() and truncated.any() and (done & ~truncated).any()
 
     advantage, target = losses.gae(
-        jnp.asarray(reward), jnp.asarray(value), jnp.asarray(last_value), jnp.asarray(done),
-        jnp.asarray(truncated), jnp.asarray(bootstrap), 0.99, 0.95,
+        jnp.asarray(reward),
+        jnp.asarray(value),
+        jnp.asarray(last_value),
+        jnp.asarray(done),
+        jnp.asarray(truncated),
+        jnp.asarray(bootstrap),
+        0.99,
+        0.95,
     )
     expected = reference_gae(reward, value, last_value, done, truncated, bootstrap, 0.99, 0.95)
     np.testing.assert_allclose(advantage, expected, rtol=1e-5, atol=1e-5)
@@ -54,8 +60,14 @@ def test_truncation_bootstraps_from_final_obs_not_the_reset_state():
     reward = jnp.array([[1.0], [0.0]])
     value = jnp.array([[0.0], [100.0]])
     advantage, _ = losses.gae(
-        reward, value, jnp.array([100.0]), jnp.array([[True], [False]]),
-        jnp.array([[True], [False]]), jnp.array([[4.0], [0.0]]), 0.5, 1.0,
+        reward,
+        value,
+        jnp.array([100.0]),
+        jnp.array([[True], [False]]),
+        jnp.array([[True], [False]]),
+        jnp.array([[4.0], [0.0]]),
+        0.5,
+        1.0,
     )
     # step 1: delta = 0 + 0.5 * 100 - 100 = -50.
     np.testing.assert_allclose(advantage[:, 0], [3.0, -50.0])
@@ -63,8 +75,14 @@ def test_truncation_bootstraps_from_final_obs_not_the_reset_state():
 
 def test_termination_is_not_bootstrapped():
     advantage, _ = losses.gae(
-        jnp.array([[1.0]]), jnp.array([[0.5]]), jnp.array([7.0]), jnp.array([[True]]),
-        jnp.array([[False]]), jnp.array([[9.0]]), 0.99, 0.95,
+        jnp.array([[1.0]]),
+        jnp.array([[0.5]]),
+        jnp.array([7.0]),
+        jnp.array([[True]]),
+        jnp.array([[False]]),
+        jnp.array([[9.0]]),
+        0.99,
+        0.95,
     )
     # delta = 1 + 0 - 0.5: neither last_value (7) nor the bootstrap value (9) enter.
     np.testing.assert_allclose(advantage, [[0.5]])

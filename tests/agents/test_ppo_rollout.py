@@ -16,18 +16,28 @@ from legnav_jax.envs import toy
 @pytest.mark.slow
 def test_bootstrap_value_comes_from_the_finished_episode(micro_config):
     # Goals 2.5 m away at 0.05 m/s: no success, every episode is truncated after 3 steps.
-    env, params = toy.make_env(toy.ToyConfig(
-        arena_half_size=3.0, goal_min_distance=2.5, goal_max_distance=2.6, max_steps=3,
-        max_linear_velocity=0.05,
-    ))
+    env, params = toy.make_env(
+        toy.ToyConfig(
+            arena_half_size=3.0,
+            goal_min_distance=2.5,
+            goal_max_distance=2.6,
+            max_steps=3,
+            max_linear_velocity=0.05,
+        )
+    )
     config = dataclasses.replace(micro_config, rollout_length=7)
     state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
-    run = jax.jit(functools.partial(
-        rollout.rollout, config, rollout.batched_env(env),
-        ppo.make_model(config, env.action_size),
-    ))
-    _, tr, last_value, _ = run(params, state.params, state.obs_stats, state.rollout_carry,
-                               jax.random.PRNGKey(1))
+    run = jax.jit(
+        functools.partial(
+            rollout.rollout,
+            config,
+            rollout.batched_env(env),
+            ppo.make_model(config, env.action_size),
+        )
+    )
+    _, tr, last_value, _ = run(
+        params, state.params, state.obs_stats, state.rollout_carry, jax.random.PRNGKey(1)
+    )
     truncated, done = np.asarray(tr.truncated), np.asarray(tr.done)
     assert truncated[2].all() and truncated[5].all() and (done == truncated).all()
     # A step's next observation starts a new episode exactly after a truncation.

@@ -17,9 +17,18 @@ def _labelled(steps: int, envs: int, chunk: int, layers: int = 1, size: int = 2)
     """Transitions whose leaves hold 1000 t + env, and chunk-start cores 1000 (j c) + env."""
     label = (1000 * jnp.arange(steps)[:, None] + jnp.arange(envs)[None, :]).astype(jnp.float32)
     tr = rollout.Transition(
-        obs={"x": label[..., None]}, start=label, action=label[..., None], log_prob=label,
-        mean=label[..., None], log_std=label[..., None], value=label, reward=label,
-        done=label, truncated=label, bootstrap_value=label, metrics={},
+        obs={"x": label[..., None]},
+        start=label,
+        action=label[..., None],
+        log_prob=label,
+        mean=label[..., None],
+        log_std=label[..., None],
+        value=label,
+        reward=label,
+        done=label,
+        truncated=label,
+        bootstrap_value=label,
+        metrics={},
     )
     core = jnp.broadcast_to(label[::chunk, None, :, None], (steps // chunk, layers, envs, size))
     return tr, label, networks.CoreState(cell=core, hidden=core + 0.5)
@@ -56,22 +65,29 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(toy_env, mi
         config = dataclasses.replace(micro_config, rollout_length=8, sequence_length=chunk)
         state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
         model = ppo.make_model(config, env.action_size)
-        _, experience = jax.jit(functools.partial(
-            ppo.collect_experience, config, env, model))(params, state, jax.random.PRNGKey(1))
+        _, experience = jax.jit(functools.partial(ppo.collect_experience, config, env, model))(
+            params, state, jax.random.PRNGKey(1)
+        )
         tr, chunk_core = experience.transitions, experience.chunk_core
         assert chunk_core.hidden.shape[0] == 8 // chunk
         if chunk == 2:  # mid-episode chunk starts carry a non-zero state
             assert float(jnp.abs(chunk_core.hidden[2]).max()) > 0
-        indices = minibatch.minibatch_indices(jax.random.PRNGKey(2), config.num_envs,
-                                              config.num_minibatches, None)
+        indices = minibatch.minibatch_indices(
+            jax.random.PRNGKey(2), config.num_envs, config.num_minibatches, None
+        )
         mb = minibatch.make_minibatches(experience, indices)
         first = jax.tree_util.tree_map(lambda x: x[0], mb)
         total, info = ppo.ppo_loss(state.params, config, model, state.obs_stats, first, None)
         results.append((tr, (float(total), float(info.value), float(info.approx_kl))))
     (tr0, loss0), rest = results[0], results[1:]
     for tr, loss in rest:
-        jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(
-            np.asarray(a, np.float64), np.asarray(b, np.float64), rtol=1e-6, atol=1e-6), tr0, tr)
+        jax.tree_util.tree_map(
+            lambda a, b: np.testing.assert_allclose(
+                np.asarray(a, np.float64), np.asarray(b, np.float64), rtol=1e-6, atol=1e-6
+            ),
+            tr0,
+            tr,
+        )
         np.testing.assert_allclose(loss, loss0, rtol=1e-5, atol=1e-6)
     assert abs(loss0[2]) < 1e-6  # ratio 1: the rollout's own policy
 

@@ -33,8 +33,16 @@ def test_tiny_run_improves_success_and_compiles_once(toy_env, tiny_init, tiny_st
     assert last["episode/count"] > 0
     assert int(state.iteration) == 12
     assert tiny_step._cache_size() == 1
-    for name in ("loss/policy", "loss/value", "ppo/approx_kl", "ppo/clipfrac", "ppo/lr",
-                 "ppo/explained_variance", "episode/spl", "episode/length"):
+    for name in (
+        "loss/policy",
+        "loss/value",
+        "ppo/approx_kl",
+        "ppo/clipfrac",
+        "ppo/lr",
+        "ppo/explained_variance",
+        "episode/spl",
+        "episode/length",
+    ):
         assert np.isfinite(last[name]), name
 
 
@@ -61,7 +69,8 @@ def test_unrolled_update_gives_the_same_iteration(toy_env, micro_config):
     for unrolled in (False, True):
         config = dataclasses.replace(micro_config, update_unroll=unrolled)
         new, metrics = jax.jit(functools.partial(ppo.train_iteration, config, env))(
-            params, state, _key(0))
+            params, state, _key(0)
+        )
         results.append((jax.tree_util.tree_leaves(new.params), float(metrics["loss/value"])))
     (looped, loss_looped), (unrolled, loss_unrolled) = results
     before = jax.tree_util.tree_leaves(state.params)

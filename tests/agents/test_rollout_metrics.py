@@ -35,14 +35,19 @@ def test_means_over_finished_episodes_only():
     assert np.isclose(out["episode/return"], (2.0 + 4.0 + 6.0) / 3)  # renamed field
     assert np.isclose(out["episode/success"], 2.0 / 3)  # bools averaged as 0 / 1
     assert np.isclose(out["episode/reward/progress"], 1.0)  # nested names joined by "/"
-    assert set(out) == {"episode/count", "episode/return", "episode/success",
-                        "episode/reward/progress"}
+    assert set(out) == {
+        "episode/count",
+        "episode/return",
+        "episode/success",
+        "episode/reward/progress",
+    }
 
 
 def test_no_finished_episode_gives_zeros_not_nans():
     done = jnp.zeros((2, 3), bool)
     metrics = _Metrics(
-        episode_return=jnp.ones((2, 3)), success=jnp.ones((2, 3), bool),
+        episode_return=jnp.ones((2, 3)),
+        success=jnp.ones((2, 3), bool),
         reward=_Terms(progress=jnp.ones((2, 3))),
     )
     out = rollout.episode_metrics(metrics, done)

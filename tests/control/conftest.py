@@ -34,4 +34,3 @@ def walk(robot: str):
 @pytest.fixture(scope="session")
 def walks():
     return walk
-

@@ -74,8 +74,9 @@ def test_schedule_matches_raibert_swing_legs(setup):
     v_cmd = jnp.array([0.2, 0.0, 0.0])
     state = controller.init(params)
     for _ in range(12):
-        contacts = mpc.contact_schedule(params.swing, state.swing.time, v_cmd,
-                                        controller.problem.dt, controller.problem.horizon)
+        contacts = mpc.contact_schedule(
+            params.swing, state.swing.time, v_cmd, controller.problem.dt, controller.problem.horizon
+        )
         state, command = act(params, state, data, v_cmd)
         # The swing legs (Raibert) and the MPC agree on who is on the ground.
         np.testing.assert_array_equal(np.asarray(state.swing.in_stance), np.asarray(contacts[0]))
@@ -89,8 +90,9 @@ def test_schedule_matches_raibert_swing_legs(setup):
 
 def test_trot_schedule_alternates_pairs():
     params = mpc.make(ROBOT).default_params().swing
-    sched = np.asarray(mpc.contact_schedule(params, jnp.float32(0.0), jnp.array([0.2, 0, 0]),
-                                            0.025, 40))
+    sched = np.asarray(
+        mpc.contact_schedule(params, jnp.float32(0.0), jnp.array([0.2, 0, 0]), 0.025, 40)
+    )
     period = float(params.stance_duration / params.duty_factor)
     # FR with RL, FL with RR; each leg in stance for duty_factor of the time.
     np.testing.assert_array_equal(sched[:, 0], sched[:, 3])
@@ -135,8 +137,9 @@ def test_unconverged_solve_still_gives_bounded_forces(setup):
 def test_clip_forces_projects_into_the_bounds():
     cfg = srb.SrbConfig(mu=0.5, fz_min=0.1, fz_max=2.0)
     mg = jnp.float32(100.0)
-    forces = jnp.array([[30.0, -40.0, 50.0], [1.0, 1.0, 500.0], [5.0, 0.0, -10.0],
-                        [3.0, 3.0, 30.0]])
+    forces = jnp.array(
+        [[30.0, -40.0, 50.0], [1.0, 1.0, 500.0], [5.0, 0.0, -10.0], [3.0, 3.0, 30.0]]
+    )
     stance = jnp.array([1.0, 1.0, 1.0, 0.0])
     clipped = np.asarray(mpc.clip_forces(cfg, forces, stance, mg))
     np.testing.assert_allclose(clipped[0], [25.0, -25.0, 50.0])  # pyramid: |f_t| <= 25
@@ -153,16 +156,25 @@ def test_act_vmaps_and_leaves_inputs_unchanged(setup):
     stack = lambda t: jax.tree_util.tree_map(lambda x: jnp.stack([x] * batch), t)  # noqa: E731
     v = jnp.array([[0.2, 0.0, 0.0], [0.0, 0.1, 0.1]])
     states, commands = jax.jit(jax.vmap(lambda s, d, c: controller.act(params, s, d, c)))(
-        stack(cstate), stack(data), v)
+        stack(cstate), stack(data), v
+    )
     assert commands.tau_ff.shape == (batch, 12)
     assert states.forces.shape == (batch, 4, 3)
-    jax.tree_util.tree_map(np.testing.assert_array_equal, before,
-                           jax.tree_util.tree_map(np.asarray, cstate))
+    jax.tree_util.tree_map(
+        np.testing.assert_array_equal, before, jax.tree_util.tree_map(np.asarray, cstate)
+    )
 
 
 def test_bad_mpc_table_raises(monkeypatch):
-    table = {"horizon": 10, "dt": 0.025, "weights": [1.0] * 12, "force_weight": 1e-5,
-             "mu": 0.5, "fz_min": 0.1, "fz_max": 10.0}
+    table = {
+        "horizon": 10,
+        "dt": 0.025,
+        "weights": [1.0] * 12,
+        "force_weight": 1e-5,
+        "mu": 0.5,
+        "fz_min": 0.1,
+        "fz_max": 10.0,
+    }
     monkeypatch.setattr(mpc.robots, "load_section", lambda name, section: dict(table))
     with pytest.raises(ValueError, match="weights"):
         mpc.srb_config(ROBOT)

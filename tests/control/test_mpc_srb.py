@@ -12,8 +12,9 @@ CONFIG = srb.SrbConfig(mu=0.5)
 INERTIA = jnp.diag(jnp.array([0.032, 0.076, 0.092]))
 BODY = srb.Body(mass=jnp.float32(12.5), inertia=INERTIA)
 # Four feet symmetric about the centre of mass, 0.27 m below it.
-SYMMETRIC_FEET = jnp.array([[0.18, -0.13, -0.27], [0.18, 0.13, -0.27],
-                            [-0.18, -0.13, -0.27], [-0.18, 0.13, -0.27]])
+SYMMETRIC_FEET = jnp.array(
+    [[0.18, -0.13, -0.27], [0.18, 0.13, -0.27], [-0.18, -0.13, -0.27], [-0.18, 0.13, -0.27]]
+)
 
 
 def test_zero_yaw_dynamics_structure():
@@ -33,7 +34,8 @@ def test_zero_yaw_dynamics_structure():
         # Torque of f about the CoM: r x f; e.g. f_z at r = (x, y, z) gives (y f_z, -x f_z, 0).
         r = np.asarray(SYMMETRIC_FEET[i])
         expected = np.linalg.inv(np.asarray(INERTIA)) @ np.array(
-            [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+            [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
+        )
         np.testing.assert_allclose(b[srb.OMEGA, cols], expected, rtol=1e-5)
 
 
@@ -41,8 +43,7 @@ def test_yaw_rotates_attitude_kinematics_and_inertia():
     yaw = jnp.float32(np.pi / 2)
     a, b = srb.continuous_dynamics(BODY, yaw, SYMMETRIC_FEET)
     # d(yaw)/dt = w_z whatever the yaw; at yaw 90 deg d(roll)/dt = w_y, d(pitch)/dt = -w_x.
-    np.testing.assert_allclose(a[srb.RPY, srb.OMEGA],
-                               [[0, 1, 0], [-1, 0, 0], [0, 0, 1]], atol=1e-6)
+    np.testing.assert_allclose(a[srb.RPY, srb.OMEGA], [[0, 1, 0], [-1, 0, 0], [0, 0, 1]], atol=1e-6)
     # A pure vertical force at the first foot: world torque (y f, -x f, 0), and the world
     # inertia at yaw 90 deg swaps the body's x and y inertias.
     r = np.asarray(SYMMETRIC_FEET[0])
@@ -55,9 +56,13 @@ def test_discretisation_matches_fine_euler_integration():
     feet = SYMMETRIC_FEET + jnp.asarray(rng.normal(0.0, 0.05, (4, 3)), jnp.float32)
     a, b = srb.continuous_dynamics(BODY, jnp.float32(0.7), feet)
     ad, bd = srb.discretise(a, b, CONFIG.dt)
-    x0 = srb.make_state(jnp.asarray(rng.normal(0, 0.1, 3)), jnp.asarray([0.1, -0.2, 0.27]),
-                        jnp.asarray(rng.normal(0, 0.5, 3)), jnp.asarray(rng.normal(0, 0.5, 3)),
-                        CONFIG.gravity)
+    x0 = srb.make_state(
+        jnp.asarray(rng.normal(0, 0.1, 3)),
+        jnp.asarray([0.1, -0.2, 0.27]),
+        jnp.asarray(rng.normal(0, 0.5, 3)),
+        jnp.asarray(rng.normal(0, 0.5, 3)),
+        CONFIG.gravity,
+    )
     f = jnp.asarray(rng.normal(0.0, 30.0, 12), jnp.float32)
     a64, b64 = np.asarray(a, np.float64), np.asarray(b, np.float64)
     x = np.asarray(x0, np.float64)
@@ -72,8 +77,13 @@ def test_discretisation_matches_fine_euler_integration():
 
 def test_condensed_matrices_match_rollout():
     rng = np.random.default_rng(4)
-    x0 = srb.make_state(jnp.zeros(3), jnp.array([0.0, 0.0, 0.27]), jnp.array([0.1, 0.0, 0.2]),
-                        jnp.array([0.2, 0.0, 0.0]), CONFIG.gravity)
+    x0 = srb.make_state(
+        jnp.zeros(3),
+        jnp.array([0.0, 0.0, 0.27]),
+        jnp.array([0.1, 0.0, 0.2]),
+        jnp.array([0.2, 0.0, 0.0]),
+        CONFIG.gravity,
+    )
     forces = jnp.asarray(rng.normal(0.0, 20.0, (CONFIG.horizon, 12)), jnp.float32)
     a, b = srb.continuous_dynamics(BODY, x0[srb.YAW], SYMMETRIC_FEET)
     aqp, bqp = srb.condense(*srb.discretise(a, b, CONFIG.dt), CONFIG.horizon)
@@ -83,21 +93,28 @@ def test_condensed_matrices_match_rollout():
 
 
 def test_reference_trajectory_integrates_command():
-    x0 = srb.make_state(jnp.array([0.1, -0.1, np.pi / 2]), jnp.array([1.0, 2.0, 0.2]),
-                        jnp.zeros(3), jnp.zeros(3), CONFIG.gravity)
+    x0 = srb.make_state(
+        jnp.array([0.1, -0.1, np.pi / 2]),
+        jnp.array([1.0, 2.0, 0.2]),
+        jnp.zeros(3),
+        jnp.zeros(3),
+        CONFIG.gravity,
+    )
     ref = srb.reference_trajectory(CONFIG, x0, jnp.array([0.4, 0.0, 0.0]), jnp.float32(0.27))
     # Facing +y, a forward command moves along +y at 0.4 m/s: 0.1 m after 10 x 0.025 s.
     np.testing.assert_allclose(ref[-1, srb.POS], [1.0, 2.1, 0.27], atol=1e-5)
     np.testing.assert_allclose(ref[:, srb.VEL], np.tile([0.0, 0.4, 0.0], (10, 1)), atol=1e-6)
     np.testing.assert_allclose(ref[:, 0:2], 0.0)
     turning = srb.reference_trajectory(CONFIG, x0, jnp.array([0.0, 0.0, 0.4]), jnp.float32(0.27))
-    np.testing.assert_allclose(turning[:, srb.YAW], np.pi / 2 + 0.4 * 0.025 * np.arange(1, 11),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        turning[:, srb.YAW], np.pi / 2 + 0.4 * 0.025 * np.arange(1, 11), rtol=1e-6
+    )
 
 
 def standing_qp(config, contacts):
-    x0 = srb.make_state(jnp.zeros(3), jnp.array([0.0, 0.0, 0.27]), jnp.zeros(3), jnp.zeros(3),
-                        config.gravity)
+    x0 = srb.make_state(
+        jnp.zeros(3), jnp.array([0.0, 0.0, 0.27]), jnp.zeros(3), jnp.zeros(3), config.gravity
+    )
     ref = srb.reference_trajectory(config, x0, jnp.zeros(3), jnp.float32(0.27))
     return srb.build_qp(config, BODY, x0, SYMMETRIC_FEET, contacts, ref)
 

@@ -60,8 +60,12 @@ def rollout(backend, params, boxes, commands, pushes):
         lateral = jnp.stack([-jnp.sin(yaw), jnp.cos(yaw)], -1) * push
         data = state.data.replace(qvel=state.data.qvel.at[:, 0:2].add(lateral))
         state, parts = jax.lax.scan(move, state.replace(data=data), jnp.stack([v] * SPLIT))
-        motion = parts.replace(pose=parts.pose[-1], fell=parts.fell.any(0),
-                               collided=parts.collided.any(0), invalid=parts.invalid.any(0))
+        motion = parts.replace(
+            pose=parts.pose[-1],
+            fell=parts.fell.any(0),
+            collided=parts.collided.any(0),
+            invalid=parts.invalid.any(0),
+        )
         return state, (motion, parts.pose[0])
 
     inputs = (jnp.arange(steps), jnp.swapaxes(commands, 0, 1))

@@ -21,8 +21,12 @@ def mpc_instance(seed: int) -> qp_lib.QP:
     schedule at a random phase (with random extra stance feet), a random velocity command."""
     r = np.random.default_rng(seed)
     x0 = srb.make_state(
-        jnp.asarray(r.normal(0.0, 0.1, 3)), jnp.asarray([0.0, 0.0, 0.27 + r.normal(0.0, 0.02)]),
-        jnp.asarray(r.normal(0.0, 0.3, 3)), jnp.asarray(r.normal(0.0, 0.3, 3)), CONFIG.gravity)
+        jnp.asarray(r.normal(0.0, 0.1, 3)),
+        jnp.asarray([0.0, 0.0, 0.27 + r.normal(0.0, 0.02)]),
+        jnp.asarray(r.normal(0.0, 0.3, 3)),
+        jnp.asarray(r.normal(0.0, 0.3, 3)),
+        CONFIG.gravity,
+    )
     feet = np.concatenate([HIP, np.full((4, 1), -0.27)], axis=1) + r.normal(0.0, 0.03, (4, 3))
     phase = (np.arange(CONFIG.horizon) + r.integers(0, 12)) % 12 < 7
     extra = r.random((CONFIG.horizon, 4)) < 0.2
@@ -30,8 +34,9 @@ def mpc_instance(seed: int) -> qp_lib.QP:
     contacts = np.where(pair_a, phase[:, None], ~phase[:, None]) | extra
     v_cmd = jnp.asarray(r.uniform(-0.3, 0.3, 3))
     x_ref = srb.reference_trajectory(CONFIG, x0, v_cmd, jnp.float32(0.27))
-    return srb.build_qp(CONFIG, BODY, x0, jnp.asarray(feet, jnp.float32),
-                        jnp.asarray(contacts), x_ref)
+    return srb.build_qp(
+        CONFIG, BODY, x0, jnp.asarray(feet, jnp.float32), jnp.asarray(contacts), x_ref
+    )
 
 
 def reference_solution(qp: qp_lib.QP) -> np.ndarray:
@@ -43,8 +48,9 @@ def reference_solution(qp: qp_lib.QP) -> np.ndarray:
     b = np.concatenate([upper[fu], -lower[fl]])
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    solver = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(p)), q, a_cone, b,
-                                    [clarabel.NonnegativeConeT(b.size)], settings)
+    solver = clarabel.DefaultSolver(
+        sparse.csc_matrix(np.triu(p)), q, a_cone, b, [clarabel.NonnegativeConeT(b.size)], settings
+    )
     sol = solver.solve()
     assert str(sol.status) == "Solved"
     return np.asarray(sol.x)
@@ -113,8 +119,9 @@ def test_infeasible_instance_is_flagged_and_finite(instances):
 def test_unbounded_and_nan_instances_are_flagged_and_finite():
     n, m = 4, 2
     # An LP unbounded below in x_3 and x_4 (no rows touch them).
-    unbounded = qp_lib.QP(P=jnp.zeros((n, n)), q=jnp.ones(n), A=jnp.eye(m, n),
-                          l=-jnp.ones(m), u=jnp.ones(m))
+    unbounded = qp_lib.QP(
+        P=jnp.zeros((n, n)), q=jnp.ones(n), A=jnp.eye(m, n), l=-jnp.ones(m), u=jnp.ones(m)
+    )
     with_nan = unbounded.replace(P=jnp.eye(n), q=jnp.full(n, jnp.nan))
     solve = jax.jit(lambda p: qp_lib.solve(qp_lib.ADMMConfig(), p))
     for qp in (unbounded, with_nan):
@@ -130,9 +137,13 @@ def box_qp() -> qp_lib.QP:
     Unconstrained optimum (2, -0.5); with x_2 = -x_1 the cost is x_1^2 - 2.5 x_1, minimised
     at x_1 = 1.25, which the first row clips to x = (1, -1), with multipliers y = (0.5, 0.5).
     """
-    return qp_lib.QP(P=jnp.eye(2), q=jnp.array([-2.0, 0.5]),
-                     A=jnp.array([[1.0, 0.0], [1.0, 1.0]]),
-                     l=jnp.array([-jnp.inf, 0.0]), u=jnp.array([1.0, 0.0]))
+    return qp_lib.QP(
+        P=jnp.eye(2),
+        q=jnp.array([-2.0, 0.5]),
+        A=jnp.array([[1.0, 0.0], [1.0, 1.0]]),
+        l=jnp.array([-jnp.inf, 0.0]),
+        u=jnp.array([1.0, 0.0]),
+    )
 
 
 def test_small_box_qp_solution_by_hand():
@@ -187,20 +198,27 @@ def test_solver_and_qp_build_products_run_in_full_float32(instances):
     # an ambient TF32 setting (conftest.py sets "highest" for the whole suite).
     highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
     qp = instances[0]
-    x0 = srb.make_state(jnp.zeros(3), jnp.array([0.0, 0.0, 0.27]), jnp.zeros(3), jnp.zeros(3),
-                        CONFIG.gravity)
+    x0 = srb.make_state(
+        jnp.zeros(3), jnp.array([0.0, 0.0, 0.27]), jnp.zeros(3), jnp.zeros(3), CONFIG.gravity
+    )
     feet = jnp.asarray(np.concatenate([HIP, np.full((4, 1), -0.27)], axis=1), jnp.float32)
     config = qp_lib.ADMMConfig(iterations=8, rho_updates=1)
     ambient = jax.default_matmul_precision("tensorfloat32")
     with ambient:
         traced = {
             "solve": jax.make_jaxpr(lambda q: qp_lib.solve(config, q))(qp),
-            "solve_batch": jax.make_jaxpr(
-                lambda q: qp_lib.solve_batch(config, q))(stack([qp, qp])),
+            "solve_batch": jax.make_jaxpr(lambda q: qp_lib.solve_batch(config, q))(stack([qp, qp])),
             "violation": jax.make_jaxpr(lambda q: q.violation(q.q))(qp),
-            "build_qp": jax.make_jaxpr(lambda x: srb.build_qp(
-                CONFIG, BODY, x, feet, jnp.ones((CONFIG.horizon, 4)),
-                jnp.tile(x, (CONFIG.horizon, 1))))(x0),
+            "build_qp": jax.make_jaxpr(
+                lambda x: srb.build_qp(
+                    CONFIG,
+                    BODY,
+                    x,
+                    feet,
+                    jnp.ones((CONFIG.horizon, 4)),
+                    jnp.tile(x, (CONFIG.horizon, 1)),
+                )
+            )(x0),
         }
         # The walker does see the ambient precision elsewhere.
         plain = list(_dot_precisions(jax.make_jaxpr(lambda q: q.A @ q.q)(qp).jaxpr))

@@ -14,8 +14,26 @@ def analysed(tmp_path_factory):
     """A synthetic log with a hidden latency on vx and its analysis."""
     d = tmp_path_factory.mktemp("cli")
     log = d / "log.csv"
-    assert main(["synth", "--effect", "latency:vx:steps=2", "--out", str(log), "--seed", "3",
-                 "--episodes", "14", "--steps", "40", "--base", "coupled"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--effect",
+                "latency:vx:steps=2",
+                "--out",
+                str(log),
+                "--seed",
+                "3",
+                "--episodes",
+                "14",
+                "--steps",
+                "40",
+                "--base",
+                "coupled",
+            ]
+        )
+        == 0
+    )
     assert main(["analyze", str(log), "--out", str(d / "rep"), "--base", "coupled"]) == 0
     return d
 
@@ -23,15 +41,27 @@ def analysed(tmp_path_factory):
 def test_report_files_and_keys(analysed):
     rep = analysed / "rep"
     names = {p.name for p in rep.iterdir()}
-    assert {"report.json", "report.md", "model.json", "residual_vs_command.png",
-            "residual_qq.png", "residual_lag_corr.png"} <= names
+    assert {
+        "report.json",
+        "report.md",
+        "model.json",
+        "residual_vs_command.png",
+        "residual_qq.png",
+        "residual_lag_corr.png",
+    } <= names
     report = json.loads((rep / "report.json").read_text())
     assert [(e["name"], e["axis"]) for e in report["effects"]] == [("latency", "vx")]
     assert report["effects"][0]["params"]["steps"] == 2
     assert set(report["effects"][0]) == {"name", "axis", "params", "evidence"}
     h = report["heldout"]
-    for key in ("base_nll", "extended_nll", "base_rmse", "extended_rmse",
-                "base_pose_error_m", "extended_pose_error_m"):
+    for key in (
+        "base_nll",
+        "extended_nll",
+        "base_rmse",
+        "extended_rmse",
+        "base_pose_error_m",
+        "extended_pose_error_m",
+    ):
         assert isinstance(h[key], float)
     assert h["extended_nll"] < h["base_nll"] and h["extended_rmse"] < h["base_rmse"]
     assert "latency" in (rep / "report.md").read_text()
@@ -43,8 +73,19 @@ def test_report_files_and_keys(analysed):
 
 def test_extended_model_as_base_leaves_nothing_to_find(analysed, capsys):
     out = analysed / "again"
-    assert main(["analyze", str(analysed / "log.csv"), "--out", str(out),
-                 "--base", str(analysed / "rep" / "model.json")]) == 0
+    assert (
+        main(
+            [
+                "analyze",
+                str(analysed / "log.csv"),
+                "--out",
+                str(out),
+                "--base",
+                str(analysed / "rep" / "model.json"),
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "report.json").read_text())["effects"] == []
 
 

@@ -16,7 +16,7 @@ def test_piecewise_commands_hold_and_stay_within_limits():
     assert np.all(np.abs(cmd) <= np.asarray(LIMITS) + 1e-6)
     # Held for 3 steps: steps 0-2, 3-5, 6-8 equal; the last segment is cut to one step.
     for a, b in ((0, 3), (3, 6), (6, 9)):
-        assert np.all(cmd[:, a:b] == cmd[:, a:a + 1])
+        assert np.all(cmd[:, a:b] == cmd[:, a : a + 1])
     assert np.any(cmd[:, 2] != cmd[:, 3])
     zero = (cmd[:, ::3] == 0.0).mean()
     assert 0.15 < zero < 0.35, f"zero-axis share {zero:.2f}, expected about 0.25"
@@ -31,9 +31,7 @@ def test_valid_mask_ends_each_episode_before_its_first_fall_or_nan():
     fell = np.array([[0, 0, 1, 0], [0, 0, 0, 0], [1, 0, 0, 0]], bool)
     invalid = np.array([[0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0]], bool)
     mask = collect.valid_mask(fell, invalid)
-    np.testing.assert_array_equal(
-        mask, [[1, 1, 0, 0], [1, 1, 1, 0], [0, 0, 0, 0]]
-    )
+    np.testing.assert_array_equal(mask, [[1, 1, 0, 0], [1, 1, 1, 0], [0, 0, 0, 0]])
 
 
 @pytest.mark.parametrize("kwargs", [dict(steps=1), dict(p_zero=1.5), dict(hold=0)])

@@ -33,7 +33,7 @@ MEAN_EFFECTS = {"bias", "scale", "coupling", "latency", "lag", "deadband", "satu
 def assert_recovered(spec, found):
     """The found effect's parameters match the hidden spec within TOLERANCE."""
     if spec.name == "coupling":
-        (hidden_key, value), = spec.params.items()
+        ((hidden_key, value),) = spec.params.items()
         assert found.params[hidden_key] == pytest.approx(value, abs=0.05)
         assert len(found.params) == 4
         assert all(abs(v) < 0.05 for k, v in found.params.items() if k != hidden_key)
@@ -77,8 +77,15 @@ def test_each_effect_more_seeds(name, seed, coupled):
     check_blind([name], seed=seed, coupled=coupled)
 
 
-@pytest.mark.parametrize("names", [("latency", "heteroscedastic"), ("saturation", "bias"),
-                                   ("coupling", "lag"), ("deadband", "heavy_tail")])
+@pytest.mark.parametrize(
+    "names",
+    [
+        ("latency", "heteroscedastic"),
+        ("saturation", "bias"),
+        ("coupling", "lag"),
+        ("deadband", "heavy_tail"),
+    ],
+)
 def test_two_effects_on_different_axes(names, coupled):
     check_blind(list(names), seed=3, coupled=coupled)
 
@@ -97,8 +104,7 @@ def test_two_effects_on_one_axis(coupled):
     """A deadband and a gain error on the same axis, both found with their parameters."""
     from legnav_jax.discrepancy import EffectSpec
 
-    specs = [EffectSpec("deadband", 2, {"threshold": 0.15}),
-             EffectSpec("scale", 2, {"gain": 0.8})]
+    specs = [EffectSpec("deadband", 2, {"threshold": 0.15}), EffectSpec("scale", 2, {"gain": 0.8})]
     log, _ = make_log(specs, seed=4)
     result = analyze(log, coupled)
     found = {(e.name, e.axis): e for e in result.diagnosis.effects}

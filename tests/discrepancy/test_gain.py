@@ -23,9 +23,16 @@ def test_integrate_matches_the_kinematic_backend_and_inverts():
     twist = rng.uniform(-0.5, 0.5, (4, 6, 3))
     poses = integrate(twist, 0.7)
     for i in range(6):
-        expected = np.stack([np.asarray(integrate_twist(jnp.asarray(poses[n, i]),
-                                                        jnp.asarray(twist[n, i]),
-                                                        jnp.asarray(0.7))) for n in range(4)])
+        expected = np.stack(
+            [
+                np.asarray(
+                    integrate_twist(
+                        jnp.asarray(poses[n, i]), jnp.asarray(twist[n, i]), jnp.asarray(0.7)
+                    )
+                )
+                for n in range(4)
+            ]
+        )
         d = poses[:, i + 1] - expected
         d[:, 2] = np.angle(np.exp(1j * d[:, 2]))
         np.testing.assert_allclose(d, 0.0, atol=1e-5)
@@ -56,8 +63,7 @@ def test_pose_error_of_a_perfect_model_is_zero_and_a_biased_one_is_not():
 def test_nll_per_step_of_a_gaussian_by_hand():
     """Residuals all 0 under std (0.1, 0.2, 0.4): NLL = sum of log(sqrt(2 pi) std)."""
     cmd = np.full((2, 5, 3), 0.3)
-    model = ExtendedModel(vx=AxisParams(std0=0.1), vy=AxisParams(std0=0.2),
-                          wz=AxisParams(std0=0.4))
+    model = ExtendedModel(vx=AxisParams(std0=0.1), vy=AxisParams(std0=0.2), wz=AxisParams(std0=0.4))
     s = scores(model, log_from_arrays(cmd, cmd, 1.0))
     expected = sum(math.log(math.sqrt(2 * math.pi) * sd) for sd in (0.1, 0.2, 0.4))
     assert s["nll"] == pytest.approx(expected) and s["rmse"] == 0.0

@@ -15,8 +15,11 @@ SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "kin2dyn_summary.
 
 
 def _report(success: float, n: int, fell: float | None) -> dict:
-    metrics = {"success": {"mean": success, "n": n}, "spl": {"mean": success / 2, "n": n},
-               "collisions": {"mean": 3.0, "n": n}}
+    metrics = {
+        "success": {"mean": success, "n": n},
+        "spl": {"mean": success / 2, "n": n},
+        "collisions": {"mean": 3.0, "n": n},
+    }
     if fell is not None:
         metrics["fell"] = {"mean": fell, "n": n}
     return {"metrics": metrics}
@@ -29,8 +32,13 @@ def test_summary_pools_training_seeds_with_wilson_intervals(tmp_path):
         run.mkdir()
         (run / "eval_kinematic.json").write_text(json.dumps(_report(rate, 20, 0.0)))
         (run / "eval_dynamic.json").write_text(json.dumps(_report(rate - 0.1, 20, 0.25)))
-    out = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "2"],
-                         capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tmp_path), "2"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     base = summary["base/dynamic"]["success"]
@@ -50,19 +58,30 @@ def test_summary_takes_the_variants_named(tmp_path):
         run.mkdir()
         for sim in ("kinematic", "dynamic"):
             (run / f"eval_{sim}.json").write_text(json.dumps(_report(rate, 20, 0.1)))
-    out = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "1", "base", "contact"],
-                         capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tmp_path), "1", "base", "contact"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary) == {f"{m}/{s}" for m in ("base", "contact")
-                            for s in ("kinematic", "dynamic")}
+    assert set(summary) == {
+        f"{m}/{s}" for m in ("base", "contact") for s in ("kinematic", "dynamic")
+    }
     assert summary["contact/dynamic"]["success"]["mean"] == pytest.approx(0.75)
     assert (tmp_path / "summary.png").exists()
 
 
 def test_summary_names_missing_reports(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "1"],
-                         capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tmp_path), "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert out.returncode != 0 and "missing eval reports" in out.stderr
 
 

@@ -118,8 +118,10 @@ def test_log_from_arrays_checks_masks_and_values():
 def test_a_robot_that_hardly_turns_is_not_a_unit_error(tmp_path):
     """wz about 0.02 * cmd_wz plus noise: 1 / ratio is near 57, but wz does not follow."""
     rng = np.random.default_rng(0)
-    rows = [f"a,{i},0.3,0,{c},0.3,0,{0.02 * c + 0.01 * rng.standard_normal()}"
-            for i, c in enumerate(rng.uniform(-0.5, 0.5, 30))]
+    rows = [
+        f"a,{i},0.3,0,{c},0.3,0,{0.02 * c + 0.01 * rng.standard_normal()}"
+        for i, c in enumerate(rng.uniform(-0.5, 0.5, 30))
+    ]
     assert read_log(write(tmp_path, rows)).steps == 30
 
 

@@ -20,8 +20,9 @@ BATCH, STEPS = 256, 40
 
 def quiet(model: ExtendedModel) -> ExtendedModel:
     """``model`` with its noise off (its mean response only)."""
-    return ExtendedModel.from_axes(tuple(
-        dataclasses.replace(p, std0=0.0, slope=0.0) for p in model.axes), model.dt)
+    return ExtendedModel.from_axes(
+        tuple(dataclasses.replace(p, std0=0.0, slope=0.0) for p in model.axes), model.dt
+    )
 
 
 def run_batch(model, cmds, seed=0):
@@ -113,11 +114,12 @@ def test_noise_statistics_heteroscedastic_and_heavy_tail(cmds):
     np.testing.assert_allclose(err[slow, 0].std(), 0.05 + 0.4 * speed[slow, 0].mean(), rtol=0.1)
     np.testing.assert_allclose(err[fast, 0].std(), 0.05 + 0.4 * speed[fast, 0].mean(), rtol=0.1)
     # Scaled by the model's own noise scale the errors are unit Gaussian.
-    np.testing.assert_allclose((err[:, 0] / predict_scale(model, big).reshape(-1, 3)[:, 0]).std(),
-                               1.0, rtol=0.03)
+    np.testing.assert_allclose(
+        (err[:, 0] / predict_scale(model, big).reshape(-1, 3)[:, 0]).std(), 1.0, rtol=0.03
+    )
     # t(3) has excess kurtosis (infinite in theory); a Gaussian has 0.
     z = err[:, 2] / 0.05
-    assert np.mean(z ** 4) / np.mean(z ** 2) ** 2 - 3.0 > 2.0
+    assert np.mean(z**4) / np.mean(z**2) ** 2 - 3.0 > 2.0
     assert np.mean(np.abs(z) > 5.0) > 100 * 5.7e-7  # Gaussian tail mass beyond 5 sigma
 
 
@@ -156,7 +158,9 @@ axis_params = st.builds(
 @settings(max_examples=40, deadline=None)
 @given(axes=st.tuples(axis_params, axis_params, axis_params), c=st.tuples(finite, finite))
 def test_any_model_survives_a_json_round_trip(axes, c):
-    axes = tuple(dataclasses.replace(p, coupling=tuple(
-        0.0 if b == a else c[b > a] for b in range(3))) for a, p in enumerate(axes))
+    axes = tuple(
+        dataclasses.replace(p, coupling=tuple(0.0 if b == a else c[b > a] for b in range(3)))
+        for a, p in enumerate(axes)
+    )
     model = ExtendedModel.from_axes(axes, 1.0)
     assert ExtendedModel.from_dict(json.loads(json.dumps(model.to_dict()))) == model

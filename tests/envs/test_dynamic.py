@@ -37,12 +37,14 @@ def spot():
 
 
 def test_ramp_command_limits_the_change_per_axis():
-    v = dynamic.ramp_command(jnp.array([0.5, 0.0, 0.1]), jnp.array([-0.5, 0.02, 0.1]),
-                             jnp.array([0.04, 0.04, 0.06]))
+    v = dynamic.ramp_command(
+        jnp.array([0.5, 0.0, 0.1]), jnp.array([-0.5, 0.02, 0.1]), jnp.array([0.04, 0.04, 0.06])
+    )
     np.testing.assert_allclose(v, [0.46, 0.02, 0.1], atol=1e-7)
     # Ticks of 0.02 s at 1 m/s^2: a full reversal of Spot's 0.5 m/s takes 50 ticks (1 s).
-    step = jax.jit(lambda v, _: (dynamic.ramp_command(v, -0.5 * jnp.ones(3), 0.02 * jnp.ones(3)),
-                                 v))
+    step = jax.jit(
+        lambda v, _: (dynamic.ramp_command(v, -0.5 * jnp.ones(3), 0.02 * jnp.ones(3)), v)
+    )
     _, path = jax.lax.scan(step, 0.5 * jnp.ones(3), None, length=51)
     assert np.all(np.diff(np.asarray(path[:, 0])) <= 0.0)
     assert float(path[49, 0]) > -0.5 + 1e-3 and float(path[50, 0]) == pytest.approx(-0.5)
@@ -136,13 +138,13 @@ def test_friction_and_payload_hooks_reach_the_model(spot):
 
 def test_without_walls_the_hooks_still_apply_and_wall_slots_stay_put():
     backend = dynamic.make("a1", "raibert", dynamic.DynamicConfig(walls=False))
-    params = backend.default_params().replace(friction=jnp.float32(0.5),
-                                               payload=jnp.float32(3.0))
+    params = backend.default_params().replace(friction=jnp.float32(0.5), payload=jnp.float32(3.0))
     model = backend._model(params, _boxes((0.2, -1.0, 0.4, 1.0)), jnp.zeros(2))
     m = backend.mj_model
     ids, trunk, walls = backend.friction_ids, backend.trunk_id, backend.wall_ids
-    np.testing.assert_allclose(model.geom_friction[ids, 0], 0.5 * m.geom_friction[ids, 0],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        model.geom_friction[ids, 0], 0.5 * m.geom_friction[ids, 0], rtol=1e-6
+    )
     np.testing.assert_allclose(model.body_mass[trunk], m.body_mass[trunk] + 3.0, rtol=1e-6)
     # No slot is moved onto the box in reach: they collide with nothing anyway.
     np.testing.assert_allclose(model.geom_pos[walls], m.geom_pos[walls])
@@ -206,7 +208,8 @@ def test_walls_option_decides_whether_wall_slots_collide(walls):
     touching = [c for c in d.contact[: d.ncon] if slot in c.geom]
     assert bool(touching) == walls
     assert backend.config.walls == walls and len(backend.wall_ids) == len(
-        dynamic.make("a1", "raibert").wall_ids)
+        dynamic.make("a1", "raibert").wall_ids
+    )
 
 
 def test_terrain_hook_builds_a_height_field_and_writes_its_heights():

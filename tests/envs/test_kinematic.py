@@ -35,11 +35,13 @@ def test_integrate_twist_straight_line_and_pure_rotation():
     pose = jnp.array([0.0, 0.0, jnp.pi / 2])
     np.testing.assert_allclose(
         integrate_twist(pose, jnp.array([0.5, 0.0, 0.0]), jnp.asarray(2.0)),
-        [0.0, 1.0, np.pi / 2], atol=1e-6,
+        [0.0, 1.0, np.pi / 2],
+        atol=1e-6,
     )
     np.testing.assert_allclose(
         integrate_twist(pose, jnp.array([0.0, 0.0, 0.3]), jnp.asarray(1.0)),
-        [0.0, 0.0, np.pi / 2 + 0.3], atol=1e-6,
+        [0.0, 0.0, np.pi / 2 + 0.3],
+        atol=1e-6,
     )
 
 
@@ -103,8 +105,12 @@ def test_fall_on_collision_leaves_the_actuation_draws_alone():
     falling = KinematicBackend(footprint=SPOT.footprint, actuation=coupled, fall_on_collision=1.0)
     for start in ([1.0, 1.0, 0.0], [5.0, 1.0, 0.0]):
         key = jax.random.key(7)
-        moves = [b.move(None, b.init(None, key, ROOM, jnp.array(start)),
-                        jnp.array([0.5, 0.1, 0.2]), key)[1] for b in (plain, falling)]
+        moves = [
+            b.move(
+                None, b.init(None, key, ROOM, jnp.array(start)), jnp.array([0.5, 0.1, 0.2]), key
+            )[1]
+            for b in (plain, falling)
+        ]
         np.testing.assert_array_equal(moves[0].pose, moves[1].pose)
         assert bool(moves[1].collided) == (start[0] == 5.0)
         assert bool(moves[1].fell) == bool(moves[1].collided) and not bool(moves[0].fell)
@@ -161,9 +167,7 @@ def rollout():
 
 @settings(max_examples=25, deadline=None)
 @given(
-    actions=st.lists(
-        st.tuples(*[st.floats(-1, 1, width=32)] * 3), min_size=40, max_size=40
-    ),
+    actions=st.lists(st.tuples(*[st.floats(-1, 1, width=32)] * 3), min_size=40, max_size=40),
     seed=st.integers(0, 2**16),
 )
 def test_random_actions_never_penetrate(rollout, actions, seed):

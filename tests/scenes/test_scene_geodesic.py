@@ -50,8 +50,12 @@ def visibility_distance(boxes, start, goal):
 def _walls(width, depth, t=0.1):
     # Thick outer walls reaching past the extent and overlapping at the corners, so the
     # visibility graph (which knows only boxes) sees no slit between touching boxes.
-    return [(-1, -1, width + 1, t), (-1, depth - t, width + 1, depth + 1),
-            (-1, -1, t, depth + 1), (width - t, -1, width + 1, depth + 1)]
+    return [
+        (-1, -1, width + 1, t),
+        (-1, depth - t, width + 1, depth + 1),
+        (-1, -1, t, depth + 1),
+        (width - t, -1, width + 1, depth + 1),
+    ]
 
 
 # An L-shaped corridor, 1.4 m wide, around a block filling the room's upper right.

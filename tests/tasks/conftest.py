@@ -12,9 +12,7 @@ from legnav_jax.tasks.pointnav import NavParams, PointNavConfig, make_env
 
 # An 8 m x 3 m corridor with 0.1 m walls.
 CORRIDOR = Layout(
-    boxes=np.array(
-        [[0, 0, 8, 0.1], [0, 2.9, 8, 3], [0, 0, 0.1, 3], [7.9, 0, 8, 3]], np.float32
-    ),
+    boxes=np.array([[0, 0, 8, 0.1], [0, 2.9, 8, 3], [0, 0, 0.1, 3], [7.9, 0, 8, 3]], np.float32),
     extent=(8.0, 3.0),
     seed=0,
 )
