@@ -27,27 +27,22 @@ import numpy as np
 
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
+from legnav_jax.agents import acting
 
 
-def trace(config, env, env_params, policy, episodes, key):
+def trace(env, agent, env_params, agent_params, episodes, key):
     """Per-step [T, E] collision counts, fall flags and 'still running' masks."""
-    carry, step_key = eval_lib.start_episodes(config.ppo, env, env_params, episodes, key)
-    step = functools.partial(
-        eval_lib.eval_step,
-        config.ppo,
-        env,
-        False,
-        env_params,
-        policy["params"],
-        policy["obs_stats"],
+    act = agent.make_policy(env_params, agent_params)
+    carry, step_key = acting.start_episodes(
+        env, env_params, agent.initial_carry(episodes.shape[0]), episodes, key
     )
 
     def body(carry, k):
-        new, _ = step(carry, k)
-        m = new.env_state.metrics
+        new = acting.episode_step(env, env_params, act, False, carry, k)
+        m = new.actor.env_state.metrics
         return new, (m.collisions, m.fell, ~carry.finished)
 
-    _, out = jax.lax.scan(body, carry, jax.random.split(step_key, eval_lib.max_steps(env)))
+    _, out = jax.lax.scan(body, carry, jax.random.split(step_key, env.max_steps))
     return out
 
 
@@ -97,10 +92,10 @@ def main() -> None:
     trained = eval_lib.read_trained_config(args.checkpoint)
     config = dataclasses.replace(trained, sim="dynamic", controller=args.controller)
     env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
-    policy, _ = eval_lib.restore_policy(args.checkpoint, None, config.ppo, env, env_params)
-    episodes = eval_lib.episode_subset(eval_lib.num_episodes(env, env_params), args.num_episodes)
-    out = jax.jit(functools.partial(trace, config, env))(
-        env_params, policy, episodes, jax.random.PRNGKey(args.seed)
+    agent, _ = eval_lib.restore_policy(args.checkpoint, None, config, env, env_params)
+    episodes = eval_lib.episode_subset(env.num_episodes(env_params), args.num_episodes)
+    out = jax.jit(functools.partial(trace, env, agent))(
+        env_params, agent.params, episodes, jax.random.PRNGKey(args.seed)
     )
     collisions, fell, active = (np.asarray(x) for x in out)
     result = {

@@ -4,7 +4,7 @@
         [--num-scenes N] [--guide-margin M] [--out RESULT.json]
 
 Runs every episode of the first ``--num-scenes`` val scenes (default all 110, 1,100
-episodes) once with the scripted oracle (``legnav_jax.tasks.oracle``), all in parallel
+episodes) once with the scripted oracle (``legnav_jax.planners.oracle``), all in parallel
 and without actuation noise, and prints success, SPL, falls, collision steps and episode
 length; ``--out`` also writes them as JSON, with the device that ran them. The oracle
 follows the task's geodesic field, or, with ``--guide-margin M``, a field with M m more
@@ -21,10 +21,8 @@ import numpy as np
 
 from legnav_jax import robots
 from legnav_jax.bench.common import write_result
-from legnav_jax.tasks.oracle import guide_fields, run_episodes
+from legnav_jax.planners.oracle import GUIDE_MARGINS, guide_fields, run_episodes
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
-
-SPOT_GUIDE_MARGIN = 0.1  # m
 
 
 def main(argv=None) -> None:
@@ -37,7 +35,7 @@ def main(argv=None) -> None:
         "--guide-margin",
         type=float,
         default=None,
-        help=f"m; default {SPOT_GUIDE_MARGIN} for Spot, 0 for the others",
+        help=f"m; default {GUIDE_MARGINS} by robot, 0 for the others",
     )
     parser.add_argument("--out", type=Path, default=None, help="JSON result file")
     args = parser.parse_args(argv)
@@ -45,7 +43,7 @@ def main(argv=None) -> None:
         parser.error(f"--num-scenes must be >= 1, got {args.num_scenes}")
     margin = args.guide_margin
     if margin is None:
-        margin = SPOT_GUIDE_MARGIN if args.robot == "spot" else 0.0
+        margin = GUIDE_MARGINS.get(args.robot, 0.0)
     if margin < 0:
         parser.error(f"--guide-margin must be >= 0 m, got {margin}")
 

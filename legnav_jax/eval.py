@@ -1,11 +1,13 @@
-"""``python -m legnav_jax.eval``: success, SPL and collisions of a trained policy.
+"""``python -m legnav_jax.eval``: success, SPL and collisions of a trained policy or planner.
 
     python -m legnav_jax.eval --checkpoint runs/NAME [--sim dynamic --noise coupled
         --controller raibert] [--split val] [--seeds 3]
+    python -m legnav_jax.eval --planner oracle [--robot spot --sim dynamic]
 
 Every episode of the split is run exactly once per seed, all in parallel, with actions
 sampled from the policy (Habitat's default; ``--deterministic`` takes the mean action).
-The recurrent core starts from zero. The simulator may differ
+The recurrent core starts from zero. A registered planner (``--planner``) runs through
+the same loop (:func:`legnav_jax.agents.acting.evaluate`). The simulator may differ
 from the one trained in (``--sim``, ``--noise``, ``--controller``), which is how the
 sim2sim transfer numbers are measured. Seeds change the sampled actions and the
 simulator's randomness (actuation noise, the MJX backend). The report holds means with
@@ -28,10 +30,12 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
 from legnav_jax import train
-from legnav_jax.agents import checkpoint, networks, normalize, ppo
+from legnav_jax.agents import acting, checkpoint, networks, policy, ppo
+from legnav_jax.envs.factors import RANDOMIZATIONS
+from legnav_jax.planners import registry as planner_registry
+from legnav_jax.tasks import registry as env_registry
 
 REPORTED = ("success", "spl", "collisions", "episode_length", "episode_return")
 """Episode metrics that the report summarises."""
@@ -44,68 +48,16 @@ Z_95 = 1.959964
 """Two-sided 95% quantile of the standard normal."""
 
 
-@struct.dataclass
-class EvalCarry:
-    """Carry of the evaluation scan over steps (arrays [E, ...])."""
+def make_evaluator(env: Any, agent: policy.Agent, deterministic: bool):
+    """Jitted ``(env_params, agent_params, episodes [E], key) -> metrics [E]``: the
+    episodes run once with ``agent``'s policy (:func:`legnav_jax.agents.acting.evaluate`)."""
 
-    env_state: Any
-    core: networks.CoreState
-    start: jax.Array
-    finished: jax.Array
-    result: Any
+    def run(env_params, agent_params, episodes, key):
+        act = agent.make_policy(env_params, agent_params)
+        carry = agent.initial_carry(episodes.shape[0])
+        return acting.evaluate(env, env_params, act, carry, episodes, key, deterministic)
 
-
-def max_steps(env: Any) -> int:
-    """The env's episode step limit (PointNav: the robot's; the toy env: its config's)."""
-    robot = getattr(env, "robot", None)
-    return robot.nav.max_steps if robot is not None else env.max_steps
-
-
-def num_episodes(env: Any, params: Any) -> int:
-    """Number of fixed episodes ``reset_to`` accepts (PointNav: the split's)."""
-    episodes = getattr(params, "episodes", None)
-    return episodes.num_episodes if episodes is not None else env.num_episodes(params)
-
-
-def eval_step(
-    config: ppo.PPOConfig,
-    env: Any,
-    deterministic: bool,
-    env_params: Any,
-    policy_params: Any,
-    obs_stats: normalize.RunningStats,
-    carry: EvalCarry,
-    key: jax.Array,
-) -> tuple[EvalCarry, None]:
-    """One step of every episode; records metrics at each episode's end.
-
-    Actions are the policy mean when ``deterministic``, else sampled with per-episode
-    keys folded from ``key``.
-    """
-    model = ppo.make_model(config, env.action_size)
-    obs = normalize.normalize(obs_stats, carry.env_state.obs, config.obs_clip)
-    core, out = model.apply(policy_params, carry.core, obs, carry.start)
-    action = out.mean
-    if not deterministic:
-        keys = jax.random.split(key, action.shape[0])
-        noise = jax.vmap(lambda k: jax.random.normal(k, out.log_std.shape))(keys)
-        action = action + jnp.exp(out.log_std) * noise
-    action = jnp.clip(action, -1.0, 1.0)
-    state = jax.vmap(env.step, in_axes=(None, 0, 0))(env_params, carry.env_state, action)
-    ends = state.done & ~carry.finished
-
-    def keep_first(new: jax.Array, old: jax.Array) -> jax.Array:
-        mask = ends.reshape(ends.shape + (1,) * (new.ndim - 1))
-        return jnp.where(mask, new, old)
-
-    result = jax.tree_util.tree_map(keep_first, state.metrics, carry.result)
-    return EvalCarry(
-        env_state=state,
-        core=core,
-        start=jnp.zeros_like(carry.start),
-        finished=carry.finished | state.done,
-        result=result,
-    ), None
+    return jax.jit(run)
 
 
 def read_trained_config(run_dir: str | Path, iteration: int | None = None) -> train.TrainConfig:
@@ -124,71 +76,32 @@ def read_trained_config(run_dir: str | Path, iteration: int | None = None) -> tr
 
 
 def restore_policy(
-    run_dir: str | Path, iteration: int | None, config: ppo.PPOConfig, env: Any, env_params: Any
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """({"params", "obs_stats"}, checkpoint meta) of a run, shaped for ``env``."""
+    run_dir: str | Path,
+    iteration: int | None,
+    config: train.TrainConfig,
+    env: Any,
+    env_params: Any,
+) -> tuple[policy.Agent, dict[str, Any]]:
+    """A run's policy (its checkpoint's parameters and observation statistics), shaped
+    for ``env``, and the checkpoint's meta."""
+    network = networks.make_network(config.network, env.action_size)
     shapes = jax.eval_shape(
-        functools.partial(ppo.init_train_state, config, env),
+        functools.partial(ppo.init_train_state, config.ppo, env, network),
         env_params,
         jax.random.PRNGKey(0),
     )
     ckpt = checkpoint.Checkpointer(run_dir)
-    policy, meta = ckpt.restore_subset(
+    restored, meta = ckpt.restore_subset(
         {"params": shapes.params, "obs_stats": shapes.obs_stats}, iteration
     )
     ckpt.close()
-    return policy, meta
-
-
-def start_episodes(
-    config: ppo.PPOConfig, env: Any, env_params: Any, episodes: jax.Array, key: jax.Array
-) -> tuple[EvalCarry, jax.Array]:
-    """The evaluation carry at the start of ``episodes`` ([E] int32), and the key of the steps.
-
-    Each episode's reset key is folded from its index, so an episode starts the same
-    whichever subset it is evaluated in.
-    """
-    reset_key, step_key = jax.random.split(key)
-    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
-    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
-    num = episodes.shape[0]
-    carry = EvalCarry(
-        env_state=state,
-        core=networks.initial_core(config.network, num),
-        start=jnp.ones(num, bool),
-        finished=jnp.zeros(num, bool),
-        result=state.metrics,
+    make_policy = policy.make_inference_fn(network, config.ppo.obs_clip)
+    agent = policy.Agent(
+        params=restored,
+        make_policy=lambda env_params, p: make_policy(p["params"], p["obs_stats"]),
+        initial_carry=functools.partial(policy.initial_carry, network),
     )
-    return carry, step_key
-
-
-def evaluate_episodes(
-    config: ppo.PPOConfig,
-    env: Any,
-    deterministic: bool,
-    env_params: Any,
-    policy_params: Any,
-    obs_stats: normalize.RunningStats,
-    episodes: jax.Array,
-    key: jax.Array,
-) -> Any:
-    """Runs ``episodes`` ([E] int32 indices) to their end; returns their final metrics.
-
-    An episode that has not ended after the robot's step limit (which ends every
-    PointNav episode) reports its metrics at the limit.
-    """
-    carry, step_key = start_episodes(config, env, env_params, episodes, key)
-    step = functools.partial(
-        eval_step, config, env, deterministic, env_params, policy_params, obs_stats
-    )
-    carry, _ = jax.lax.scan(step, carry, jax.random.split(step_key, max_steps(env)))
-    unfinished = ~carry.finished
-
-    def fill(last: jax.Array, recorded: jax.Array) -> jax.Array:
-        mask = unfinished.reshape(unfinished.shape + (1,) * (last.ndim - 1))
-        return jnp.where(mask, last, recorded)
-
-    return jax.tree_util.tree_map(fill, carry.env_state.metrics, carry.result)
+    return agent, meta
 
 
 def episode_subset(total: int, count: int | None) -> jax.Array:
@@ -253,11 +166,24 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m legnav_jax.eval", description=__doc__.split("\n")[0]
     )
-    p.add_argument("--checkpoint", required=True, help="run directory (holds checkpoints/)")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--checkpoint", help="run directory (holds checkpoints/)")
+    which.add_argument(
+        "--planner",
+        choices=planner_registry.names(),
+        help="evaluate a scripted planner instead of a trained policy",
+    )
     p.add_argument("--iteration", type=int, help="checkpoint iteration (default newest)")
+    p.add_argument("--robot", help="--planner: the robot (default spot)")
     p.add_argument("--sim", help="simulator to evaluate in (default: the training one)")
     p.add_argument("--noise", help="actuation noise (default: the training one)")
     p.add_argument("--controller", help="low-level controller (default: the training one)")
+    p.add_argument(
+        "--randomize",
+        dest="randomization",
+        choices=tuple(RANDOMIZATIONS),
+        help="dynamic sim: environment factors drawn at every reset (default: the training ones)",
+    )
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     p.add_argument(
@@ -271,51 +197,70 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="take the policy's mean action instead of sampling",
     )
-    p.add_argument("--out", help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json)")
+    p.add_argument(
+        "--out",
+        help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json; --planner: "
+        "runs/eval_<planner>_<robot>_<split>_<sim>_<noise>.json)",
+    )
     return p
 
 
+_SIM_FLAGS = ("sim", "noise", "controller", "randomization")
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Evaluates the checkpoint the arguments name; returns the JSON report."""
+    """Evaluates the checkpoint or planner the arguments name; returns the JSON report."""
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-    trained = read_trained_config(args.checkpoint, args.iteration)
-    overrides = {k: getattr(args, k) for k in ("sim", "noise", "controller")}
-    config = dataclasses.replace(trained, **{k: v for k, v in overrides.items() if v})
-    env, env_params = train.make_env(config, split=args.split, num_scenes=args.num_scenes)
-    policy, meta = restore_policy(args.checkpoint, args.iteration, config.ppo, env, env_params)
+    overrides = {k: getattr(args, k) for k in _SIM_FLAGS if getattr(args, k)}
+    if args.planner:
+        trained = None
+        config = train.TrainConfig(robot=args.robot or train.TrainConfig.robot, **overrides)
+    else:
+        if args.robot:
+            raise ValueError("--robot is for --planner; a checkpoint evaluates its own robot")
+        trained = read_trained_config(args.checkpoint, args.iteration)
+        config = dataclasses.replace(trained, **overrides)
+    env, env_params = env_registry.make(config.env, config, args.split, args.num_scenes)
+    if args.planner:
+        agent, iteration = planner_registry.make(args.planner, env, env_params), None
+    else:
+        agent, meta = restore_policy(args.checkpoint, args.iteration, config, env, env_params)
+        iteration = meta["iteration"]
 
-    evaluate = jax.jit(functools.partial(evaluate_episodes, config.ppo, env, args.deterministic))
-    episodes = episode_subset(num_episodes(env, env_params), args.num_episodes)
+    evaluate = make_evaluator(env, agent, args.deterministic)
+    episodes = episode_subset(env.num_episodes(env_params), args.num_episodes)
     per_seed = []
     for seed in range(args.seeds):
-        metrics = evaluate(
-            env_params,
-            policy["params"],
-            policy["obs_stats"],
-            episodes,
-            jax.random.PRNGKey(seed),
-        )
+        metrics = evaluate(env_params, agent.params, episodes, jax.random.PRNGKey(seed))
         names = REPORTED + tuple(n for n in REPORTED_IF_PRESENT if hasattr(metrics, n))
         per_seed.append({name: np.asarray(getattr(metrics, name)) for name in names})
     summary = summarize(per_seed)
-    return {
-        "checkpoint": str(Path(args.checkpoint).resolve()),
-        "iteration": meta["iteration"],
+    sims = {k: getattr(config, k) for k in _SIM_FLAGS}
+    report = {
+        "checkpoint": str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
+        "planner": args.planner,
+        "iteration": iteration,
         "robot": config.robot,
         "env": config.env,
-        "trained_in": {
-            "sim": trained.sim,
-            "noise": trained.noise,
-            "controller": trained.controller,
-        },
-        "evaluated_in": {"sim": config.sim, "noise": config.noise, "controller": config.controller},
+        "trained_in": {k: getattr(trained, k) for k in _SIM_FLAGS} if trained else None,
+        "evaluated_in": sims,
         "split": args.split,
         "num_episodes": int(episodes.shape[0]),
         "seeds": args.seeds,
         "deterministic": args.deterministic,
         "metrics": summary,
     }
+    return report
+
+
+def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
+    """Where the report goes when ``--out`` is not given."""
+    where = report["evaluated_in"]
+    stem = f"{args.split}_{where['sim']}_{Path(where['noise']).stem}"
+    if args.planner:
+        return Path("runs") / f"eval_{args.planner}_{report['robot']}_{stem}.json"
+    return Path(args.checkpoint) / f"eval_{stem}.json"
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -324,21 +269,17 @@ def main(argv: Sequence[str] | None = None) -> None:
         report = run(args)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
-    evaluated = report["evaluated_in"]
-    out = (
-        Path(args.out)
-        if args.out
-        else Path(args.checkpoint)
-        / (f"eval_{args.split}_{evaluated['sim']}_{Path(evaluated['noise']).stem}.json")
-    )
+    out = Path(args.out) if args.out else default_out(args, report)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out)
+    what = (
+        f"planner {args.planner}" if args.planner else f"trained in {report['trained_in']['sim']}"
+    )
     print(
-        f"{report['robot']} trained in {report['trained_in']['sim']}, evaluated in "
-        f"{evaluated['sim']} ({report['split']}: {report['num_episodes']} episodes x "
-        f"{report['seeds']} seeds)"
+        f"{report['robot']} {what}, evaluated in {report['evaluated_in']['sim']} "
+        f"({report['split']}: {report['num_episodes']} episodes x {report['seeds']} seeds)"
     )
     print(table(report["metrics"]))
     print(f"wrote {out}")

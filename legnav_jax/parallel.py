@@ -1,7 +1,7 @@
 """Device mesh helpers for data-parallel training, on one host or several.
 
 Training code never asks how many devices there are: it gets a :class:`jax.sharding.Mesh`
-with one axis (``legnav_jax.agents.ppo.AXIS``) over every device of every process, and
+with one axis (:data:`AXIS`) over every device of every process, and
 ``shard_map`` splits the environments over it. On several hosts, call
 :func:`initialize` first (the ``--distributed`` flag of the command lines); the same
 code then spans all hosts.
@@ -15,7 +15,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh
 
-from legnav_jax.agents.ppo import AXIS
+AXIS = "batch"
+"""Name of the mesh axis the environments are split over."""
 
 
 def initialize(distributed: bool) -> None:

@@ -80,14 +80,21 @@ def geom_ids(mj_model: mujoco.MjModel, names: tuple[str, ...]) -> np.ndarray:
     return np.asarray(ids, np.int32)
 
 
+def is_wall_slot(name: str) -> bool:
+    """The geom name ``name`` is a wall slot (``wall0``, ``wall1``, ...)."""
+    suffix = name.removeprefix(WALL_GEOM_PREFIX)
+    return suffix != name and suffix.isdigit()
+
+
+def wall_slot_index(name: str) -> int:
+    """The slot number of wall-slot geom ``name``."""
+    return int(name.removeprefix(WALL_GEOM_PREFIX))
+
+
 def wall_geom_ids(mj_model: mujoco.MjModel) -> np.ndarray:
     """[K] geom ids of the wall slots ``wall0 .. wall{K-1}`` in slot order."""
-    slots = {}
-    for i in range(mj_model.ngeom):
-        suffix = mj_model.geom(i).name.removeprefix(WALL_GEOM_PREFIX)
-        if suffix != mj_model.geom(i).name and suffix.isdigit():
-            slots[int(suffix)] = mj_model.geom(i).name
-    walls = [slots[k] for k in sorted(slots)]
+    names = [mj_model.geom(i).name for i in range(mj_model.ngeom)]
+    walls = sorted((n for n in names if is_wall_slot(n)), key=wall_slot_index)
     if not walls:
         raise ValueError("the model has no wall slots; add box geoms named wall0, wall1, ...")
     return geom_ids(mj_model, tuple(walls))

@@ -7,7 +7,9 @@ The run is sized to the device found: on a GPU thousands of environments and the
 network; on a CPU a small preset (few scenes, small network) that shows learning within
 minutes. A config is a frozen dataclass with defaults; flags only override fields. The
 host loop only times, logs and checkpoints; each iteration is one jitted call.
-``--env toy`` trains on the tiny toy environment instead (seconds on a CPU).
+``--env toy`` trains on the tiny toy environment instead (seconds on a CPU); environments
+are registered in :mod:`legnav_jax.tasks.registry`, the network is built by
+:func:`legnav_jax.agents.networks.make_network` and handed to PPO.
 """
 
 from __future__ import annotations
@@ -30,10 +32,9 @@ from jax.sharding import PartitionSpec as P
 from legnav_jax import parallel
 from legnav_jax.agents import checkpoint, networks
 from legnav_jax.agents import ppo as ppo_lib
+from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.logging import RunLogger
-
-ENVS = ("pointnav", "toy")
-"""Environments the command line trains on."""
+from legnav_jax.tasks import registry as env_registry
 
 RESUME_MAY_CHANGE = frozenset(
     {
@@ -59,7 +60,8 @@ class TrainConfig:
 
     Attributes:
       robot: registered robot name (``legnav_jax.robots.names()``).
-      env: ``pointnav`` or ``toy`` (the tiny test environment; ignores robot and sim).
+      env: a registered environment (``legnav_jax.tasks.registry``): ``pointnav``, or
+        ``toy`` (the tiny test environment; ignores robot and sim).
       sim: motion backend, ``kinematic`` or ``dynamic``.
       noise: actuation noise of the kinematic backend (``none``, ``coupled``,
         ``decoupled`` or a model .json).
@@ -67,13 +69,16 @@ class TrainConfig:
       num_scenes: train on only the first scenes of the split (None: all).
       collision_fall_prob: kinematic backend: probability that a step with a collision
         ends in a fall (0: the paper's simulator; see ``experiments/fall_contact.py``).
+      randomization: dynamic backend: the named environment-factor randomisation drawn at
+        every reset (``legnav_jax.envs.factors.RANDOMIZATIONS``: ``none``, ``seed``).
       total_steps: environment steps to train for (rounded up to whole iterations).
       seed: seed of parameters, environments and actions.
       checkpoint_every: iterations between periodic checkpoints (a final one is always
         written).
       print_every: iterations between progress lines (every iteration is logged to
         metrics.jsonl and TensorBoard).
-      ppo: PPO and network configuration.
+      network: the policy and value network's sizes.
+      ppo: PPO configuration.
     """
 
     robot: str = "spot"
@@ -83,15 +88,19 @@ class TrainConfig:
     controller: str = "raibert"
     num_scenes: int | None = None
     collision_fall_prob: float = 0.0
+    randomization: str = "none"
     total_steps: int = 100_000_000
     seed: int = 0
     checkpoint_every: int = 50
     print_every: int = 1
+    network: networks.NetworkConfig = networks.NetworkConfig()
     ppo: ppo_lib.PPOConfig = ppo_lib.PPOConfig()
 
     def __post_init__(self):
-        if self.env not in ENVS:
-            raise ValueError(f"unknown env {self.env!r}; use one of {', '.join(ENVS)}")
+        if self.env not in env_registry.names():
+            raise ValueError(
+                f"unknown env {self.env!r}; use one of {', '.join(env_registry.names())}"
+            )
         if self.total_steps < 1:
             raise ValueError(f"total_steps must be >= 1, got {self.total_steps}")
         if self.checkpoint_every < 1:
@@ -112,13 +121,18 @@ class TrainConfig:
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainConfig:
-    """Inverse of :meth:`TrainConfig.to_dict` (e.g. a checkpoint's stored config)."""
+    """Inverse of :meth:`TrainConfig.to_dict` (e.g. a checkpoint's stored config).
+
+    Configs stored before the network left the PPO config (``ppo.network``) read too.
+    """
     data = dict(data)
     ppo_data = dict(data.pop("ppo"))
-    net = {k: tuple(v) if isinstance(v, list) else v for k, v in ppo_data.pop("network").items()}
+    network_data = data.pop("network", None) or ppo_data.pop("network")
+    ppo_data.pop("network", None)
+    net = {k: tuple(v) if isinstance(v, list) else v for k, v in network_data.items()}
     ppo_data["normalize_fields"] = tuple(ppo_data["normalize_fields"])
     return TrainConfig(
-        **data, ppo=ppo_lib.PPOConfig(**ppo_data, network=networks.NetworkConfig(**net))
+        **data, network=networks.NetworkConfig(**net), ppo=ppo_lib.PPOConfig(**ppo_data)
     )
 
 
@@ -134,7 +148,8 @@ CPU_NETWORK = networks.NetworkConfig(
 
 
 def preset(backend: str, env: str) -> dict[str, Any]:
-    """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}``.
+    """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}`` (the CPU
+    preset also sets ``network``).
 
     GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network, the
     adaptive-KL learning rate (target 0.01, from the seed's 2.5e-4), as legged_gym does
@@ -161,10 +176,14 @@ def preset(backend: str, env: str) -> dict[str, Any]:
         rollout_length=32,
         num_minibatches=2,
         learning_rate=1e-3,
-        network=CPU_NETWORK,
         update_unroll=True,
     )
-    overrides: dict[str, Any] = {"ppo": cpu, "total_steps": 1_000_000, "checkpoint_every": 50}
+    overrides: dict[str, Any] = {
+        "ppo": cpu,
+        "network": CPU_NETWORK,
+        "total_steps": 1_000_000,
+        "checkpoint_every": 50,
+    }
     if env == "pointnav":
         overrides["num_scenes"] = 4
     else:
@@ -173,30 +192,24 @@ def preset(backend: str, env: str) -> dict[str, Any]:
 
 
 def make_env(config: TrainConfig, split: str = "train", num_scenes: int | None = None):
-    """The (env, params) of a run; ``split`` and ``num_scenes`` select PointNav scenes."""
-    if config.env == "toy":
-        from legnav_jax.envs import toy
+    """The (env, params) of a run (its registered env); ``split`` and ``num_scenes``
+    select PointNav scenes."""
+    return env_registry.make(config.env, config, split, num_scenes)
 
-        return toy.make_env()
-    from legnav_jax.tasks import pointnav
 
-    env_config = pointnav.PointNavConfig(
-        robot=config.robot,
-        sim=config.sim,
-        noise=config.noise,
-        controller=config.controller,
-        split=split,
-        num_scenes=num_scenes,
-        scene_seed=config.seed if split == "train" else 0,
-        collision_fall_prob=config.collision_fall_prob,
-    )
-    return pointnav.make_env(env_config)
+def make_network(config: TrainConfig, env: Any) -> networks.ActorCriticNetwork:
+    """The run's network for ``env``'s actions (the network factory PPO is handed)."""
+    return networks.make_network(config.network, env.action_size)
 
 
 @functools.lru_cache(maxsize=8)
-def compiled(ppo_config: ppo_lib.PPOConfig, env: Any, mesh: Any):
-    """Jitted (init, train_step) for a config, env and mesh, shared within a process."""
-    return ppo_lib.make_init(ppo_config, env, mesh), ppo_lib.make_train_step(ppo_config, env, mesh)
+def compiled(ppo_config: ppo_lib.PPOConfig, env: Any, network: Any, mesh: Any):
+    """Jitted (init, train_step) for a config, env, network and mesh, shared within a
+    process."""
+    return (
+        ppo_lib.make_init(ppo_config, env, network, mesh),
+        ppo_lib.make_train_step(ppo_config, env, network, mesh),
+    )
 
 
 def checkpoint_meta(config: TrainConfig) -> dict[str, Any]:
@@ -237,7 +250,7 @@ def run(
     try:
         latest = ckpt.latest()
         if resume and latest is not None:
-            meta = ckpt.read_meta(latest)
+            meta = ckpt.read_meta(latest, formats=(checkpoint.FORMAT_VERSION,))
             if meta.get("env") != config.env:
                 raise ValueError(
                     f"checkpoint in {run_dir} is for env {meta.get('env')!r}, this run is for "
@@ -264,7 +277,7 @@ def run(
         mesh = parallel.make_mesh()
         env, env_params = make_env(config, num_scenes=config.num_scenes)
         env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
-        init, step = compiled(config.ppo, env, mesh)
+        init, step = compiled(config.ppo, env, make_network(config, env), mesh)
         init_key, run_key = jax.random.split(jax.random.PRNGKey(config.seed))
         state = init(env_params, init_key)
         if resume and latest is not None:
@@ -356,7 +369,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m legnav_jax.train", description=__doc__.split("\n")[0]
     )
     p.add_argument("--robot", default=TrainConfig.robot)
-    p.add_argument("--env", default=TrainConfig.env, choices=ENVS)
+    p.add_argument("--env", default=TrainConfig.env, choices=env_registry.names())
     p.add_argument("--sim", default=TrainConfig.sim)
     p.add_argument("--noise", default=TrainConfig.noise)
     p.add_argument("--controller", default=TrainConfig.controller)
@@ -389,6 +402,13 @@ def _parser() -> argparse.ArgumentParser:
         "--collision-fall-prob",
         type=float,
         help="kinematic sim: chance that a step with a collision ends in a fall",
+    )
+    p.add_argument(
+        "--randomize",
+        dest="randomization",
+        choices=tuple(RANDOMIZATIONS),
+        help="dynamic sim: environment factors drawn at every reset (seed: the safety "
+        "advisor's friction, payload and terrain ranges)",
     )
     p.add_argument("--seed", type=int, default=TrainConfig.seed)
     p.add_argument("--checkpoint-every", type=int)
@@ -431,8 +451,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "desired_kl": args.desired_kl,
     }
     ppo_overrides = {k: v for k, v in ppo_overrides.items() if v is not None}
-    network = network_from_args(ppo_config.network, args)
-    ppo_config = dataclasses.replace(ppo_config, network=network, **ppo_overrides)
+    ppo_config = dataclasses.replace(ppo_config, **ppo_overrides)
+    network = network_from_args(base.pop("network", networks.NetworkConfig()), args)
     fields = {
         "robot": args.robot,
         "env": args.env,
@@ -443,11 +463,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "total_steps": args.total_steps,
         "num_scenes": args.num_scenes,
         "collision_fall_prob": args.collision_fall_prob,
+        "randomization": args.randomization,
         "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,
     }
     base.update({k: v for k, v in fields.items() if v is not None})
-    return TrainConfig(**base, ppo=ppo_config)
+    return TrainConfig(**base, network=network, ppo=ppo_config)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -149,7 +149,7 @@ def test_resume_with_another_robot_is_refused(trained_run):
 
 def test_config_round_trips_through_json():
     config = parse_config(TINY_FLAGS)
-    assert config.ppo.num_envs == 8 and config.ppo.network.core_size == 16
+    assert config.ppo.num_envs == 8 and config.network.core_size == 16
     assert train.config_from_dict(config.to_dict()) == config
 
 
@@ -179,7 +179,7 @@ def test_network_flags_choose_the_architecture():
             "--separate-value",
         ]
     )
-    network = brax_like.ppo.network
+    network = brax_like.network
     assert (network.encoder, network.core, network.core_layers) == ("flat", "mlp", 2)
     assert network.separate_value
     assert network.core_size == 256  # the preset's, untouched
@@ -258,10 +258,13 @@ def test_resume_accepts_a_checkpoint_written_before_a_config_field_existed(train
     for path in metas:
         with open(path) as f:
             meta = json.load(f)
-        del meta["config"]["collision_fall_prob"]  # as written by an older version
-        del meta["config"]["ppo"]["network"]["encoder"]
-        del meta["config"]["ppo"]["network"]["core"]
-        del meta["config"]["ppo"]["network"]["separate_value"]
+        # As written by an older version: no collision_fall_prob, the network inside the
+        # PPO config, without its encoder, core and separate_value fields.
+        del meta["config"]["collision_fall_prob"]
+        network = meta["config"].pop("network")
+        for name in ("encoder", "core", "separate_value"):
+            del network[name]
+        meta["config"]["ppo"]["network"] = network
         with open(path, "w") as f:
             json.dump(meta, f)
     train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(run_dir), "--resume"])

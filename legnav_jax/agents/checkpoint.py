@@ -17,9 +17,16 @@ from typing import Any
 import jax
 import orbax.checkpoint as ocp
 
-FORMAT_VERSION = 2
-"""Bumped when the checkpoint layout changes; older checkpoints are refused. 2: the LSTM
-layers hold one input kernel, one recurrent kernel and one bias (was flax's per-gate cells)."""
+FORMAT_VERSION = 3
+"""Bumped when the checkpoint layout changes. 2: the LSTM layers hold one input kernel, one
+recurrent kernel and one bias (was flax's per-gate cells). 3: the train state holds the
+rollout's environments and the policy's carry as one ``actor`` field (was ``env_state``,
+``core``, ``start``)."""
+
+POLICY_FORMATS = (2, 3)
+"""Formats whose policy (parameters, observation statistics) :meth:`Checkpointer.
+restore_subset` reads: the network and statistics layouts are the same in both, so older
+runs still evaluate; resuming training needs :data:`FORMAT_VERSION`."""
 
 
 class Checkpointer:
@@ -53,11 +60,18 @@ class Checkpointer:
         )
         self._manager.wait_until_finished()
 
-    def read_meta(self, iteration: int | None = None) -> dict[str, Any]:
+    def read_meta(
+        self, iteration: int | None = None, formats: tuple[int, ...] = POLICY_FORMATS
+    ) -> dict[str, Any]:
         """The metadata of a checkpoint (default the newest).
 
+        Args:
+          iteration: which checkpoint; default the newest.
+          formats: the formats accepted.
+
         Raises:
-          ValueError: there is no checkpoint, or it is not one of ours.
+          ValueError: there is no checkpoint, it is not one of ours, or its format is not
+            one of ``formats``.
         """
         iteration = self._require(iteration)
         try:
@@ -70,10 +84,17 @@ class Checkpointer:
                 f"(no readable metadata: {e})"
             ) from e
         meta = dict(restored["meta"])
-        if meta.get("format") != FORMAT_VERSION:
+        if meta.get("format") not in formats:
+            readable = " or ".join(map(str, formats))
+            hint = (
+                "; its policy still evaluates (python -m legnav_jax.eval), but training "
+                "cannot resume it: start a new --run-dir"
+                if meta.get("format") in POLICY_FORMATS
+                else ""
+            )
             raise ValueError(
                 f"checkpoint {self.directory / str(iteration)} has format "
-                f"{meta.get('format')!r}, this version reads format {FORMAT_VERSION}"
+                f"{meta.get('format')!r}, this needs format {readable}{hint}"
             )
         return meta
 
@@ -92,7 +113,7 @@ class Checkpointer:
           ValueError: no checkpoint, or its arrays do not fit ``target``.
         """
         iteration = self._require(iteration)
-        meta = self.read_meta(iteration)
+        meta = self.read_meta(iteration, formats=(FORMAT_VERSION,))
         abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, target)
         args = ocp.args.PyTreeRestore(
             abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from legnav_jax.agents import collectives, networks, rollout
+from legnav_jax.agents import collectives, rollout
 
 
 @struct.dataclass
@@ -23,28 +23,16 @@ class Minibatch:
     """m sequences of c steps, the unit of one gradient step (see :func:`make_minibatches`).
 
     Attributes:
-      obs: raw observations [c, m, ...].
-      start: [c, m] episode-start flags.
-      action: [c, m, A].
-      log_prob: [c, m] rollout log-probabilities.
-      mean: [c, m, A] rollout policy means.
-      log_std: [c, m, A] rollout policy log stds.
-      value: [c, m] rollout values.
+      transitions: the sequences' transitions, leaves [c, m, ...].
       advantage: [c, m] GAE advantages.
       target: [c, m] value targets (advantage + value).
-      core: recurrent state [L, m, core_size] at the start of the sequences.
+      core: the policy's memory at the start of the sequences, leaves [L, m, ...].
     """
 
-    obs: Any
-    start: jax.Array
-    action: jax.Array
-    log_prob: jax.Array
-    mean: jax.Array
-    log_std: jax.Array
-    value: jax.Array
+    transitions: rollout.Transition
     advantage: jax.Array
     target: jax.Array
-    core: networks.CoreState
+    core: Any
 
 
 @struct.dataclass
@@ -55,14 +43,14 @@ class Experience:
       transitions: the stacked transitions [T, B, ...].
       advantage: [T, B] GAE advantages.
       target: [T, B] value targets (advantage + value).
-      chunk_core: the recurrent state each rollout chunk (training sequence) started
-        from, [T / c, L, B, F] (see :func:`legnav_jax.agents.rollout.rollout`).
+      chunk_core: the policy's memory at the start of each rollout chunk (training
+        sequence), leaves [T / c, L, B, ...] (see :func:`legnav_jax.agents.rollout.rollout`).
     """
 
     transitions: rollout.Transition
     advantage: jax.Array
     target: jax.Array
-    chunk_core: networks.CoreState
+    chunk_core: Any
 
 
 def minibatch_indices(
@@ -84,17 +72,16 @@ def minibatch_indices(
 
 
 def make_minibatches(experience: Experience, indices: jax.Array) -> Minibatch:
-    """Gathers sequence minibatches: leaves [K, c, m, ...] (core [K, L, m, core_size]).
+    """Gathers sequence minibatches: leaves [K, c, m, ...] (core [K, L, m, ...]).
 
     Minibatch k holds the environments ``indices[k]`` (n of them), each cut into T / c
-    chunks of c steps (``experience.chunk_core`` [T / c, L, B, F] gives the chunk
-    count): m = (T / c) n sequences, sequence ``j * n + i`` being chunk j of
-    environment ``indices[k, i]``, starting from the recurrent state
-    ``chunk_core[j]`` of that environment.
+    chunks of c steps (``experience.chunk_core``'s leading axis gives the chunk count):
+    m = (T / c) n sequences, sequence ``j * n + i`` being chunk j of environment
+    ``indices[k, i]``, starting from the memory ``chunk_core[j]`` of that environment.
     """
-    transitions, chunk_core = experience.transitions, experience.chunk_core
-    steps = transitions.start.shape[0]
-    chunks = chunk_core.cell.shape[0]
+    chunk_core = experience.chunk_core
+    steps = experience.advantage.shape[0]
+    chunks = jax.tree_util.tree_leaves(chunk_core)[0].shape[0]
     chunk_length = steps // chunks
 
     def by_env(x: jax.Array) -> jax.Array:
@@ -106,19 +93,13 @@ def make_minibatches(experience: Experience, indices: jax.Array) -> Minibatch:
         return x.reshape((k, chunk_length, chunks * n) + x.shape[4:])
 
     def core_by_env(x: jax.Array) -> jax.Array:
-        x = x[:, :, indices]  # [T / c, L, K, n, F]
-        x = jnp.moveaxis(x, 2, 0)  # [K, T / c, L, n, F]
-        x = jnp.swapaxes(x, 1, 2)  # [K, L, T / c, n, F]
-        return x.reshape(x.shape[:2] + (chunks * x.shape[3], x.shape[4]))
+        x = x[:, :, indices]  # [T / c, L, K, n, ...]
+        x = jnp.moveaxis(x, 2, 0)  # [K, T / c, L, n, ...]
+        x = jnp.swapaxes(x, 1, 2)  # [K, L, T / c, n, ...]
+        return x.reshape(x.shape[:2] + (chunks * x.shape[3],) + x.shape[4:])
 
     return Minibatch(
-        obs=jax.tree_util.tree_map(by_env, transitions.obs),
-        start=by_env(transitions.start),
-        action=by_env(transitions.action),
-        log_prob=by_env(transitions.log_prob),
-        mean=by_env(transitions.mean),
-        log_std=by_env(transitions.log_std),
-        value=by_env(transitions.value),
+        transitions=jax.tree_util.tree_map(by_env, experience.transitions),
         advantage=by_env(experience.advantage),
         target=by_env(experience.target),
         core=jax.tree_util.tree_map(core_by_env, chunk_core),

@@ -28,13 +28,14 @@ same data give the same outputs.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 from flax import struct
+
+from legnav_jax.agents.policy import PolicyOutput
 
 ENCODERS = ("cnn", "flat")
 CORES = ("lstm", "mlp")
@@ -124,21 +125,6 @@ class CoreState:
 
     cell: jax.Array
     hidden: jax.Array
-
-
-@struct.dataclass
-class PolicyOutput:
-    """One forward step.
-
-    Attributes:
-      mean: [B, A] float32 Gaussian mean in [-1, 1].
-      log_std: [A] float32 log standard deviation (shared by all states).
-      value: [B] float32 state value.
-    """
-
-    mean: jax.Array
-    log_std: jax.Array
-    value: jax.Array
 
 
 def initial_core(config: NetworkConfig, batch_size: int) -> CoreState:
@@ -422,12 +408,42 @@ def recurrent_forward(
     return model.apply(params, x, method=ActorCritic.heads)
 
 
-def gaussian_log_prob(mean: jax.Array, log_std: jax.Array, action: jax.Array) -> jax.Array:
-    """Log density of ``action`` [..., A] under N(mean, exp(log_std)^2), summed over A."""
-    z = (action - mean) * jnp.exp(-log_std)
-    return jnp.sum(-0.5 * z * z - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
+@dataclasses.dataclass(frozen=True)
+class ActorCriticNetwork:
+    """The :class:`~legnav_jax.agents.policy.Network` of an :class:`ActorCritic` (frozen and
+    hashable, so it can be a static argument of jitted functions).
+
+    Attributes:
+      config: network sizes.
+      action_size: A, the action dimension.
+    """
+
+    config: NetworkConfig
+    action_size: int
+
+    @property
+    def module(self) -> ActorCritic:
+        """The flax module (for benchmarks that time its parts)."""
+        return ActorCritic(self.config, self.action_size)
+
+    def init(self, key: jax.Array, obs: Any) -> Any:
+        start = jnp.ones(obs.goal.shape[:1], bool)
+        return self.module.init(key, initial_core(self.config, start.shape[0]), obs, start)
+
+    def initial_core(self, batch_size: int) -> CoreState:
+        return initial_core(self.config, batch_size)
+
+    def step(
+        self, params: Any, core: CoreState, obs: Any, start: jax.Array
+    ) -> tuple[CoreState, PolicyOutput]:
+        return self.module.apply(params, core, obs, start)
+
+    def sequence(
+        self, params: Any, core: CoreState, obs: Any, start: jax.Array, unroll: int = 1
+    ) -> PolicyOutput:
+        return sequence_forward(self.module, params, core, obs, start, unroll)
 
 
-def gaussian_entropy(log_std: jax.Array) -> jax.Array:
-    """Entropy of a diagonal Gaussian with ``log_std`` [A], nats."""
-    return jnp.sum(log_std + 0.5 * math.log(2 * math.pi * math.e))
+def make_network(config: NetworkConfig, action_size: int) -> ActorCriticNetwork:
+    """The default network factory: the actor-critic of ``config`` for ``action_size``."""
+    return ActorCriticNetwork(config, action_size)

@@ -5,8 +5,12 @@
 One training iteration is :func:`train_iteration`: a ``lax.scan`` rollout over a batch
 of auto-resetting environments, GAE, then ``num_epochs`` epochs of ``num_minibatches``
 sequence minibatches (``lax.scan`` inside ``lax.scan``). It is a pure function of
-``(config, env, env_params, state, key)``, so a whole run is ``vmap``-able over seeds,
-and :func:`make_train_step` jits it once, data parallel over a device mesh.
+``(config, env, network, env_params, state, key)``, so a whole run is ``vmap``-able over
+seeds, and :func:`make_train_step` jits it once, data parallel over a device mesh. The
+network comes from outside (any :class:`~legnav_jax.agents.policy.Network`, built by a
+factory such as :func:`legnav_jax.agents.networks.make_network`); the rollout acts
+through the policy function that :func:`~legnav_jax.agents.policy.make_inference_fn`
+makes of it, the same function that evaluation calls.
 
 Data parallelism (``shard_map``): every device holds a slice of the environments,
 rolls them out, and computes gradients on its slice of each minibatch; gradients,
@@ -19,7 +23,7 @@ every minibatch. One device and D devices therefore see the same minibatches and
 the same update (up to float summation order), at the same global batch.
 
 Truncation and termination are kept apart: a step that ends by the time limit is
-bootstrapped from V(final_obs) computed with the recurrent state before the reset,
+bootstrapped from V(final_obs) computed with the policy's memory before the reset,
 never from the new episode's first observation; a terminal step is not bootstrapped.
 """
 
@@ -36,11 +40,11 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from legnav_jax.agents import collectives, losses, minibatch, networks, normalize, rollout
-from legnav_jax.envs.types import Env, State
-
-AXIS = "batch"
-"""Name of the mesh axis the environments are split over."""
+from legnav_jax.agents import collectives, distributions, losses, minibatch, normalize, rollout
+from legnav_jax.agents.acting import ActorCarry
+from legnav_jax.agents.policy import Network, PolicyCarry, initial_carry, make_inference_fn
+from legnav_jax.envs.types import Env
+from legnav_jax.parallel import AXIS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,13 +73,12 @@ class PPOConfig:
         the learning rate fixed.
       lr_min: lower bound of the adaptive learning rate.
       lr_max: upper bound of the adaptive learning rate.
-      network: actor-critic sizes.
       sequence_unroll: time steps per iteration of the LSTM scan in the update
         (``lax.scan(unroll=...)``); the same result, fewer loop iterations for XLA.
       sequence_length: time steps of the update's training sequences (truncated
         backpropagation through time); None: the whole rollout. Shorter sequences cut
         each rollout into rollout_length / sequence_length chunks that start from the
-        recurrent state the rollout had there, so the LSTM scan runs that many times
+        memory the rollout had there, so the LSTM scan runs that many times
         fewer sequential steps over proportionally more sequences. A minibatch holds the
         same environments (all of their chunks) either way.
       update_unroll: unroll the epoch and minibatch loops of the update (the same
@@ -103,7 +106,6 @@ class PPOConfig:
     desired_kl: float | None = None
     lr_min: float = 1e-5
     lr_max: float = 1e-2
-    network: networks.NetworkConfig = networks.NetworkConfig()
     sequence_unroll: int = 1
     sequence_length: int | None = None
     update_unroll: bool = False
@@ -156,9 +158,8 @@ class TrainState:
       opt_state: optimiser state (replicated).
       obs_stats: running observation statistics (replicated).
       lr: [] float32 current learning rate.
-      env_state: batched env State, leading axis [B] (sharded).
-      core: recurrent state [L, B, core_size] at the start of the next rollout (sharded).
-      start: [B] bool, the next observation is an episode's first (sharded).
+      actor: where the next rollout starts (sharded over the batch axis): the batched env
+        State [B] and the policy's carry (memory [L, B, ...], start flags [B]).
       iteration: [] int32 completed training iterations.
     """
 
@@ -166,15 +167,8 @@ class TrainState:
     opt_state: Any
     obs_stats: normalize.RunningStats
     lr: jax.Array
-    env_state: State
-    core: networks.CoreState
-    start: jax.Array
+    actor: ActorCarry
     iteration: jax.Array
-
-    @property
-    def rollout_carry(self) -> rollout.RolloutCarry:
-        """Where the next rollout starts: env state, recurrent state, start flags."""
-        return rollout.RolloutCarry(env_state=self.env_state, core=self.core, start=self.start)
 
 
 @struct.dataclass
@@ -201,11 +195,6 @@ class UpdateCarry:
 # ----------------------------------------------------------------------------- helpers
 
 
-def make_model(config: PPOConfig, action_size: int) -> networks.ActorCritic:
-    """The actor-critic module for ``config``."""
-    return networks.ActorCritic(config.network, action_size)
-
-
 def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
     """Global-norm clipping then Adam scaling; the learning rate is applied separately.
 
@@ -223,19 +212,18 @@ def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
 def ppo_loss(
     params: Any,
     config: PPOConfig,
-    model: networks.ActorCritic,
+    network: Network,
     obs_stats: normalize.RunningStats,
     batch: minibatch.Minibatch,
     axis_name: str | None,
 ) -> tuple[jax.Array, LossInfo]:
     """Total PPO loss of one sequence minibatch and its diagnostics (local means)."""
-    obs = normalize.normalize(obs_stats, batch.obs, config.obs_clip)
-    out = networks.sequence_forward(
-        model, params, batch.core, obs, batch.start, config.sequence_unroll
-    )
+    tr = batch.transitions
+    obs = normalize.normalize(obs_stats, tr.obs, config.obs_clip)
+    out = network.sequence(params, batch.core, obs, tr.start, config.sequence_unroll)
     log_std = out.log_std
-    log_prob = networks.gaussian_log_prob(out.mean, log_std, batch.action)
-    log_ratio = log_prob - batch.log_prob
+    log_prob = distributions.gaussian_log_prob(out.mean, log_std, tr.action)
+    log_ratio = log_prob - tr.log_prob
     ratio = jnp.exp(log_ratio)
 
     advantage = batch.advantage
@@ -246,8 +234,8 @@ def ppo_loss(
 
     policy = losses.surrogate_loss(ratio, advantage, config.clip_eps)
     clip = config.clip_eps if config.clip_value else None
-    v_loss = losses.value_loss(out.value, batch.value, batch.target, clip)
-    entropy = networks.gaussian_entropy(log_std)
+    v_loss = losses.value_loss(out.value, tr.value, batch.target, clip)
+    entropy = distributions.gaussian_entropy(log_std)
     total = policy + config.value_coef * v_loss - config.entropy_coef * entropy
 
     info = LossInfo(
@@ -255,7 +243,7 @@ def ppo_loss(
         value=v_loss,
         entropy=entropy,
         approx_kl=jnp.mean((ratio - 1.0) - log_ratio),
-        kl=jnp.mean(losses.gaussian_kl(batch.mean, batch.log_std, out.mean, log_std)),
+        kl=jnp.mean(losses.gaussian_kl(tr.mean, tr.log_std, out.mean, log_std)),
         clipfrac=jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(jnp.float32)),
     )
     return total, info
@@ -267,15 +255,16 @@ def ppo_loss(
 def collect_experience(
     config: PPOConfig,
     env: Env,
-    model: networks.ActorCritic,
+    network: Network,
     env_params: Any,
     state: TrainState,
     key: jax.Array,
     axis_name: str | None = None,
-) -> tuple[rollout.RolloutCarry, minibatch.Experience]:
+) -> tuple[ActorCarry, minibatch.Experience]:
     """Rolls ``state``'s environments out with its policy and runs GAE.
 
-    The rollout is :func:`legnav_jax.agents.rollout.rollout`.
+    The rollout is :func:`legnav_jax.agents.rollout.rollout`, acting through the policy
+    function of ``state``'s parameters and observation statistics.
 
     Args:
       env: a single environment; it is auto-reset and batched here.
@@ -283,15 +272,15 @@ def collect_experience(
     Returns:
       (carry, experience): the rollout carry after the last step, and the experience.
     """
+    act = make_inference_fn(network, config.obs_clip)(state.params, state.obs_stats)
     carry, tr, last_value, chunk_core = rollout.rollout(
-        config,
         rollout.batched_env(env),
-        model,
         env_params,
-        state.params,
-        state.obs_stats,
-        state.rollout_carry,
+        act,
+        state.actor,
         key,
+        config.rollout_length,
+        config.chunk_length,
         axis_name,
     )
     advantage, target = losses.gae(
@@ -323,7 +312,7 @@ def adapt_learning_rate(config: PPOConfig, lr: jax.Array, kl: jax.Array) -> jax.
 
 def update_minibatch(
     config: PPOConfig,
-    model: networks.ActorCritic,
+    network: Network,
     obs_stats: normalize.RunningStats,
     axis_name: str | None,
     carry: UpdateCarry,
@@ -331,7 +320,7 @@ def update_minibatch(
 ) -> tuple[UpdateCarry, LossInfo]:
     """One gradient step on one sequence minibatch (gradients averaged over devices)."""
     grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
-    (_, info), grads = grad_fn(carry.params, config, model, obs_stats, batch, axis_name)
+    (_, info), grads = grad_fn(carry.params, config, network, obs_stats, batch, axis_name)
     grads = collectives.pmean(grads, axis_name)
     info = collectives.pmean(info, axis_name)
     lr = adapt_learning_rate(config, carry.lr, info.kl)
@@ -342,7 +331,7 @@ def update_minibatch(
 
 def update_epoch(
     config: PPOConfig,
-    model: networks.ActorCritic,
+    network: Network,
     obs_stats: normalize.RunningStats,
     axis_name: str | None,
     experience: minibatch.Experience,
@@ -353,7 +342,7 @@ def update_epoch(
     num_local = experience.transitions.start.shape[1]
     indices = minibatch.minibatch_indices(key, num_local, config.num_minibatches, axis_name)
     batches = minibatch.make_minibatches(experience, indices)
-    step = functools.partial(update_minibatch, config, model, obs_stats, axis_name)
+    step = functools.partial(update_minibatch, config, network, obs_stats, axis_name)
     return jax.lax.scan(step, carry, batches, unroll=config.update_unroll)
 
 
@@ -374,6 +363,7 @@ def explained_variance(value: jax.Array, target: jax.Array, axis_name: str | Non
 def train_iteration(
     config: PPOConfig,
     env: Env,
+    network: Network,
     env_params: Any,
     state: TrainState,
     key: jax.Array,
@@ -388,6 +378,7 @@ def train_iteration(
     Args:
       config: PPO configuration (static).
       env: a single environment (static); it is auto-reset and batched here.
+      network: the policy and value network (static).
       env_params: the environment's parameters pytree (shared by all environments).
       state: the train state; env arrays hold this device's environments.
       key: PRNG key of this iteration.
@@ -396,13 +387,12 @@ def train_iteration(
     Returns:
       (state, metrics): the next state and scalar metrics (identical on all devices).
     """
-    model = make_model(config, env.action_size)
     k_rollout, k_update = jax.random.split(key)
     carry, experience = collect_experience(
-        config, env, model, env_params, state, k_rollout, axis_name
+        config, env, network, env_params, state, k_rollout, axis_name
     )
     transitions = experience.transitions
-    epoch = functools.partial(update_epoch, config, model, state.obs_stats, axis_name, experience)
+    epoch = functools.partial(update_epoch, config, network, state.obs_stats, axis_name, experience)
     update = UpdateCarry(params=state.params, opt_state=state.opt_state, lr=state.lr)
     update, infos = jax.lax.scan(
         epoch, update, jax.random.split(k_update, config.num_epochs), unroll=config.update_unroll
@@ -428,36 +418,30 @@ def train_iteration(
         opt_state=update.opt_state,
         obs_stats=obs_stats,
         lr=update.lr,
-        env_state=carry.env_state,
-        core=carry.core,
-        start=carry.start,
+        actor=carry,
         iteration=state.iteration + 1,
     )
     return new_state, metrics
 
 
-def init_train_state(config: PPOConfig, env: Env, env_params: Any, key: jax.Array) -> TrainState:
-    """A fresh train state: initial parameters, reset environments, zero core.
+def init_train_state(
+    config: PPOConfig, env: Env, network: Network, env_params: Any, key: jax.Array
+) -> TrainState:
+    """A fresh train state: initial parameters, reset environments, fresh policy memory.
 
     Pure and jittable (and vmappable over ``key`` to train several seeds at once).
     """
-    model = make_model(config, env.action_size)
     benv = rollout.batched_env(env)
     k_params, k_env = jax.random.split(key)
     env_state = benv.reset(env_params, jax.random.split(k_env, config.num_envs))
-    core = networks.initial_core(config.network, config.num_envs)
-    start = jnp.ones(config.num_envs, bool)
-    one_obs = jax.tree_util.tree_map(lambda x: x[:1], env_state.obs)
-    params = model.init(k_params, networks.initial_core(config.network, 1), one_obs, start[:1])
+    params = network.init(k_params, jax.tree_util.tree_map(lambda x: x[:1], env_state.obs))
     single_obs = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
     return TrainState(
         params=params,
         opt_state=make_optimizer(config).init(params),
         obs_stats=normalize.init_stats(single_obs, config.normalize_fields),
         lr=jnp.float32(config.learning_rate),
-        env_state=env_state,
-        core=core,
-        start=start,
+        actor=ActorCarry(env_state=env_state, policy=initial_carry(network, config.num_envs)),
         iteration=jnp.int32(0),
     )
 
@@ -466,16 +450,15 @@ def init_train_state(config: PPOConfig, env: Env, env_params: Any, key: jax.Arra
 
 
 def state_specs(state: TrainState) -> TrainState:
-    """PartitionSpec prefix tree of a TrainState: env arrays split over AXIS."""
+    """PartitionSpec prefix tree of a TrainState: env arrays split over AXIS (the batch axis
+    of the policy's memory is its axis 1, see :class:`~legnav_jax.agents.policy.Network`)."""
     del state
     return TrainState(
         params=P(),
         opt_state=P(),
         obs_stats=P(),
         lr=P(),
-        env_state=P(AXIS),
-        core=P(None, AXIS),
-        start=P(AXIS),
+        actor=ActorCarry(env_state=P(AXIS), policy=PolicyCarry(core=P(None, AXIS), start=P(AXIS))),
         iteration=P(),
     )
 
@@ -501,15 +484,16 @@ def check_mesh(config: PPOConfig, mesh: Mesh) -> None:
         )
 
 
-def make_init(config: PPOConfig, env: Env, mesh: Mesh):
+def make_init(config: PPOConfig, env: Env, network: Network, mesh: Mesh):
     """Jitted ``(env_params, key) -> TrainState``, laid out on ``mesh``."""
     check_mesh(config, mesh)
     return jax.jit(
-        functools.partial(init_train_state, config, env), out_shardings=state_shardings(mesh)
+        functools.partial(init_train_state, config, env, network),
+        out_shardings=state_shardings(mesh),
     )
 
 
-def make_train_step(config: PPOConfig, env: Env, mesh: Mesh):
+def make_train_step(config: PPOConfig, env: Env, network: Network, mesh: Mesh):
     """Jitted, data-parallel ``(env_params, state, key) -> (state, metrics)``.
 
     The iteration runs under ``shard_map`` over ``mesh``'s AXIS: each device rolls out
@@ -517,7 +501,7 @@ def make_train_step(config: PPOConfig, env: Env, mesh: Mesh):
     is donated, so its buffers are reused for the next one.
     """
     check_mesh(config, mesh)
-    fn = functools.partial(train_iteration, config, env, axis_name=AXIS)
+    fn = functools.partial(train_iteration, config, env, network, axis_name=AXIS)
     specs = state_specs(None)
     sharded = jax.shard_map(
         fn,

@@ -1,31 +1,28 @@
-"""Rolling a batch of auto-resetting environments out with a recurrent policy.
+"""Rolling a batch of auto-resetting environments out with a policy function.
 
-:func:`rollout` scans :func:`rollout_step` over ``config.rollout_length`` steps of a
+:func:`rollout` scans :func:`rollout_step` over ``length`` steps of a
 :class:`~legnav_jax.envs.wrappers.VmapEnv` of :class:`~legnav_jax.envs.wrappers.AutoReset`
-environments, carrying the env state, the recurrent state and the episode-start flags
-(:class:`RolloutCarry`), and stacks one :class:`Transition` per step. Truncation and
-termination are kept apart: a step that ends by the time limit records
-V(final_obs), computed with the recurrent state before the reset, as its bootstrap value.
-
-``config`` is a :class:`~legnav_jax.agents.ppo.PPOConfig`; these functions read its
-``obs_clip``, ``rollout_length`` and ``chunk_length``.
+environments: each step is :func:`legnav_jax.agents.acting.actor_step` (the policy
+function acts with per-environment keys, the batch steps) and stacks one
+:class:`Transition`. Truncation and termination are kept apart: a step that ends by the
+time limit records V(final_obs), computed with the policy's memory before the reset, as
+its bootstrap value.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from legnav_jax.agents import collectives, networks, normalize
-from legnav_jax.envs.types import Env, State
+from legnav_jax.agents import collectives
+from legnav_jax.agents.acting import ActorCarry, actor_step
+from legnav_jax.agents.policy import Act
+from legnav_jax.envs.types import Env
 from legnav_jax.envs.wrappers import AutoReset, VmapEnv
-
-if TYPE_CHECKING:
-    from legnav_jax.agents.ppo import PPOConfig
 
 _EPISODE_KEYS = {"episode_return": "return", "episode_length": "length"}
 """Episode metric fields logged under a shorter name (``episode/return``...)."""
@@ -46,7 +43,7 @@ class Transition:
       reward: [B] reward of the step.
       done: [B] bool, the episode ended at this step.
       truncated: [B] bool, it ended by the time limit.
-      bootstrap_value: [B] V(final_obs) with the recurrent state before any reset.
+      bootstrap_value: [B] V(final_obs) with the policy's memory before any reset.
       metrics: env metrics pytree after the step ([B] leaves; the finished episode's when done).
     """
 
@@ -64,17 +61,8 @@ class Transition:
     metrics: Any
 
 
-@struct.dataclass
-class RolloutCarry:
-    """Carry of the rollout scan: env state, recurrent state, episode-start flags [B]."""
-
-    env_state: State
-    core: networks.CoreState
-    start: jax.Array
-
-
 def batched_env(env: Env) -> VmapEnv:
-    """The batch of auto-resetting environments PPO rolls out."""
+    """The batch of auto-resetting environments a training rollout runs."""
     return VmapEnv(AutoReset(env))
 
 
@@ -89,87 +77,83 @@ def env_keys(key: jax.Array, num_local: int, axis_name: str | None) -> jax.Array
 
 
 def rollout_step(
-    config: PPOConfig,
     env: VmapEnv,
-    model: networks.ActorCritic,
     env_params: Any,
-    params: Any,
-    obs_stats: normalize.RunningStats,
+    act: Act,
     axis_name: str | None,
-    carry: RolloutCarry,
+    carry: ActorCarry,
     key: jax.Array,
-) -> tuple[RolloutCarry, Transition]:
-    """Acts once in every environment of the (local) batch."""
-    state = carry.env_state
-    num_local = carry.start.shape[0]
-    obs = normalize.normalize(obs_stats, state.obs, config.obs_clip)
-    core, out = model.apply(params, carry.core, obs, carry.start)
-    noise = jax.vmap(lambda k: jax.random.normal(k, out.log_std.shape, jnp.float32))(
-        env_keys(key, num_local, axis_name)
-    )
-    action = out.mean + jnp.exp(out.log_std) * noise
-    log_prob = networks.gaussian_log_prob(out.mean, out.log_std, action)
-    next_state = env.step(env_params, state, jnp.clip(action, -1.0, 1.0))
-    final_obs = normalize.normalize(obs_stats, next_state.final_obs, config.obs_clip)
-    _, final_out = model.apply(params, core, final_obs, jnp.zeros_like(carry.start))
+) -> tuple[ActorCarry, Transition]:
+    """Acts once in every environment of the (local) batch, sampling the policy."""
+    start = carry.policy.start
+    keys = env_keys(key, start.shape[0], axis_name)
+    next_carry, step = actor_step(env, env_params, act, carry, keys)
+    state = next_carry.env_state
+    # V(final_obs) with the memory after this step and before any reset.
+    after = next_carry.policy.replace(start=jnp.zeros_like(start))
+    _, final = act(state.final_obs, after, None, True)
     transition = Transition(
-        obs=state.obs,
-        start=carry.start,
-        action=action,
-        log_prob=log_prob,
-        mean=out.mean,
-        log_std=jnp.broadcast_to(out.log_std, action.shape),
-        value=out.value,
-        reward=next_state.reward,
-        done=next_state.done,
-        truncated=next_state.truncated,
-        bootstrap_value=final_out.value,
-        metrics=next_state.metrics,
+        obs=carry.env_state.obs,
+        start=start,
+        action=step.action,
+        log_prob=step.log_prob,
+        mean=step.mean,
+        log_std=step.log_std,
+        value=step.value,
+        reward=state.reward,
+        done=state.done,
+        truncated=state.truncated,
+        bootstrap_value=final.value,
+        metrics=state.metrics,
     )
-    return RolloutCarry(env_state=next_state, core=core, start=next_state.done), transition
+    return next_carry, transition
 
 
 def rollout(
-    config: PPOConfig,
     env: VmapEnv,
-    model: networks.ActorCritic,
     env_params: Any,
-    params: Any,
-    obs_stats: normalize.RunningStats,
-    carry: RolloutCarry,
+    act: Act,
+    carry: ActorCarry,
     key: jax.Array,
+    length: int,
+    chunk_length: int,
     axis_name: str | None = None,
-) -> tuple[RolloutCarry, Transition, jax.Array, networks.CoreState]:
-    """Rolls the batch out for ``config.rollout_length`` steps.
+) -> tuple[ActorCarry, Transition, jax.Array, Any]:
+    """Rolls the batch out for ``length`` steps.
 
-    The steps are scanned in chunks of ``config.chunk_length`` (one chunk unless
-    ``sequence_length`` is set), keeping the recurrent state at each chunk's start, where
-    the update's training sequences begin.
+    The steps are scanned in chunks of ``chunk_length`` (the training sequences; one
+    chunk of the whole rollout by default), keeping the policy's memory at each chunk's
+    start, where the update's sequences begin.
+
+    Args:
+      env: the batch of auto-resetting environments (:func:`batched_env`).
+      env_params: their params.
+      act: the policy function.
+      carry: where the rollout starts.
+      key: PRNG key of the rollout.
+      length: steps per environment, T.
+      chunk_length: steps per training sequence, c (divides T).
+      axis_name: the device axis inside ``shard_map``, or None.
 
     Returns:
       (carry, transitions, last_value, chunk_core): the carry after the last step, the
-      stacked transitions [T, B, ...], V(obs_T) [B], and the recurrent state each chunk
-      started from (before the reset its first ``start`` applies), [T / c, L, B, F].
+      stacked transitions [T, B, ...], V(obs_T) [B], and the memory each chunk started
+      from (before the reset its first ``start`` applies), leaves [T / c, L, B, ...].
     """
-    step = functools.partial(
-        rollout_step, config, env, model, env_params, params, obs_stats, axis_name
-    )
-    chunks = config.rollout_length // config.chunk_length
-    keys = jax.random.split(key, config.rollout_length)
-    keys = keys.reshape((chunks, config.chunk_length) + keys.shape[1:])
+    step = functools.partial(rollout_step, env, env_params, act, axis_name)
+    chunks = length // chunk_length
+    keys = jax.random.split(key, length)
+    keys = keys.reshape((chunks, chunk_length) + keys.shape[1:])
 
-    def chunk(carry: RolloutCarry, chunk_keys: jax.Array):
-        first_core = carry.core
+    def chunk(carry: ActorCarry, chunk_keys: jax.Array):
+        first_core = carry.policy.core
         carry, transitions = jax.lax.scan(step, carry, chunk_keys)
         return carry, (first_core, transitions)
 
     carry, (chunk_core, transitions) = jax.lax.scan(chunk, carry, keys)
-    transitions = jax.tree_util.tree_map(
-        lambda x: x.reshape((config.rollout_length,) + x.shape[2:]), transitions
-    )
-    obs = normalize.normalize(obs_stats, carry.env_state.obs, config.obs_clip)
-    _, out = model.apply(params, carry.core, obs, carry.start)
-    return carry, transitions, out.value, chunk_core
+    transitions = jax.tree_util.tree_map(lambda x: x.reshape((length,) + x.shape[2:]), transitions)
+    _, last = act(carry.env_state.obs, carry.policy, None, True)
+    return carry, transitions, last.value, chunk_core
 
 
 def episode_metrics(

@@ -40,6 +40,7 @@ import io
 import math
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -50,10 +51,13 @@ import numpy as np
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
 from legnav_jax.agents import networks
+from legnav_jax.agents import policy as policy_lib
 from legnav_jax.agents.networks import flatten_observation
+from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep
 from legnav_jax.bench import ppo as bench_ppo
 from legnav_jax.bench.common import device_info, write_result, xla_flops
 from legnav_jax.logging import RunLogger, read_jsonl
+from legnav_jax.tasks import registry as env_registry
 
 
 def device_put_replicated(tree: Any, devices: list[jax.Device]) -> Any:
@@ -215,25 +219,33 @@ def _brax_classes():
     return NavAdapter, wrap
 
 
-def evaluate_feedforward(env: Any, env_params: Any, policy, episodes: jax.Array) -> Any:
-    """Final metrics of ``episodes`` under a stateless brax policy (obs -> action)."""
-    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(jax.random.PRNGKey(0), episodes)
-    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
-    finished = jnp.zeros(episodes.shape[0], bool)
+def brax_agent(policy: Callable[[jax.Array, jax.Array], Any]) -> Agent:
+    """A deterministic brax policy (flattened obs, key -> action) as an agent that our
+    evaluation loop runs, on the same episodes as ours."""
 
-    def step(carry, key):
-        state, finished, result = carry
-        action, _ = policy(flatten_observation(state.obs), key)
-        state = jax.vmap(env.step, in_axes=(None, 0, 0))(env_params, state, action)
-        ends = state.done & ~finished
-        result = jax.tree_util.tree_map(lambda n, o: jnp.where(ends, n, o), state.metrics, result)
-        return (state, finished | state.done, result), None
+    def make_policy(env_params: Any, params: Any) -> Act:
+        del env_params, params
 
-    steps = eval_lib.max_steps(env)
-    (state, finished, result), _ = jax.lax.scan(
-        step, (state, finished, state.metrics), jax.random.split(jax.random.PRNGKey(1), steps)
-    )
-    return jax.tree_util.tree_map(lambda n, o: jnp.where(finished, o, n), state.metrics, result)
+        def act(obs: Any, carry: PolicyCarry, keys: Any, deterministic: bool = True):
+            del keys, deterministic  # made with deterministic=True: the key is not used
+            action, _ = policy(flatten_observation(obs), jax.random.PRNGKey(0))
+            zero = jnp.zeros(action.shape[:1], jnp.float32)
+            step = PolicyStep(action, zero, action, jnp.full_like(action, -jnp.inf), zero)
+            return carry.replace(start=jnp.zeros_like(carry.start)), step
+
+        return act
+
+    def initial_carry(batch_size: int) -> PolicyCarry:
+        return PolicyCarry(core=(), start=jnp.ones(batch_size, bool))
+
+    return Agent(params=None, make_policy=make_policy, initial_carry=initial_carry)
+
+
+def evaluate_agent(env: Any, env_params: Any, agent: Agent, episodes: jax.Array) -> Any:
+    """Final metrics of ``episodes`` (deterministic actions), as ``legnav_jax.eval`` runs
+    them."""
+    run = eval_lib.make_evaluator(env, agent, deterministic=True)
+    return run(env_params, agent.params, episodes, jax.random.PRNGKey(0))
 
 
 def _summary(metrics: Any) -> dict[str, float]:
@@ -245,7 +257,7 @@ def with_network(config: train.TrainConfig, name: str) -> train.TrainConfig:
     network = OUR_NETWORKS[name]
     if network is None:
         return config
-    return dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, network=network))
+    return dataclasses.replace(config, network=network)
 
 
 def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict[str, Any]:
@@ -258,16 +270,14 @@ def run_ours(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
         logger.close()
         records = read_jsonl(Path(tmp) / "metrics.jsonl")
     sps = [r["perf/sps"] for r in records[1:]] or [records[0]["perf/sps"]]
-    final = eval_lib.evaluate_episodes(
-        config.ppo,
-        eval_env,
-        True,
-        eval_params,
-        state.params,
-        state.obs_stats,
-        episodes,
-        jax.random.PRNGKey(0),
+    network = train.make_network(config, eval_env)
+    make_policy = policy_lib.make_inference_fn(network, config.ppo.obs_clip)
+    agent = Agent(
+        params=(state.params, state.obs_stats),
+        make_policy=lambda env_params, p: make_policy(*p),
+        initial_carry=functools.partial(policy_lib.initial_carry, network),
     )
+    final = evaluate_agent(eval_env, eval_params, agent, episodes)
     return {
         "wall_s": wall,
         "first_iteration_s": records[0]["perf/iteration_s"],
@@ -311,7 +321,7 @@ def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
         environment=nav_adapter(env, env_params),
         num_timesteps=config.total_steps,
         wrap_env_fn=wrap,
-        episode_length=eval_lib.max_steps(env),
+        episode_length=env.max_steps,
         num_envs=p.num_envs,
         unroll_length=p.rollout_length,
         batch_size=p.num_envs // p.num_minibatches,
@@ -331,10 +341,8 @@ def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
         seed=config.seed,
     )
     wall = time.perf_counter() - t0
-    policy = make_policy(params, deterministic=True)
-    final = jax.jit(functools.partial(evaluate_feedforward, eval_env, policy=policy))(
-        eval_params, episodes=episodes
-    )
+    agent = brax_agent(make_policy(params, deterministic=True))
+    final = evaluate_agent(eval_env, eval_params, agent, episodes)
     sps = [c["sps"] for c in curve if math.isfinite(c["sps"])]
     return {
         "wall_s": wall,
@@ -348,7 +356,7 @@ def run_brax(config: train.TrainConfig, eval_env, eval_params, episodes) -> dict
 def main(argv: list[str]) -> None:
     backend = jax.default_backend()
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.bench brax_ppo")
-    parser.add_argument("--env", default="pointnav", choices=train.ENVS)
+    parser.add_argument("--env", default="pointnav", choices=env_registry.names())
     parser.add_argument("--robot", default="spot")
     parser.add_argument(
         "--total-steps", type=int, default=20_000_000 if backend == "gpu" else 40_000
@@ -418,14 +426,14 @@ def main(argv: list[str]) -> None:
         print(f"written to {path}")
         return
     eval_env, eval_params = train.make_env(config, split="val", num_scenes=args.eval_scenes)
-    episodes = jnp.arange(eval_lib.num_episodes(eval_env, eval_params), dtype=jnp.int32)
+    episodes = jnp.arange(eval_env.num_episodes(eval_params), dtype=jnp.int32)
 
     results: dict[str, Any] = {}
     for name in ours_names:
         key = "ours" if name == "cnn_lstm" else f"ours_{name}"
         run_config = with_network(config, name)
         results[key] = run_ours(run_config, eval_env, eval_params, episodes)
-        results[key]["network"] = dataclasses.asdict(run_config.ppo.network)
+        results[key]["network"] = dataclasses.asdict(run_config.network)
         print(
             f"{key}: {results[key]['train_steps_per_s']:,.0f} steps/s, final "
             f"{results[key]['final']}",

@@ -70,7 +70,7 @@ def measure(
         "batch_size": batch_size,
         "nav_steps": nav_steps,
         "physics_steps_per_nav_step": backend.physics_steps_per_move,
-        "wall_slots": len(backend.wall_ids),
+        "wall_slots": len(backend.robot.wall_ids),
         "solver_iterations": config.solver_iterations,
         "ls_iterations": config.ls_iterations,
         "init_compile_s": round(init_compile_s, 3),

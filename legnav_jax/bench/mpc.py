@@ -34,9 +34,9 @@ import jax.numpy as jnp
 
 from legnav_jax import robot_model
 from legnav_jax.bench.common import time_compiled, write_result
-from legnav_jax.control import mpc, srb, tracking
+from legnav_jax.control import mpc, srb
 from legnav_jax.control import qp as qp_lib
-from legnav_jax.envs import dynamic
+from legnav_jax.envs import command_rollout, dynamic
 
 
 @dataclasses.dataclass(frozen=True)
@@ -246,15 +246,15 @@ def bench_controller(
         dynamic.DynamicConfig(nav_dt=cfg.warmup_ticks * controller.control_dt, walls=False),
     )
     params = backend.default_params()
-    boxes = tracking.flat_ground_boxes()
+    boxes = command_rollout.flat_ground_boxes()
     k_push, k_cmd = jax.random.split(jax.random.PRNGKey(cfg.seed + 1))
     pushes = 0.2 * jax.random.normal(k_push, (batch, 6))
     v_cmd = jax.random.uniform(k_cmd, (batch, 3), minval=-speed, maxval=speed)
 
     def walk(push, v):
-        state = tracking.batched_start(backend, params, boxes, batch)
+        state = command_rollout.batched_start(backend, params, boxes, batch)
         state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[:, :6].add(push)))
-        state, _ = tracking.batched_move(backend, params)(state, v)
+        state, _ = command_rollout.batched_move(backend, params)(state, v)
         return state.data, state.controller, state.command
 
     data, cstate, command = jax.jit(walk)(pushes, v_cmd)

@@ -30,35 +30,37 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
-from legnav_jax.agents import minibatch, networks, normalize, ppo, rollout
+from legnav_jax.agents import minibatch, networks, normalize, policy, ppo, rollout
 from legnav_jax.bench.common import block, device_info, time_compiled, write_result, xla_flops
+from legnav_jax.parallel import AXIS
+from legnav_jax.tasks import registry as env_registry
 
 
-def _rollout_only(config: ppo.PPOConfig, env, env_params, state: ppo.TrainState, key):
+def _rollout_only(config: ppo.PPOConfig, env, network, env_params, state: ppo.TrainState, key):
     """The rollout of one iteration, with a checksum so XLA keeps all of it."""
+    act = policy.make_inference_fn(network, config.obs_clip)(state.params, state.obs_stats)
     _, transitions, last_value, _ = rollout.rollout(
-        config,
         rollout.batched_env(env),
-        ppo.make_model(config, env.action_size),
         env_params,
-        state.params,
-        state.obs_stats,
-        state.rollout_carry,
+        act,
+        state.actor,
         key,
-        ppo.AXIS,
+        config.rollout_length,
+        config.chunk_length,
+        AXIS,
     )
     total = transitions.reward.sum() + transitions.value.sum() + last_value.sum()
-    return jax.lax.psum(total, ppo.AXIS)
+    return jax.lax.psum(total, AXIS)
 
 
 def _first_minibatch(
-    config: ppo.PPOConfig, env, model, env_params, state: ppo.TrainState, key
+    config: ppo.PPOConfig, env, network, env_params, state: ppo.TrainState, key
 ) -> minibatch.Minibatch:
     """The first minibatch of one iteration's rollout of ``state`` (one device)."""
     rollout_key, shuffle_key = jax.random.split(key)
-    _, experience = ppo.collect_experience(config, env, model, env_params, state, rollout_key)
+    _, experience = ppo.collect_experience(config, env, network, env_params, state, rollout_key)
     indices = minibatch.minibatch_indices(
-        shuffle_key, state.start.shape[0], config.num_minibatches, None
+        shuffle_key, state.actor.policy.start.shape[0], config.num_minibatches, None
     )
     return jax.tree_util.tree_map(lambda x: x[0], minibatch.make_minibatches(experience, indices))
 
@@ -74,22 +76,24 @@ def breakdown(
     iteration, ``grad_steps_per_iteration`` (epochs x minibatches).
     """
     cfg = config.ppo
-    model = ppo.make_model(cfg, env.action_size)
+    network = train.make_network(config, env)
+    model = network.module
     local = jax.device_get(state)  # one device: plain jit, no mesh
     params, obs_stats = local.params, local.obs_stats
 
-    first = jax.jit(functools.partial(_first_minibatch, cfg, env, model))
+    first = jax.jit(functools.partial(_first_minibatch, cfg, env, network))
     batch = block(first(env_params, local, jax.random.PRNGKey(0)))
-    obs = normalize.normalize(obs_stats, batch.obs, cfg.obs_clip)
+    start = batch.transitions.start
+    obs = normalize.normalize(obs_stats, batch.transitions.obs, cfg.obs_clip)
     carry = ppo.UpdateCarry(params=params, opt_state=local.opt_state, lr=local.lr)
-    grad_step = jax.jit(functools.partial(ppo.update_minibatch, cfg, model, obs_stats, None))
+    grad_step = jax.jit(functools.partial(ppo.update_minibatch, cfg, network, obs_stats, None))
 
     def encoder_loss(params, obs):
         return model.apply(params, obs, method=networks.ActorCritic.encode).sum()
 
     def recurrence_loss(params, features):
         out = networks.recurrent_forward(
-            model, params, batch.core, features, batch.start, cfg.sequence_unroll
+            model, params, batch.core, features, start, cfg.sequence_unroll
         )
         return out.value.sum() + out.mean.sum()
 
@@ -101,7 +105,7 @@ def breakdown(
         return round(1e3 * time_compiled(fn, *args, repeats=repeats)[1], 3)
 
     return {
-        "minibatch_sequences": int(batch.start.shape[1]),
+        "minibatch_sequences": int(start.shape[1]),
         "grad_steps_per_iteration": cfg.num_epochs * cfg.num_minibatches,
         "grad_step_ms": ms(grad_step, carry, batch),
         "encoder_ms": ms(jax.jit(jax.grad(encoder_loss)), params, obs),
@@ -125,13 +129,14 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
       step, heads) per environment step, without the environment's own work.
     """
     cfg = config.ppo
-    model = ppo.make_model(cfg, env.action_size)
+    network = train.make_network(config, env)
     state = jax.eval_shape(
-        functools.partial(ppo.init_train_state, cfg, env, env_params), jax.random.PRNGKey(0)
+        functools.partial(ppo.init_train_state, cfg, env, network, env_params),
+        jax.random.PRNGKey(0),
     )
 
     batch = jax.eval_shape(
-        functools.partial(_first_minibatch, cfg, env, model),
+        functools.partial(_first_minibatch, cfg, env, network),
         env_params,
         state,
         jax.random.PRNGKey(1),
@@ -142,7 +147,7 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
         step_cfg = dataclasses.replace(cfg, sequence_unroll=unroll)
         return xla_flops(
             lambda stats, carry, batch: ppo.update_minibatch(
-                step_cfg, model, stats, None, carry, batch
+                step_cfg, network, stats, None, carry, batch
             ),
             state.obs_stats,
             carry,
@@ -158,19 +163,20 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
         grad_step = once + (length - 1) * per_step
     update = grad_step * cfg.num_epochs * cfg.num_minibatches
 
-    def policy_step(params, stats, core, obs, start):
-        obs = normalize.normalize(stats, obs, cfg.obs_clip)
-        return model.apply(params, core, obs, start)
+    def policy_step(params, stats, carry, obs):
+        return policy.make_inference_fn(network, cfg.obs_clip)(params, stats)(
+            obs, carry, None, True
+        )
 
-    policy = xla_flops(
-        policy_step, state.params, state.obs_stats, state.core, state.env_state.obs, state.start
+    forward = xla_flops(
+        policy_step, state.params, state.obs_stats, state.actor.policy, state.actor.env_state.obs
     )
     steps = cfg.steps_per_iteration
     return {
         "grad_step_gflop": grad_step / 1e9,
         "update_tflop": update / 1e12,
         "update_mflop_per_env_step": update / steps / 1e6,
-        "policy_mflop_per_env_step": policy / cfg.num_envs / 1e6,
+        "policy_mflop_per_env_step": forward / cfg.num_envs / 1e6,
     }
 
 
@@ -185,11 +191,11 @@ def describe(config: train.TrainConfig) -> dict:
         "rollout_length": cfg.rollout_length,
         "num_epochs": cfg.num_epochs,
         "num_minibatches": cfg.num_minibatches,
-        "core_size": cfg.network.core_size,
-        "core": cfg.network.core,
-        "core_layers": cfg.network.core_layers,
-        "encoder": cfg.network.encoder,
-        "separate_value": cfg.network.separate_value,
+        "core_size": config.network.core_size,
+        "core": config.network.core,
+        "core_layers": config.network.core_layers,
+        "encoder": config.network.encoder,
+        "separate_value": config.network.separate_value,
         "sequence_unroll": cfg.sequence_unroll,
         "update_unroll": cfg.update_unroll,
         "sequence_length": cfg.chunk_length,
@@ -216,7 +222,8 @@ def measure(
         return row
     mesh = parallel.make_mesh()
     env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
-    init, step = train.compiled(config.ppo, env, mesh)
+    network = train.make_network(config, env)
+    init, step = train.compiled(config.ppo, env, network, mesh)
     keys = [jax.random.PRNGKey(i) for i in range(iterations + 1)]
 
     t0 = time.perf_counter()
@@ -233,7 +240,7 @@ def measure(
 
     rollout = jax.jit(
         jax.shard_map(
-            functools.partial(_rollout_only, config.ppo, env),
+            functools.partial(_rollout_only, config.ppo, env, network),
             mesh=mesh,
             in_specs=(P(), ppo.state_specs(None), P()),
             out_specs=P(),
@@ -281,7 +288,8 @@ def main(argv: list[str]) -> None:
     backend = jax.default_backend()
     defaults = train.preset(preset.preset or backend, "pointnav")
     base_ppo = defaults.pop("ppo")
-    parser.add_argument("--env", default="pointnav", choices=train.ENVS)
+    base_network = defaults.pop("network", networks.NetworkConfig())
+    parser.add_argument("--env", default="pointnav", choices=env_registry.names())
     parser.add_argument("--robot", default="spot")
     parser.add_argument("--sim", default="kinematic")
     parser.add_argument("--num-envs", type=_ints, default=[base_ppo.num_envs])
@@ -339,13 +347,13 @@ def main(argv: list[str]) -> None:
             sequence_unroll=args.sequence_unroll,
             update_unroll=args.update_unroll,
             sequence_length=args.sequence_length,
-            network=train.network_from_args(base_ppo.network, args),
         )
         config = train.TrainConfig(
             robot=args.robot,
             env=args.env,
             sim=args.sim,
             num_scenes=args.num_scenes,
+            network=train.network_from_args(base_network, args),
             ppo=ppo_config,
         )
         row = measure(

@@ -1,11 +1,10 @@
 """Measured data -> what the simulator gets wrong, its cause, an extended model, the gain.
 
-Importing this package registers the ``extended_actuation`` kind with
-:func:`legnav_jax.noise.register_kind`, so ``noise.load("model.json")`` (or a report.json
-holding ``extended_model``) returns an :class:`ExtendedModel` the kinematic backend runs.
+The analysis writes an :class:`~legnav_jax.actuation.ExtendedModel` as ``model.json``;
+training loads it with :func:`legnav_jax.actuation.load`, which needs none of this
+package. The measured-log format is :mod:`legnav_jax.velocity_log`.
 """
 
-from legnav_jax import noise
 from legnav_jax.discrepancy.analyze import Analysis, analyze, base_model, split, write_report
 from legnav_jax.discrepancy.diagnose import (
     Diagnosis,
@@ -17,7 +16,6 @@ from legnav_jax.discrepancy.diagnose import (
 )
 from legnav_jax.discrepancy.fit import DOF, EFFECTS, fit_axis
 from legnav_jax.discrepancy.gain import heldout, integrate, pose_error, scores, twist_from_poses
-from legnav_jax.discrepancy.log import COLUMNS, Log, log_from_arrays, read_log, write_log
 from legnav_jax.discrepancy.model import (
     AXES,
     KIND,
@@ -30,8 +28,7 @@ from legnav_jax.discrepancy.model import (
     sample,
 )
 from legnav_jax.discrepancy.synth import CommandConfig, EffectSpec, commands, synth
-
-noise.register_kind(KIND, ExtendedModel.from_dict)
+from legnav_jax.velocity_log import COLUMNS, Log, log_from_arrays, read_log, write_log
 
 __all__ = [
     "AXES",

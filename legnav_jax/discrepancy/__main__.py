@@ -6,7 +6,8 @@ python -m legnav_jax.discrepancy synth --effect NAME[:AXIS[:key=value,...]] ... 
     [--seed S --episodes N --steps T --base coupled]
 python -m legnav_jax.discrepancy collect --robot spot --controller raibert --out LOG.csv
     [--episodes N --steps T --hold H --seed S]
-python -m legnav_jax.discrepancy bench [--batch B --steps T --out FILE]
+
+The fitted model's speed under jit + vmap + scan: ``python -m legnav_jax.bench discrepancy``.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ import sys
 
 from legnav_jax.discrepancy.analyze import analyze, base_model, write_report
 from legnav_jax.discrepancy.diagnose import DiagnosisConfig
-from legnav_jax.discrepancy.log import read_log, write_log
 from legnav_jax.discrepancy.synth import EffectSpec, synth
+from legnav_jax.velocity_log import read_log, write_log
 
 
 def _analyze(args: argparse.Namespace) -> None:
@@ -62,12 +63,6 @@ def _collect(args: argparse.Namespace) -> None:
         f"{summary['dropped_episodes']} too short to keep) in {summary['wall_s']:.1f} s"
     )
     print(f"wrote {path}")
-
-
-def _bench(args: argparse.Namespace) -> None:
-    from legnav_jax.discrepancy.bench import run
-
-    run(args.batch, args.steps, args.out)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -120,11 +115,6 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
     c.add_argument("--seed", type=int, default=0)
     c.set_defaults(run=_collect)
-    b = sub.add_parser("bench", help="time the extended model under jit + vmap + scan")
-    b.add_argument("--batch", type=int, default=1024)
-    b.add_argument("--steps", type=int, default=100)
-    b.add_argument("--out", default=None, help="result JSON (default experiments/results/)")
-    b.set_defaults(run=_bench)
     return p
 
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from legnav_jax import noise
+from legnav_jax import actuation
 from legnav_jax.discrepancy.diagnose import (
     Diagnosis,
     DiagnosisConfig,
@@ -21,8 +21,8 @@ from legnav_jax.discrepancy.diagnose import (
     effective_base,
 )
 from legnav_jax.discrepancy.gain import heldout
-from legnav_jax.discrepancy.log import Log
 from legnav_jax.discrepancy.model import AXES, ExtendedModel
+from legnav_jax.velocity_log import Log
 
 HELDOUT_FRACTION = 0.3
 """Share of episodes held out for the gain (the rest fit and select the model)."""
@@ -34,10 +34,10 @@ def base_model(spec: str | Path, dt: float = 1.0) -> ExtendedModel:
     Raises:
       ValueError: unknown spec, or a model of a kind the analysis cannot extend.
     """
-    model = noise.load(spec)
+    model = actuation.load(spec)
     if isinstance(model, ExtendedModel):
         return model
-    if isinstance(model, noise.GaussianNoise):
+    if isinstance(model, actuation.GaussianNoise):
         return ExtendedModel.from_gaussian(model, dt)
     raise ValueError(
         f"base {spec!r} is a {type(model).__name__}; the analysis extends Gaussian presets "

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax import robots
-from legnav_jax.discrepancy.log import MIN_STEPS, write_log
+from legnav_jax.velocity_log import MIN_STEPS, write_log
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,12 +83,11 @@ def valid_mask(fell: np.ndarray, invalid: np.ndarray) -> np.ndarray:
 
 def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Runs the rollouts; returns (cmd [E, S, 3], vel [E, S, 3], mask [E, S], dt)."""
-    from legnav_jax.control import tracking
-    from legnav_jax.envs import dynamic
+    from legnav_jax.envs import command_rollout, dynamic
 
     limits = robots.load(cfg.robot).velocity_limits
     backend = dynamic.make(cfg.robot, cfg.controller, dynamic.DynamicConfig(walls=False))
-    cmd, run = tracking.rollout_in_chunks(
+    cmd, run = command_rollout.rollout_in_chunks(
         backend,
         lambda key: piecewise_commands(key, limits, cfg.batch, cfg.steps, cfg.hold, cfg.p_zero),
         cfg.episodes,
@@ -96,7 +95,7 @@ def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
         cfg.seed,
     )
     dt = float(backend.config.nav_dt)
-    return cmd, tracking.body_velocity(run.poses, dt), valid_mask(run.fell, run.invalid), dt
+    return cmd, command_rollout.body_velocity(run.poses, dt), valid_mask(run.fell, run.invalid), dt
 
 
 def collect_to_csv(cfg: CollectConfig, out: str | Path) -> tuple[Path, dict[str, float]]:

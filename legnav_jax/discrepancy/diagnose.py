@@ -19,8 +19,8 @@ import numpy as np
 from scipy import stats
 
 from legnav_jax.discrepancy.fit import DOF, EFFECTS, AxisData, fit_axis, nll
-from legnav_jax.discrepancy.log import Log
 from legnav_jax.discrepancy.model import AXES, AxisParams, ExtendedModel
+from legnav_jax.velocity_log import Log
 
 
 @dataclasses.dataclass(frozen=True)

@@ -19,7 +19,6 @@ import math
 import numpy as np
 from scipy import optimize, special
 
-from legnav_jax.discrepancy.log import Log
 from legnav_jax.discrepancy.model import (
     MAX_DELAY,
     AxisParams,
@@ -27,6 +26,7 @@ from legnav_jax.discrepancy.model import (
     delayed,
     lag_filter,
 )
+from legnav_jax.velocity_log import Log
 
 EFFECTS = (
     "bias",

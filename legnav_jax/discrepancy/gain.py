@@ -12,8 +12,8 @@ import math
 import numpy as np
 
 from legnav_jax.discrepancy.fit import AxisData, logpdf
-from legnav_jax.discrepancy.log import Log
 from legnav_jax.discrepancy.model import AXES, ExtendedModel, predict_mean
+from legnav_jax.velocity_log import Log
 
 POSE_WINDOW_S = 10.0
 """Length of the multi-step pose-error windows, s."""

@@ -11,8 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from legnav_jax.discrepancy.log import Log  # noqa: E402
 from legnav_jax.discrepancy.model import AXES, MAX_DELAY, ExtendedModel, predict_mean  # noqa: E402
+from legnav_jax.velocity_log import Log  # noqa: E402
 
 _UNITS = ("m/s", "m/s", "rad/s")
 

@@ -2,8 +2,10 @@
 
 One navigation step (``DynamicConfig.nav_dt``, 1 s) is a ``lax.scan`` over controller
 ticks, each holding its JointCommand over the MJX physics substeps of one tick; the
-backend turns the command into motor torques (PD plus feed-forward, clipped to the torque
-limits) at every physics step.
+backend turns the command into motor torques (PD plus feed-forward, times each motor's
+strength, clipped to the torque limits) at every physics step. The robot itself (model
+preparation, environment factors, standing, torques, contacts, falls) is
+:mod:`legnav_jax.envs.mjx_robot`, which a locomotion task uses without navigation.
 
 Walls: colliding every scene box with every robot geom is too slow in MJX, so the model
 has a few wall-slot box geoms. At the start of each navigation step the backend clips the
@@ -11,11 +13,12 @@ scene boxes to a square window around the robot (the body moves at most about 0.
 one step), keeps the ``K`` nearest and writes their position and size into that
 environment's model (``model.replace``); unused slots are parked far away. MJX's own
 broadphase (``max_geom_pairs``) then keeps only the nearest robot-wall pairs per
-collision function.
+collision function; contact sensors on the slots say when the robot touches one.
 
-Randomisation hooks (per-environment params fields): foot-floor friction scale, a
-payload on the trunk and, with ``DynamicConfig.terrain_cells``, the heights of a
-height-field floor (rough terrain).
+Environment factors (friction, a payload and its position, motor strengths, terrain
+roughness) are drawn at every ``init`` (so at every PointNav reset) from the params'
+randomisation, kept in the state, and applied to that environment's model every step;
+:meth:`DynamicBackend.factors` reports them as the privileged observation.
 """
 
 from __future__ import annotations
@@ -25,14 +28,16 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import mujoco
-import numpy as np
 from flax import struct
 from mujoco import mjx
 
 from legnav_jax import robot_model
-from legnav_jax.control import kinematics
-from legnav_jax.envs.types import Motion
+from legnav_jax.envs import factors as factors_lib
+from legnav_jax.envs import mjx_robot
+from legnav_jax.envs.factors import Factors
+from legnav_jax.envs.mjx_robot import MjxRobot, PhysicsConfig, PhysicsParams
+from legnav_jax.envs.types import Motion, MotionOptions
+from legnav_jax.robots import Robot
 from legnav_jax.scenes.types import WALL_HEIGHT
 
 
@@ -43,7 +48,7 @@ class DynamicConfig:
     Attributes:
       nav_dt: seconds of motion per navigation step (the 1 Hz policy), s.
       fall_height_drop: the robot fell when the trunk sinks this far below its start
-        height, m (the paper: 0.1).
+        height over the floor under it, m (the paper: 0.1).
       fall_tilt: ... or when |roll| or |pitch| exceeds this, rad.
       wall_window: half-size of the square around the robot whose walls go into the wall
         slots, m; must exceed the robot's reach plus one step of motion.
@@ -54,10 +59,11 @@ class DynamicConfig:
         against contact accuracy).
       ls_iterations: line-search iterations of the solver (Playground: 5).
       terrain_cells: rows and columns of a height-field floor that replaces the flat
-        plane (0: flat plane); ``DynamicParams.terrain`` holds its heights.
+        plane (0: flat plane); its unit heights are in the params, its height scale is
+        an environment factor.
       terrain_size: side of the square height field, m; it covers [0, size]^2, where
         the scenes lie.
-      terrain_max_height: height of a terrain value of 1, m.
+      terrain_max_height: the largest terrain scale, m.
       walls: False leaves the wall slots out of collision (open ground: tracking
         statistics, discrepancy logs, controller tests). The motion is the same as with
         all slots parked (poses agree to 2e-6 m after 20 s), the scene boxes given to
@@ -87,25 +93,24 @@ class DynamicConfig:
     walls: bool = True
     max_accel: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
+    @property
+    def physics(self) -> PhysicsConfig:
+        """The simulated robot's settings (:class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`)."""
+        names = {f.name for f in dataclasses.fields(PhysicsConfig)}
+        return PhysicsConfig(**{n: getattr(self, n) for n in names})
+
 
 @struct.dataclass
 class DynamicParams:
-    """Per-environment (possibly randomised) physics and controller numbers.
+    """The backend's arrays, shared by a batch of environments.
 
     Attributes:
-      model: the mjx.Model (wall slots are overwritten in every step, never here).
+      physics: the robot's model, floor heights and factor ranges.
       controller: the controller's params pytree.
-      friction: [] scale of the foot and floor sliding friction (1 = the model's).
-      payload: [] extra mass on the trunk at its centre of mass, kg.
-      terrain: [C, C] height-field values in [0, 1] (x along rows' columns as MuJoCo
-        stores them) times ``terrain_max_height``; [0, 0] with a flat floor.
     """
 
-    model: mjx.Model
+    physics: PhysicsParams
     controller: Any
-    friction: jax.Array
-    payload: jax.Array
-    terrain: jax.Array
 
 
 @struct.dataclass
@@ -116,7 +121,8 @@ class DynamicState:
       data: the mjx.Data.
       controller: the controller state.
       boxes: [N, 4] the scene's boxes, m.
-      start_height: [] trunk height at ``init``, m (the fall reference).
+      factors: the environment factors of this episode (drawn at ``init``).
+      start_clearance: [] trunk height over the floor at ``init``, m (the fall reference).
       last_pose: [3] last finite (x, y, yaw).
       command: [3] the rate-limited command the controller tracks now (m/s, m/s, rad/s).
     """
@@ -124,7 +130,8 @@ class DynamicState:
     data: mjx.Data
     controller: Any
     boxes: jax.Array
-    start_height: jax.Array
+    factors: Factors
+    start_clearance: jax.Array
     last_pose: jax.Array
     command: jax.Array
 
@@ -175,128 +182,74 @@ def nearest_walls(
     )
 
 
-def _yaw_quat(yaw: jax.Array) -> jax.Array:
-    return jnp.stack([jnp.cos(0.5 * yaw), 0.0 * yaw, 0.0 * yaw, jnp.sin(0.5 * yaw)])
-
-
-def _set_numeric(mj_model: mujoco.MjModel, name: str, value: int) -> None:
-    i = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
-    if i < 0:
-        raise ValueError(f"the MJCF model has no <numeric name={name!r}>; add it under <custom>")
-    mj_model.numeric_data[mj_model.numeric_adr[i]] = value
-
-
-def _with_terrain(robot: str, config: DynamicConfig) -> mujoco.MjModel:
-    """The robot's model with its floor plane turned into a (flat) height field."""
-    if config.terrain_cells < 2 or config.terrain_size <= 0 or config.terrain_max_height <= 0:
-        raise ValueError(
-            "a height-field floor needs terrain_cells >= 2 and positive terrain_size and "
-            f"terrain_max_height; got {config.terrain_cells}, {config.terrain_size}, "
-            f"{config.terrain_max_height}"
-        )
-    spec = mujoco.MjSpec.from_file(str(robot_model.model_path(robot)))
-    half = 0.5 * config.terrain_size
-    field = spec.add_hfield()
-    field.name = "terrain"
-    field.nrow = field.ncol = config.terrain_cells
-    field.size = [half, half, config.terrain_max_height, 0.1]
-    field.userdata = [0.0] * (config.terrain_cells * config.terrain_cells)
-    floor = spec.geom(robot_model.FLOOR_GEOM)
-    floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
-    floor.hfieldname = "terrain"
-    floor.pos = [half, half, 0.0]
-    return spec.compile()
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class DynamicBackend:
     """MotionBackend of one robot in MJX; build it with :func:`make`.
 
     Attributes:
-      robot: robot name.
+      robot: the simulated robot (:class:`~legnav_jax.envs.mjx_robot.MjxRobot`).
       controller: the low-level controller (see ``legnav_jax.control.base``).
       config: static settings.
-      mj_model: the C MuJoCo model (host side; ``default_params`` converts it).
-      standing_qpos: [19] standing qpos at the origin, yaw 0.
-      wall_ids: [K] geom ids of the wall slots.
-      robot_ids: geom ids of the robot's wall colliders.
-      friction_ids: geom ids whose friction ``DynamicParams.friction`` scales.
-      trunk_id: body id of the trunk.
-      torque_limit: [12, 2] actuator torque range, Nm.
       substeps: physics steps per controller tick.
       ticks: controller ticks per navigation step.
     """
 
-    robot: str
+    robot: MjxRobot
     controller: Any
     config: DynamicConfig
-    mj_model: mujoco.MjModel
-    standing_qpos: np.ndarray
-    wall_ids: np.ndarray
-    robot_ids: np.ndarray
-    friction_ids: np.ndarray
-    trunk_id: int
-    torque_limit: np.ndarray
     substeps: int
     ticks: int
 
     @property
+    def mj_model(self):
+        """The C MuJoCo model (host side)."""
+        return self.robot.mj_model
+
+    @property
     def physics_dt(self) -> float:
         """Seconds of one MJX physics step, s."""
-        return float(self.mj_model.opt.timestep)
+        return self.robot.physics_dt
 
     @property
     def physics_steps_per_move(self) -> int:
         """Physics steps in one navigation step."""
         return self.substeps * self.ticks
 
-    def default_params(self) -> DynamicParams:
-        """Unrandomised params: the robot's model and its controller's numbers."""
-        cells = self.config.terrain_cells
+    def default_params(self, randomization: str = "none") -> DynamicParams:
+        """The robot's model, its controller's numbers and the named factor randomisation
+        (:data:`~legnav_jax.envs.factors.RANDOMIZATIONS`) that every ``init`` draws from
+        (default: the model as written)."""
         return DynamicParams(
-            model=mjx.put_model(self.mj_model),
+            physics=self.robot.default_params(factors_lib.get_randomization(randomization)),
             controller=self.controller.default_params(),
-            friction=jnp.ones((), jnp.float32),
-            payload=jnp.zeros((), jnp.float32),
-            terrain=jnp.zeros((cells, cells), jnp.float32),
         )
 
-    def _model(self, params: DynamicParams, boxes: jax.Array, centre: jax.Array) -> mjx.Model:
-        """The model of this env for one step: terrain (when the config has terrain cells),
-        friction and payload applied, and the wall slots placed on the boxes nearest
-        ``centre`` ([2] m) when the config has walls."""
-        model = params.model
-        friction = model.geom_friction.at[self.friction_ids, 0].multiply(params.friction)
-        if self.config.terrain_cells:
-            model = model.replace(hfield_data=params.terrain.reshape(-1))
-        model = model.replace(
-            geom_friction=friction,
-            body_mass=model.body_mass.at[self.trunk_id].add(params.payload),
-        )
+    def _model(
+        self, params: DynamicParams, factors: Factors, boxes: jax.Array, centre: jax.Array
+    ) -> mjx.Model:
+        """The model of this env for one step: its factors applied, and the wall slots
+        placed on the boxes nearest ``centre`` ([2] m) when the config has walls."""
+        model = mjx_robot.apply_factors(self.robot, params.physics, factors)
         if not self.config.walls:
             # The wall slots collide with nothing (``make`` cleared their contype and
             # conaffinity), so where they stand cannot change the physics.
             return model
-        pos, size = nearest_walls(boxes, centre, self.config.wall_window, len(self.wall_ids))
+        wall_ids = self.robot.wall_ids
+        pos, size = nearest_walls(boxes, centre, self.config.wall_window, len(wall_ids))
         return model.replace(
-            geom_pos=model.geom_pos.at[self.wall_ids].set(pos),
-            geom_size=model.geom_size.at[self.wall_ids].set(size),
-            geom_rbound=model.geom_rbound.at[self.wall_ids].set(jnp.linalg.norm(size, axis=-1)),
+            geom_pos=model.geom_pos.at[wall_ids].set(pos),
+            geom_size=model.geom_size.at[wall_ids].set(size),
+            geom_rbound=model.geom_rbound.at[wall_ids].set(jnp.linalg.norm(size, axis=-1)),
         )
 
-    def _standing_qpos(self, pose: jax.Array) -> jax.Array:
-        """[19] qpos of the robot standing at ``pose`` ([3] x, y, yaw)."""
-        qpos = jnp.asarray(self.standing_qpos)
-        qpos = qpos.at[robot_model.ROOT_POS].set(
-            jnp.stack([pose[0], pose[1], qpos[robot_model.ROOT_POS][2]])
-        )
-        return qpos.at[robot_model.ROOT_QUAT].set(_yaw_quat(pose[2]))
+    def _standing_qpos(self, params: DynamicParams, factors: Factors, pose: jax.Array):
+        """[19] qpos of the robot standing at ``pose`` ([3] x, y, yaw) on its floor."""
+        floor = mjx_robot.feet_floor_height(self.robot, params.physics, factors, pose)
+        return mjx_robot.standing_qpos(self.robot, pose, floor)
 
-    def _standing_data(self, model: mjx.Model, pose: jax.Array) -> mjx.Data:
-        data = mjx.make_data(model).replace(qpos=self._standing_qpos(pose))
-        return mjx.forward(model, data)
-
-    def _restart_data(self, data: mjx.Data, pose: jax.Array) -> mjx.Data:
+    def _restart_data(
+        self, params: DynamicParams, factors: Factors, data: mjx.Data, pose: jax.Array
+    ) -> mjx.Data:
         """``data`` (the finite state at the start of a step, at ``pose``) standing at rest.
 
         Only qpos and qvel are set, and any non-finite field is zeroed: the derived fields
@@ -306,7 +259,9 @@ class DynamicBackend:
         a state that only the controller's first tick after a restart reads (PointNav ends
         the episode instead, and its reset runs ``init``).
         """
-        data = data.replace(qpos=self._standing_qpos(pose), qvel=jnp.zeros_like(data.qvel))
+        data = data.replace(
+            qpos=self._standing_qpos(params, factors, pose), qvel=jnp.zeros_like(data.qvel)
+        )
         return jax.tree_util.tree_map(
             lambda x: (
                 jnp.where(jnp.isfinite(x), x, 0.0) if jnp.issubdtype(x.dtype, jnp.floating) else x
@@ -317,40 +272,37 @@ class DynamicBackend:
     def init(
         self, params: DynamicParams, key: jax.Array, boxes: jax.Array, pose: jax.Array
     ) -> DynamicState:
-        """A robot standing at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 4])."""
-        del key
+        """A robot standing at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 4]), with
+        environment factors drawn from ``key``."""
         if boxes.ndim != 2 or boxes.shape[-1] != 4:
             raise ValueError(
                 f"boxes must be [N, 4] (x_min, y_min, x_max, y_max), got {boxes.shape}"
             )
         pose = jnp.asarray(pose, jnp.float32)
-        data = self._standing_data(self._model(params, boxes, pose[:2]), pose)
+        factors = mjx_robot.randomize(params.physics, key)
+        model = self._model(params, factors, boxes, pose[:2])
+        data = mjx.make_data(model).replace(qpos=self._standing_qpos(params, factors, pose))
+        data = mjx.forward(model, data)
         return DynamicState(
             data=data,
             controller=self.controller.init(params.controller),
             boxes=boxes,
-            start_height=data.qpos[robot_model.ROOT_POS][2],
+            factors=factors,
+            start_clearance=mjx_robot.clearance(self.robot, params.physics, factors, data.qpos),
             last_pose=pose,
             command=jnp.zeros(3, jnp.float32),
         )
 
     def pose(self, bstate: DynamicState) -> jax.Array:
         """[3] trunk (x, y, yaw) of the current state."""
-        return _pose(bstate.data.qpos)
+        return mjx_robot.base_pose(bstate.data.qpos)
 
-    def _wall_contact(self, data: mjx.Data) -> jax.Array:
-        """[] bool: a wall slot penetrates some geom in ``data``'s contacts."""
-        if not self.config.walls:
-            return jnp.zeros((), bool)
-        contact = data._impl.contact
-        with_wall = jnp.any(jnp.isin(contact.geom, jnp.asarray(self.wall_ids)), axis=-1)
-        return jnp.any(with_wall & (contact.dist < 0.0))
-
-    def _fallen(self, data: mjx.Data, start_height: jax.Array) -> jax.Array:
-        frame = kinematics.heading_frame(data.qpos, data.qvel)
-        low = data.qpos[robot_model.ROOT_POS][2] < start_height - self.config.fall_height_drop
-        tilted = jnp.maximum(jnp.abs(frame.roll), jnp.abs(frame.pitch)) > self.config.fall_tilt
-        return low | tilted
+    def factors(self, params: DynamicParams, bstate: DynamicState) -> jax.Array:
+        """[17] the episode's environment factors as RMA's e_t (the privileged
+        observation; :func:`legnav_jax.envs.mjx_robot.privileged_factors`)."""
+        xy = bstate.data.qpos[robot_model.ROOT_POS][:2]
+        floor = mjx_robot.terrain_height(self.robot, params.physics, bstate.factors, xy)
+        return factors_lib.privileged_factors(bstate.factors, floor)
 
     def move(
         self, params: DynamicParams, bstate: DynamicState, v_cmd: jax.Array, key: jax.Array
@@ -358,9 +310,9 @@ class DynamicBackend:
         """Walks for ``nav_dt`` seconds under body velocity ``v_cmd`` ([3] vx, vy, wz), which
         the controller tracks through the ``max_accel`` rate limit."""
         del key
+        robot, factors = self.robot, bstate.factors
         v_cmd = jnp.asarray(v_cmd, jnp.float32)
-        model = self._model(params, bstate.boxes, bstate.last_pose[:2])
-        lo, hi = jnp.asarray(self.torque_limit[:, 0]), jnp.asarray(self.torque_limit[:, 1])
+        model = self._model(params, factors, bstate.boxes, bstate.last_pose[:2])
         max_change = jnp.asarray(self.config.max_accel, jnp.float32) * (
             self.config.nav_dt / self.ticks
         )
@@ -369,8 +321,9 @@ class DynamicBackend:
             data, command = carry
             q = data.qpos[robot_model.JOINT_QPOS]
             qd = data.qvel[robot_model.JOINT_QVEL]
-            data = mjx.step(model, data.replace(ctrl=jnp.clip(command.torque(q, qd), lo, hi)))
-            return (data, command), self._wall_contact(data)
+            ctrl = mjx_robot.torque(robot, factors, command.torque(q, qd))
+            data = mjx.step(model, data.replace(ctrl=ctrl))
+            return (data, command), mjx_robot.wall_contact(robot, data)
 
         def control_tick(carry, _):
             data, cstate, v_now, collided, fell = carry
@@ -379,7 +332,8 @@ class DynamicBackend:
             (data, _), touched = jax.lax.scan(
                 physics_step, (data, command), None, length=self.substeps
             )
-            fell = fell | self._fallen(data, bstate.start_height)
+            height = mjx_robot.clearance(robot, params.physics, factors, data.qpos)
+            fell = fell | mjx_robot.fallen(robot, data, height, bstate.start_clearance)
             return (data, cstate, v_now, collided | jnp.any(touched), fell), None
 
         false = jnp.zeros((), bool)
@@ -392,23 +346,17 @@ class DynamicBackend:
         invalid = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # A diverged env restarts standing at its last valid pose, so its arrays stay
         # finite and vmapped neighbours never see a NaN.
-        reset = self._restart_data(bstate.data, bstate.last_pose)
+        reset = self._restart_data(params, factors, bstate.data, bstate.last_pose)
         data = jax.tree_util.tree_map(lambda r, d: jnp.where(invalid, r, d), reset, data)
         cstate = jax.tree_util.tree_map(
             lambda r, c: jnp.where(invalid, r, c), self.controller.init(params.controller), cstate
         )
-        pose = jnp.where(invalid, bstate.last_pose, _pose(data.qpos))
+        pose = jnp.where(invalid, bstate.last_pose, mjx_robot.base_pose(data.qpos))
         v_now = jnp.where(invalid, 0.0, v_now)
         state = bstate.replace(data=data, controller=cstate, last_pose=pose, command=v_now)
         return state, Motion(
             pose=pose, collided=collided & ~invalid, fell=fell & ~invalid, invalid=invalid
         )
-
-
-def _pose(qpos: jax.Array) -> jax.Array:
-    rot = kinematics.quat_to_matrix(qpos[robot_model.ROOT_QUAT])
-    xy = qpos[robot_model.ROOT_POS][:2]
-    return jnp.concatenate([xy, jnp.arctan2(rot[1, 0], rot[0, 0])[None]])
 
 
 def make(
@@ -425,21 +373,8 @@ def make(
     config = config or DynamicConfig()
     if isinstance(controller, str):
         controller = registry.make(controller, robot)
-    mj_model = robot_model.load_mj_model(robot)
-    if config.terrain_cells:
-        mj_model = _with_terrain(robot, config)
-    _set_numeric(mj_model, "max_geom_pairs", config.max_wall_pairs)
-    _set_numeric(mj_model, "max_contact_points", config.max_wall_contacts)
-    if config.solver_iterations < 1 or config.ls_iterations < 1:
-        raise ValueError("solver_iterations and ls_iterations must be at least 1")
-    wall_ids = robot_model.wall_geom_ids(mj_model)
-    if not config.walls:
-        mj_model.geom_contype[wall_ids] = 0
-        mj_model.geom_conaffinity[wall_ids] = 0
-    mj_model.opt.iterations = config.solver_iterations
-    mj_model.opt.ls_iterations = config.ls_iterations
-
-    dt = float(mj_model.opt.timestep)
+    sim = mjx_robot.make_robot(robot, config.physics)
+    dt = sim.physics_dt
     substeps = round(controller.control_dt / dt)
     ticks = round(config.nav_dt / controller.control_dt)
     if substeps < 1 or abs(substeps * dt - controller.control_dt) > 1e-9:
@@ -452,47 +387,29 @@ def make(
             f"nav_dt={config.nav_dt} s is not a whole number of controller ticks "
             f"({controller.control_dt} s)"
         )
-    joint_ids = mj_model.actuator_trnid[:, 0]
-    if list(joint_ids) != list(range(1, 1 + robot_model.NUM_JOINTS)):
-        raise ValueError("robot.xml's motors must drive the 12 leg joints in joint order")
-
-    leg = robot_model.leg_geometry(mj_model)
-    pose = robot_model.standing_pose(robot)
-    joints = pose.joint_vector()
-    height = kinematics.standing_height(pose.joints, leg)
-    standing = np.zeros(mj_model.nq, np.float32)
-    standing[robot_model.ROOT_POS] = (0.0, 0.0, height)
-    standing[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
-    standing[robot_model.JOINT_QPOS] = joints
-
-    floor = robot_model.geom_ids(mj_model, (robot_model.FLOOR_GEOM,))
-    feet_ids = robot_model.geom_ids(mj_model, robot_model.FOOT_GEOMS)
     return DynamicBackend(
-        robot=robot,
-        controller=controller,
-        config=config,
-        mj_model=mj_model,
-        standing_qpos=standing,
-        wall_ids=wall_ids,
-        robot_ids=robot_model.geom_ids(mj_model, robot_model.ROBOT_COLLISION_GEOMS),
-        friction_ids=np.concatenate([floor, feet_ids]),
-        trunk_id=mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY),
-        torque_limit=np.asarray(mj_model.actuator_ctrlrange, np.float32),
-        substeps=substeps,
-        ticks=ticks,
+        robot=sim, controller=controller, config=config, substeps=substeps, ticks=ticks
     )
 
 
-def make_backend(
-    robot: Any, controller: str = "raibert", control_dt: float = 1.0
-) -> tuple[DynamicBackend, DynamicParams]:
-    """The backend and its default params, as PointNav's ``make_backend`` asks for them.
+TERRAIN_CELLS = 128
+"""Height-field resolution when a randomisation asks for rough ground and the config has
+none: 128 x 128 over the 12 m square, about 9 cm per cell."""
 
-    Args:
-      robot: a ``legnav_jax.robots.Robot`` or a robot name.
-      controller: registered low-level controller name.
-      control_dt: seconds of motion per navigation action, s.
+
+def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, DynamicParams]:
+    """The MJX backend of ``robot`` and its params (registry factory).
+
+    Reads ``options.controller`` (a registered low-level controller),
+    ``options.control_dt`` (seconds of motion per navigation action) and
+    ``options.randomization`` (a named factor randomisation; one with rough ground gives
+    the floor a height field of :data:`TERRAIN_CELLS` cells).
     """
-    name = robot if isinstance(robot, str) else robot.name
-    backend = make(name, controller, DynamicConfig(nav_dt=control_dt))
-    return backend, backend.default_params()
+    randomization = factors_lib.get_randomization(options.randomization)
+    config = DynamicConfig(nav_dt=options.control_dt)
+    if randomization.rough:
+        config = dataclasses.replace(
+            config, terrain_cells=TERRAIN_CELLS, terrain_max_height=randomization.terrain_scale[1]
+        )
+    backend = make(robot.name, options.controller, config)
+    return backend, backend.default_params(options.randomization)

@@ -22,9 +22,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from legnav_jax.envs.types import Motion
-from legnav_jax.noise import PRESETS, ActuationModel
-from legnav_jax.robots import Footprint
+from legnav_jax import actuation
+from legnav_jax.actuation import PRESETS, ActuationModel
+from legnav_jax.envs.factors import NOMINAL_PRIVILEGED
+from legnav_jax.envs.types import Motion, MotionOptions
+from legnav_jax.robots import Footprint, Robot
 from legnav_jax.scenes.geometry import swept_overlaps
 
 
@@ -148,6 +150,11 @@ class KinematicBackend:
     def pose(self, bstate: KinematicState) -> jax.Array:
         return bstate.pose
 
+    def factors(self, params, bstate: KinematicState) -> jax.Array:
+        """[17] the nominal environment factors: a kinematic body has no physics to vary."""
+        del params, bstate
+        return jnp.asarray(NOMINAL_PRIVILEGED, jnp.float32)
+
     def move(self, params, bstate: KinematicState, v_cmd, key):
         del params
         actuation, twist = self.actuation.apply(bstate.actuation, v_cmd, key)
@@ -165,3 +172,34 @@ class KinematicBackend:
             fell = collided & (draw < self.fall_on_collision)
         motion = Motion(pose=pose, collided=collided, fell=fell, invalid=invalid)
         return bstate.replace(pose=pose, actuation=actuation), motion
+
+
+def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend, None]:
+    """The kinematic backend of ``robot`` (registry factory; it has no params pytree).
+
+    Reads ``options.noise``, ``control_dt``, ``collision_response``,
+    ``collision_fall_prob`` and ``randomization`` (which must be ``none``).
+
+    Raises:
+      ValueError: an unknown collision response or noise model, or a randomisation of
+        physical factors, which a kinematic body does not have.
+    """
+    if options.randomization != "none":
+        raise ValueError(
+            f"randomization {options.randomization!r} varies physical factors (friction, "
+            "payload, motors, terrain) that the kinematic backend does not simulate; use "
+            "--sim dynamic, or --noise for the kinematic backend's actuation noise"
+        )
+    if options.collision_response not in COLLISION_RESPONSES:
+        raise ValueError(
+            f"unknown collision_response {options.collision_response!r}; "
+            f"use one of {', '.join(COLLISION_RESPONSES)}"
+        )
+    backend = KinematicBackend(
+        footprint=robot.footprint,
+        actuation=actuation.load(options.noise),
+        control_dt=options.control_dt,
+        response=COLLISION_RESPONSES[options.collision_response],
+        fall_on_collision=options.collision_fall_prob,
+    )
+    return backend, None

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -310,3 +311,10 @@ def make_env(config: ToyConfig = ToyConfig()) -> tuple[ToyNav, ToyParams]:
     """The toy environment and its parameters, like ``tasks.pointnav.make_env``."""
     params = ToyParams(arena_half_size=jnp.float32(config.arena_half_size))
     return ToyNav(config), params
+
+
+def make_for_run(run: Any, split: str = "train", num_scenes: int | None = None):
+    """The toy environment for a training run (registry factory): it has no robot,
+    simulator or scene options, so ``run``, ``split`` and ``num_scenes`` change nothing."""
+    del run, split, num_scenes
+    return make_env()

@@ -13,6 +13,9 @@ PointNav task is written once against it and runs on the kinematic or the MJX ba
 
     backend.init(bparams, key, boxes, pose) -> bstate
     backend.move(bparams, bstate, v_cmd, key) -> (bstate, Motion)
+
+An environment that runs fixed episodes for evaluation also implements :class:`EvalEnv`
+(``reset_to``, ``max_steps``, ``num_episodes``).
 """
 
 from __future__ import annotations
@@ -55,6 +58,10 @@ class MotionBackend(Protocol):
     def pose(self, bstate: Any) -> jax.Array:
         """[3] current body (x, y, yaw)."""
 
+    def factors(self, params: Any, bstate: Any) -> jax.Array:
+        """[17] the environment factors the robot is simulated with, as RMA's e_t
+        (``legnav_jax.envs.mjx_robot.privileged_factors``): a privileged observation."""
+
 
 @struct.dataclass
 class State:
@@ -92,3 +99,36 @@ class Env(Protocol):
 
     @property
     def action_size(self) -> int: ...
+
+
+class EvalEnv(Env, Protocol):
+    """An environment with fixed episodes, which evaluation runs once each."""
+
+    @property
+    def max_steps(self) -> int:
+        """Steps after which every episode has ended (its time limit)."""
+
+    def num_episodes(self, params: Any) -> int:
+        """How many fixed episodes ``params`` holds."""
+
+    def reset_to(self, params: Any, key: jax.Array, episode: jax.Array) -> State:
+        """Starts fixed episode number ``episode`` ([] int32)."""
+
+
+class MotionOptions(Protocol):
+    """The options a task passes to a motion-backend factory (``legnav_jax.envs.registry``);
+    each backend reads the ones that concern it (PointNavConfig has them all)."""
+
+    noise: str
+    """Actuation model of the kinematic backend (a preset name or a model .json)."""
+    controller: str
+    """Low-level controller of the dynamic backend (a ``control.registry`` name)."""
+    control_dt: float
+    """Seconds of motion per action, s."""
+    collision_response: str
+    """Kinematic backend: ``revert`` or ``slide``."""
+    collision_fall_prob: float
+    """Kinematic backend: probability that a step with a collision ends in a fall."""
+    randomization: str
+    """Dynamic backend: the named environment-factor randomisation drawn at every reset
+    (``legnav_jax.envs.mjx_robot.RANDOMIZATIONS``)."""

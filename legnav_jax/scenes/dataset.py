@@ -7,8 +7,8 @@ robot when a split is loaded (deterministic, fields cached on disk). Val mirrors
 paper's HM3D + Gibson validation split (110 scenes x 10 episodes, one goal each); train
 shares each goal's field among many starts to keep device memory modest.
 
-``python -m legnav_jax.scenes.dataset bench`` times loading a split cold and warm and
-the device lookup; it writes JSON through ``legnav_jax.bench.common.write_result``.
+``python -m legnav_jax.bench scenes`` times loading a split cold and warm and the
+device lookup.
 """
 
 from __future__ import annotations
@@ -16,20 +16,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import os
-import tempfile
-import time
 import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from legnav_jax import robots
 from legnav_jax.robots import Robot
-from legnav_jax.scenes import geodesic, grid, io, layout
+from legnav_jax.scenes import grid, io, layout
 from legnav_jax.scenes.episodes import EpisodeConfig, sample_episodes
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
 from legnav_jax.scenes.types import EpisodeSet, SceneBank
@@ -201,76 +196,13 @@ def build(out_dir: Path = DATA_DIR) -> list[Path]:
     return paths
 
 
-def bench(args: argparse.Namespace) -> None:
-    """Times a split's load cold and warm, per field, and the device lookup."""
-    from legnav_jax.bench.common import time_compiled, write_result
-
-    robot = robots.load(args.robot)
-    kwargs = dict(num_scenes=args.num_scenes, episodes_per_scene=args.episodes_per_scene)
-    previous = os.environ.get("LEGNAV_CACHE")
-    with tempfile.TemporaryDirectory() as cache:
-        os.environ["LEGNAV_CACHE"] = cache
-        try:
-            t0 = time.perf_counter()
-            bank, episodes = load_split(args.split, robot, **kwargs)
-            jax.block_until_ready(bank.geodesic)
-            cold_s = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            bank, episodes = load_split(args.split, robot, **kwargs)
-            jax.block_until_ready(bank.geodesic)
-            warm_s = time.perf_counter() - t0
-        finally:
-            if previous is None:
-                os.environ.pop("LEGNAV_CACHE")
-            else:
-                os.environ["LEGNAV_CACHE"] = previous
-    lay = io.load_scenes(split_path(args.split))[0]
-    free = grid.inflated_free(lay.boxes, lay.extent, robot.footprint.inscribed_radius)
-    goals = np.asarray(episodes.goal[: args.fields_per_timing], np.float64)
-    t0 = time.perf_counter()
-    geodesic.distance_fields(free, goals, grid.RESOLUTION)
-    field_s = (time.perf_counter() - t0) / len(goals)
-
-    key = jax.random.PRNGKey(0)
-    idx = jax.random.randint(key, (args.lookup_batch,), 0, bank.num_fields)
-    xy = jax.random.uniform(key, (args.lookup_batch, 2), maxval=grid.MAX_EXTENT)
-    fn = jax.jit(jax.vmap(geodesic.lookup_bank, (None, 0, 0)))
-    compile_s, run_s = time_compiled(fn, bank, idx, xy)
-    payload = {
-        "split": args.split,
-        "robot": args.robot,
-        "num_scenes": bank.num_scenes,
-        "num_fields": bank.num_fields,
-        "num_episodes": episodes.num_episodes,
-        "load_cold_s": cold_s,
-        "load_warm_s": warm_s,
-        "field_s": field_s,
-        "geodesic_bytes": int(bank.geodesic.nbytes),
-        "lookup_batch": args.lookup_batch,
-        "lookup_compile_s": compile_s,
-        "lookups_per_s": args.lookup_batch / run_s,
-    }
-    print(payload)
-    print(f"wrote {write_result(f'scenes_{args.split}_{args.robot}', payload)}")
-
-
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.scenes.dataset")
     sub = parser.add_subparsers(dest="command", required=True)
     p_build = sub.add_parser("build", help="generate and write the shipped split files")
     p_build.add_argument("--out", type=Path, default=DATA_DIR)
-    p_bench = sub.add_parser("bench", help="time loading a split and the device lookup")
-    p_bench.add_argument("--split", default="val", choices=list(SPLITS))
-    p_bench.add_argument("--robot", default="spot")
-    p_bench.add_argument("--num-scenes", type=int, default=None)
-    p_bench.add_argument("--episodes-per-scene", type=int, default=None)
-    p_bench.add_argument("--fields-per-timing", type=int, default=10)
-    p_bench.add_argument("--lookup-batch", type=int, default=4096)
     args = parser.parse_args(argv)
-    if args.command == "build":
-        build(args.out)
-    else:
-        bench(args)
+    build(args.out)
 
 
 if __name__ == "__main__":

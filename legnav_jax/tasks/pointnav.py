@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from legnav_jax.envs import registry as backend_registry
 from legnav_jax.envs.types import MotionBackend, State
 from legnav_jax.robots import Robot
 from legnav_jax.scenes import geodesic
@@ -65,6 +66,9 @@ class PointNavConfig:
       collision_fall_prob: kinematic backend only: probability that a step with a
         collision ends in a fall (0, the paper's simulator, never falls; the dynamic
         backend's falls are physical and ignore it).
+      randomization: dynamic backend only: the named environment-factor randomisation
+        (friction, payload, motors, terrain) drawn at every reset
+        (``legnav_jax.envs.factors.RANDOMIZATIONS``; ``none``: the model as written).
       rewards: reward term scales.
     """
 
@@ -81,6 +85,7 @@ class PointNavConfig:
     control_dt: float = 1.0
     collision_response: str = "revert"
     collision_fall_prob: float = 0.0
+    randomization: str = "none"
     rewards: RewardScales = RewardScales()
 
 
@@ -94,6 +99,27 @@ class NavParams:
 
 
 @struct.dataclass
+class NavPrivileged:
+    """What the simulator knows of an episode and a deployed robot does not sense.
+
+    A critic, a scripted planner (the geodesic oracle) or an encoder may read it; the
+    deployed policy network reads only the other fields of :class:`NavObs`.
+
+    Attributes:
+      pose: [3] float32 true body (x, y, yaw) in the scene frame; m, m, rad.
+      episode: [] int32 index of the episode in ``params.episodes`` (its scene, goal and
+        geodesic field).
+      factors: [17] float32 the environment factors the backend simulates the robot with,
+        as RMA's e_t (``legnav_jax.envs.factors.privileged_factors``; nominal in the
+        kinematic backend).
+    """
+
+    pose: jax.Array
+    episode: jax.Array
+    factors: jax.Array
+
+
+@struct.dataclass
 class NavObs:
     """Observation of one robot.
 
@@ -102,11 +128,13 @@ class NavObs:
       goal: [3] float32 (distance m, cos bearing, sin bearing) of the goal in the body
         frame (Habitat's pointgoal with GPS+compass, bearing as cos/sin).
       prev_action: [3] float32 previous action in [-1, 1] (zeros after reset).
+      privileged: the simulator's truth (:class:`NavPrivileged`), not a sensor.
     """
 
     depth: jax.Array
     goal: jax.Array
     prev_action: jax.Array
+    privileged: NavPrivileged
 
 
 @struct.dataclass
@@ -234,11 +262,31 @@ class PointNav:
     def _geodesic(self, scenes: SceneBank, field: jax.Array, xy: jax.Array) -> jax.Array:
         return geodesic.lookup(scenes.geodesic[field], scenes.resolution, xy)
 
-    def observe(self, boxes: jax.Array, pose: jax.Array, goal, prev_action) -> NavObs:
+    @property
+    def max_steps(self) -> int:
+        """The robot's episode step limit (Table 1), which ends every episode."""
+        return self.robot.nav.max_steps
+
+    def num_episodes(self, params: NavParams) -> int:
+        """Number of fixed episodes in ``params``."""
+        return params.episodes.num_episodes
+
+    def observe(
+        self, params: NavParams, sim: NavSim, pose: jax.Array, prev_action: jax.Array
+    ) -> NavObs:
+        """The observation of ``sim``'s robot at ``pose``, having taken ``prev_action``."""
+        boxes = params.scenes.boxes[params.episodes.scene[sim.episode]]
         depth = render_depth(
             boxes, pose, self.robot.camera, self.config.depth_width, self.config.depth_height
         )
-        return NavObs(depth=depth, goal=polar_goal(pose, goal), prev_action=prev_action)
+        truth = NavPrivileged(
+            pose=pose,
+            episode=sim.episode,
+            factors=self.backend.factors(params.backend, sim.backend),
+        )
+        return NavObs(
+            depth=depth, goal=polar_goal(pose, sim.goal), prev_action=prev_action, privileged=truth
+        )
 
     def reset_to(self, params: NavParams, key: jax.Array, episode: jax.Array) -> State:
         """Starts episode number ``episode`` ([] int32) of ``params.episodes``."""
@@ -262,7 +310,7 @@ class PointNav:
             metrics=metrics,
             backend=bstate,
         )
-        obs = self.observe(boxes, pose, goal, prev_action)
+        obs = self.observe(params, sim, pose, prev_action)
         return State(
             obs=obs,
             reward=jnp.zeros((), jnp.float32),
@@ -331,8 +379,7 @@ class PointNav:
         sim = sim.replace(
             geodesic=geo, steps=steps, prev_action=action, metrics=metrics, backend=bstate
         )
-        boxes = params.scenes.boxes[params.episodes.scene[sim.episode]]
-        obs = self.observe(boxes, pose, sim.goal, action)
+        obs = self.observe(params, sim, pose, action)
         return State(
             obs=obs,
             reward=reward,
@@ -343,32 +390,6 @@ class PointNav:
             sim=sim,
             key=key,
         )
-
-
-def make_backend(config: PointNavConfig, robot: Robot) -> tuple[MotionBackend, Any]:
-    """The motion backend the config names, and its parameters pytree."""
-    if config.sim == "kinematic":
-        from legnav_jax import noise
-        from legnav_jax.envs.kinematic import COLLISION_RESPONSES, KinematicBackend
-
-        if config.collision_response not in COLLISION_RESPONSES:
-            raise ValueError(
-                f"unknown collision_response {config.collision_response!r}; "
-                f"use one of {', '.join(COLLISION_RESPONSES)}"
-            )
-        backend = KinematicBackend(
-            footprint=robot.footprint,
-            actuation=noise.load(config.noise),
-            control_dt=config.control_dt,
-            response=COLLISION_RESPONSES[config.collision_response],
-            fall_on_collision=config.collision_fall_prob,
-        )
-        return backend, None
-    if config.sim == "dynamic":
-        from legnav_jax.envs import dynamic
-
-        return dynamic.make_backend(robot, config.controller, control_dt=config.control_dt)
-    raise ValueError(f"unknown sim {config.sim!r}; use 'kinematic' or 'dynamic'")
 
 
 def make_env(
@@ -401,6 +422,29 @@ def make_env(
             episodes_per_scene=config.episodes_per_scene,
             seed=config.scene_seed,
         )
-    backend, backend_params = make_backend(config, robot)
+    backend, backend_params = backend_registry.make_backend(config.sim, robot, config)
     env = PointNav(robot=robot, backend=backend, config=config)
     return env, NavParams(scenes=scenes, episodes=episodes, backend=backend_params)
+
+
+def make_for_run(
+    run: Any, split: str = "train", num_scenes: int | None = None
+) -> tuple[PointNav, NavParams]:
+    """PointNav for a training run (registry factory).
+
+    Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
+    ``randomization`` and ``seed``; training episodes are sampled with the run's seed,
+    evaluation splits with seed 0, so that every run is evaluated on the same episodes.
+    """
+    config = PointNavConfig(
+        robot=run.robot,
+        sim=run.sim,
+        noise=run.noise,
+        controller=run.controller,
+        split=split,
+        num_scenes=num_scenes,
+        scene_seed=run.seed if split == "train" else 0,
+        collision_fall_prob=run.collision_fall_prob,
+        randomization=run.randomization,
+    )
+    return make_env(config)

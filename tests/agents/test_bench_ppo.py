@@ -57,7 +57,7 @@ def test_bench_ppo_reports_throughput_the_gradient_step_breakdown_and_flops(tmp_
 
 
 def test_count_only_runs_nothing_and_counts_the_looped_lstm_exactly(
-    tmp_path, micro_config, toy_env
+    tmp_path, micro_config, micro_network, toy_env
 ):
     """XLA counts a loop body once; the count extrapolated from two unrolls is exact."""
     out = tmp_path / "flops.json"
@@ -67,7 +67,8 @@ def test_count_only_runs_nothing_and_counts_the_looped_lstm_exactly(
     assert row["policy_mflop_per_env_step"] > 0
     assert row["update_tflop"] == pytest.approx(row["grad_step_gflop"] * 2 * 2 / 1e3)
     unrolled = dataclasses.replace(micro_config, sequence_unroll=8)  # no loop left
-    counted = bench_ppo.count_flops(train.TrainConfig(env="toy", ppo=unrolled), *toy_env)
+    config = train.TrainConfig(env="toy", network=micro_network.config, ppo=unrolled)
+    counted = bench_ppo.count_flops(config, *toy_env)
     assert row["grad_step_gflop"] == pytest.approx(counted["grad_step_gflop"], rel=1e-3)
 
 

@@ -15,11 +15,12 @@ from legnav_jax.agents import checkpoint
 from legnav_jax.logging import RunLogger
 
 
-def _config(micro_config, iterations, **changes):
+def _config(micro_config, micro_network, iterations, **changes):
     return train.TrainConfig(
         env="toy",
         total_steps=iterations * micro_config.steps_per_iteration,
         checkpoint_every=2,
+        network=micro_network.config,
         ppo=micro_config,
         **changes,
     )
@@ -33,11 +34,11 @@ def _run(config, run_dir, resume=False):
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, micro_config):
+def runs(tmp_path_factory, micro_config, micro_network):
     base = tmp_path_factory.mktemp("runs")
-    full, _ = _run(_config(micro_config, 4), base / "full")
-    _run(_config(micro_config, 2), base / "split")
-    resumed, _ = _run(_config(micro_config, 4), base / "split", resume=True)
+    full, _ = _run(_config(micro_config, micro_network, 4), base / "full")
+    _run(_config(micro_config, micro_network, 2), base / "split")
+    resumed, _ = _run(_config(micro_config, micro_network, 4), base / "split", resume=True)
     return base, full, resumed
 
 
@@ -54,15 +55,41 @@ def test_resume_continues_exactly(runs):
 
 
 @pytest.mark.slow
-def test_other_robot_or_incompatible_config_is_refused(runs, micro_config):
+def test_other_robot_or_incompatible_config_is_refused(runs, micro_config, micro_network):
     base, _, _ = runs
     with pytest.raises(ValueError, match="robot 'spot'.*robot 'a1'"):
-        _run(_config(micro_config, 6, robot="a1"), base / "split", resume=True)
+        _run(_config(micro_config, micro_network, 6, robot="a1"), base / "split", resume=True)
     wider = dataclasses.replace(micro_config, num_envs=16)
     with pytest.raises(ValueError, match=r"ppo\.num_envs: checkpoint 8, this run 16"):
-        _run(_config(wider, 6), base / "split", resume=True)
+        _run(_config(wider, micro_network, 6), base / "split", resume=True)
     with pytest.raises(ValueError, match="--resume"):
-        _run(_config(micro_config, 6), base / "split")
+        _run(_config(micro_config, micro_network, 6), base / "split")
+
+
+@pytest.mark.slow
+def test_an_older_format_still_evaluates_but_does_not_resume(
+    runs, tmp_path, micro_config, micro_network
+):
+    """A format-2 checkpoint (the train state before the actor field) keeps its policy:
+    restore_subset reads it, and resuming names the problem and the fix."""
+    import glob
+    import json
+
+    base, full, _ = runs
+    shutil.copytree(base / "full", tmp_path / "old")
+    for path in glob.glob(str(tmp_path / "old" / "checkpoints" / "*" / "meta" / "metadata")):
+        with open(path) as f:
+            meta = json.load(f)
+        meta["format"] = 2
+        with open(path, "w") as f:
+            json.dump(meta, f)
+    ckpt = checkpoint.Checkpointer(tmp_path / "old")
+    policy, meta = ckpt.restore_subset({"params": full.params, "obs_stats": full.obs_stats})
+    ckpt.close()
+    assert meta["iteration"] == 4
+    jax.tree_util.tree_map(np.testing.assert_array_equal, policy["params"], full.params)
+    with pytest.raises(ValueError, match="format 2, this needs format 3; its policy still"):
+        _run(_config(micro_config, micro_network, 6), tmp_path / "old", resume=True)
 
 
 def test_compatibility_check_allows_listed_changes_only():

@@ -37,8 +37,8 @@ def _model_and_params(network):
 
 
 @pytest.mark.parametrize(("unroll", "layers"), [(1, 1), (4, 1), (1, 2)])  # 4 does not divide 6
-def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll, layers):
-    network = dataclasses.replace(tiny_config.network, core_layers=layers)
+def test_sequence_forward_equals_step_by_step_rollout(tiny_network, unroll, layers):
+    network = dataclasses.replace(tiny_network.config, core_layers=layers)
     model, params = _model_and_params(network)
     steps, batch = 6, 3
     obs = _obs(jax.random.PRNGKey(2), steps, batch)
@@ -60,10 +60,10 @@ def test_sequence_forward_equals_step_by_step_rollout(tiny_config, unroll, layer
         np.testing.assert_allclose(seq.mean[t], out.mean, rtol=1e-5, atol=1e-6)
 
 
-def test_episode_start_resets_the_core(tiny_config):
-    model, params = _model_and_params(tiny_config.network)
+def test_episode_start_resets_the_core(tiny_network):
+    model, params = _model_and_params(tiny_network.config)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(5), 1, 2))
-    zero = networks.initial_core(tiny_config.network, 2)
+    zero = networks.initial_core(tiny_network.config, 2)
     noisy = networks.CoreState(cell=zero.cell + 3.0, hidden=zero.hidden - 2.0)
     start = jnp.ones(2, bool)
     _, from_zero = model.apply(params, zero, obs, start)
@@ -74,11 +74,11 @@ def test_episode_start_resets_the_core(tiny_config):
     assert not np.allclose(carried.value, from_zero.value)
 
 
-def test_policy_mean_is_inside_the_action_box(tiny_config):
-    model, params = _model_and_params(tiny_config.network)
+def test_policy_mean_is_inside_the_action_box(tiny_network):
+    model, params = _model_and_params(tiny_network.config)
     obs = jax.tree_util.tree_map(lambda x: 100.0 * x[0], _obs(jax.random.PRNGKey(6), 1, 2))
     _, out = model.apply(
-        params, networks.initial_core(tiny_config.network, 2), obs, jnp.ones(2, bool)
+        params, networks.initial_core(tiny_network.config, 2), obs, jnp.ones(2, bool)
     )
     assert out.mean.shape == (2, 3) and np.all(np.abs(out.mean) <= 1.0)
 
@@ -124,8 +124,8 @@ def test_recurrent_kernel_blocks_are_orthogonal():
 
 
 @pytest.mark.parametrize("encoder", ["cnn", "flat"])
-def test_feedforward_core_is_memoryless_and_its_sequence_forward_matches(tiny_config, encoder):
-    network = dataclasses.replace(tiny_config.network, encoder=encoder, core="mlp", core_layers=2)
+def test_feedforward_core_is_memoryless_and_its_sequence_forward_matches(tiny_network, encoder):
+    network = dataclasses.replace(tiny_network.config, encoder=encoder, core="mlp", core_layers=2)
     model, params = _model_and_params(network)
     core = networks.initial_core(network, 3)
     assert core.cell.shape == (2, 3, 1) and core.hidden.shape == (2, 3, 1)
@@ -146,10 +146,10 @@ def test_feedforward_core_is_memoryless_and_its_sequence_forward_matches(tiny_co
     assert params_of["mlp_1"]["kernel"] == (32, 32)
 
 
-def test_flat_encoder_feeds_the_raw_observation_to_the_mlp(tiny_config):
+def test_flat_encoder_feeds_the_raw_observation_to_the_mlp(tiny_network):
     """brax's network: the first dense layer sees every depth pixel, the goal and the
     previous action, with no CNN or embedding in between."""
-    network = dataclasses.replace(tiny_config.network, encoder="flat", core="mlp")
+    network = dataclasses.replace(tiny_network.config, encoder="flat", core="mlp")
     model, params = _model_and_params(network)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(8), 1, 2))
     features = model.apply(params, obs, method=networks.ActorCritic.encode)
@@ -177,11 +177,11 @@ def test_unknown_or_unsupported_architectures_are_refused(fields, message):
         networks.NetworkConfig(**fields)
 
 
-def test_separate_value_stack_leaves_the_policy_alone(tiny_config):
+def test_separate_value_stack_leaves_the_policy_alone(tiny_network):
     """With its own stack, changing the value network's weights cannot move the policy
     mean, and changing the policy's cannot move the value (shared: both move)."""
     network = dataclasses.replace(
-        tiny_config.network, encoder="flat", core="mlp", core_layers=2, separate_value=True
+        tiny_network.config, encoder="flat", core="mlp", core_layers=2, separate_value=True
     )
     model, params = _model_and_params(network)
     obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(9), 1, 2))

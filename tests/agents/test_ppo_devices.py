@@ -27,12 +27,13 @@ for name, network in (("lstm", net),
                       ("flat_mlp", networks.NetworkConfig(encoder="flat", core="mlp",
                                                           core_size=16, core_layers=2))):
     cfg = ppo.PPOConfig(num_envs=8, rollout_length=8, num_minibatches=2, num_epochs=2,
-                        learning_rate=1e-3, network=network)
+                        learning_rate=1e-3)
+    network = networks.make_network(network, env.action_size)
     results = []
     for devices in (jax.devices()[:1], jax.devices()):
         mesh = parallel.make_mesh(devices)
-        state = ppo.make_init(cfg, env, mesh)(params, jax.random.PRNGKey(0))
-        step = ppo.make_train_step(cfg, env, mesh)
+        state = ppo.make_init(cfg, env, network, mesh)(params, jax.random.PRNGKey(0))
+        step = ppo.make_train_step(cfg, env, network, mesh)
         for i in range(2):
             state, metrics = step(params, state, jax.random.fold_in(jax.random.PRNGKey(1), i))
         results.append((jax.tree_util.tree_map(np.asarray, state), metrics))
@@ -41,7 +42,7 @@ for name, network in (("lstm", net),
     diff = max(float(np.max(np.abs(a - b))) for a, b in zip(leaves(one.params),
                                                            leaves(two.params)))
     obs_diff = max(float(np.max(np.abs(a - b))) for a, b in
-                   zip(leaves(one.env_state.obs), leaves(two.env_state.obs)))
+                   zip(leaves(one.actor.env_state.obs), leaves(two.actor.env_state.obs)))
     report[name] = {"param_diff": diff, "obs_diff": obs_diff,
                     "loss_diff": abs(float(m1["loss/value"]) - float(m2["loss/value"])),
                     "count": [float(m1["episode/count"]), float(m2["episode/count"])]}

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from legnav_jax.agents import losses, networks, ppo
+from legnav_jax.agents import distributions, losses, ppo
 
 
 def test_surrogate_clips_the_ratio_in_the_direction_of_the_advantage():
@@ -43,7 +43,7 @@ def test_gaussian_kl_zero_for_equal_and_matches_closed_form():
 def test_log_prob_matches_scipy_free_closed_form():
     # Standard normal in 1-D at 0: -0.5 log(2 pi).
     np.testing.assert_allclose(
-        networks.gaussian_log_prob(jnp.zeros(1), jnp.zeros(1), jnp.zeros(1)),
+        distributions.gaussian_log_prob(jnp.zeros(1), jnp.zeros(1), jnp.zeros(1)),
         -0.5 * np.log(2 * np.pi),
         rtol=1e-6,
     )

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import numpy as np
 import pytest
 
-from legnav_jax.agents import ppo, rollout
+from legnav_jax.agents import policy, ppo, rollout
 from legnav_jax.envs import toy
 
 
 @pytest.mark.slow
-def test_bootstrap_value_comes_from_the_finished_episode(micro_config):
+def test_bootstrap_value_comes_from_the_finished_episode(micro_config, micro_network):
     # Goals 2.5 m away at 0.05 m/s: no success, every episode is truncated after 3 steps.
     env, params = toy.make_env(
         toy.ToyConfig(
@@ -26,18 +25,15 @@ def test_bootstrap_value_comes_from_the_finished_episode(micro_config):
         )
     )
     config = dataclasses.replace(micro_config, rollout_length=7)
-    state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
-    run = jax.jit(
-        functools.partial(
-            rollout.rollout,
-            config,
-            rollout.batched_env(env),
-            ppo.make_model(config, env.action_size),
-        )
-    )
-    _, tr, last_value, _ = run(
-        params, state.params, state.obs_stats, state.rollout_carry, jax.random.PRNGKey(1)
-    )
+    state = ppo.init_train_state(config, env, micro_network, params, jax.random.PRNGKey(0))
+    make_policy = policy.make_inference_fn(micro_network, config.obs_clip)
+
+    def run(params, state, key):
+        act = make_policy(state.params, state.obs_stats)
+        benv = rollout.batched_env(env)
+        return rollout.rollout(benv, params, act, state.actor, key, 7, 7)
+
+    _, tr, last_value, _ = jax.jit(run)(params, state, jax.random.PRNGKey(1))
     truncated, done = np.asarray(tr.truncated), np.asarray(tr.done)
     assert truncated[2].all() and truncated[5].all() and (done == truncated).all()
     # A step's next observation starts a new episode exactly after a truncation.

@@ -42,7 +42,8 @@ def test_minibatch_sequence_j_n_plus_i_is_chunk_j_of_env_i(chunk):
     mb = minibatch.make_minibatches(minibatch.Experience(tr, label, label, chunk_core), indices)
     n = indices.shape[1]
     m = (steps // chunk) * n
-    assert mb.value.shape == (k, chunk, m) and mb.obs["x"].shape == (k, chunk, m, 1)
+    assert mb.transitions.value.shape == (k, chunk, m)
+    assert mb.transitions.obs["x"].shape == (k, chunk, m, 1)
     assert mb.core.cell.shape == (k, 1, m, 2)
     for b in range(k):
         for j in range(steps // chunk):
@@ -50,24 +51,26 @@ def test_minibatch_sequence_j_n_plus_i_is_chunk_j_of_env_i(chunk):
                 env = int(indices[b, i])
                 expected = 1000 * (j * chunk + np.arange(chunk)) + env
                 np.testing.assert_array_equal(mb.advantage[b, :, j * n + i], expected)
-                np.testing.assert_array_equal(mb.obs["x"][b, :, j * n + i, 0], expected)
+                np.testing.assert_array_equal(mb.transitions.obs["x"][b, :, j * n + i, 0], expected)
+                np.testing.assert_array_equal(mb.transitions.reward[b, :, j * n + i], expected)
                 # Each chunk starts from the recurrent state of its first step.
                 assert float(mb.core.cell[b, 0, j * n + i, 0]) == 1000 * j * chunk + env
                 assert float(mb.core.hidden[b, 0, j * n + i, 1]) == 1000 * j * chunk + env + 0.5
 
 
-def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(toy_env, micro_config):
+def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(
+    toy_env, micro_config, micro_network
+):
     """Chunking changes neither the rollout nor, before any update, the loss: each chunk
     starts from the state the whole sequence reaches there."""
     env, params = toy_env
     results = []
     for chunk in (8, 4, 2):
         config = dataclasses.replace(micro_config, rollout_length=8, sequence_length=chunk)
-        state = ppo.init_train_state(config, env, params, jax.random.PRNGKey(0))
-        model = ppo.make_model(config, env.action_size)
-        _, experience = jax.jit(functools.partial(ppo.collect_experience, config, env, model))(
-            params, state, jax.random.PRNGKey(1)
-        )
+        network = micro_network
+        state = ppo.init_train_state(config, env, network, params, jax.random.PRNGKey(0))
+        collect = functools.partial(ppo.collect_experience, config, env, network)
+        _, experience = jax.jit(collect)(params, state, jax.random.PRNGKey(1))
         tr, chunk_core = experience.transitions, experience.chunk_core
         assert chunk_core.hidden.shape[0] == 8 // chunk
         if chunk == 2:  # mid-episode chunk starts carry a non-zero state
@@ -77,7 +80,7 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(toy_env, mi
         )
         mb = minibatch.make_minibatches(experience, indices)
         first = jax.tree_util.tree_map(lambda x: x[0], mb)
-        total, info = ppo.ppo_loss(state.params, config, model, state.obs_stats, first, None)
+        total, info = ppo.ppo_loss(state.params, config, network, state.obs_stats, first, None)
         results.append((tr, (float(total), float(info.value), float(info.approx_kl))))
     (tr0, loss0), rest = results[0], results[1:]
     for tr, loss in rest:

@@ -46,31 +46,30 @@ def test_tiny_run_improves_success_and_compiles_once(toy_env, tiny_init, tiny_st
         assert np.isfinite(last[name]), name
 
 
-def test_iteration_is_vmappable_over_seeds(toy_env, micro_config):
+def test_iteration_is_vmappable_over_seeds(toy_env, micro_config, micro_network):
     env, params = toy_env
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
 
     def run_seed(key):
-        state = ppo.init_train_state(micro_config, env, params, key)
-        return ppo.train_iteration(micro_config, env, params, state, key)
+        state = ppo.init_train_state(micro_config, env, micro_network, params, key)
+        return ppo.train_iteration(micro_config, env, micro_network, params, state, key)
 
     # Tracing under vmap (no compile) proves the whole iteration batches over seeds.
     states, metrics = jax.eval_shape(jax.vmap(run_seed), keys)
     assert metrics["loss/value"].shape == (2,)
     assert states.iteration.shape == (2,)
-    assert states.env_state.obs.depth.shape[:2] == (2, micro_config.num_envs)
+    assert states.actor.env_state.obs.depth.shape[:2] == (2, micro_config.num_envs)
 
 
-def test_unrolled_update_gives_the_same_iteration(toy_env, micro_config):
+def test_unrolled_update_gives_the_same_iteration(toy_env, micro_config, micro_network):
     """``update_unroll`` only changes how XLA runs the epochs: the same parameters after."""
     env, params = toy_env
-    state = ppo.init_train_state(micro_config, env, params, jax.random.PRNGKey(4))
+    state = ppo.init_train_state(micro_config, env, micro_network, params, jax.random.PRNGKey(4))
     results = []
     for unrolled in (False, True):
         config = dataclasses.replace(micro_config, update_unroll=unrolled)
-        new, metrics = jax.jit(functools.partial(ppo.train_iteration, config, env))(
-            params, state, _key(0)
-        )
+        iteration = functools.partial(ppo.train_iteration, config, env, micro_network)
+        new, metrics = jax.jit(iteration)(params, state, _key(0))
         results.append((jax.tree_util.tree_leaves(new.params), float(metrics["loss/value"])))
     (looped, loss_looped), (unrolled, loss_unrolled) = results
     before = jax.tree_util.tree_leaves(state.params)
@@ -85,11 +84,14 @@ def test_brax_style_feedforward_policy_learns_the_toy_task(toy_env, tiny_config,
     """The MLP on flattened observations (brax's PPO network) trains with our PPO: its
     placeholder core state goes through rollouts and sequence minibatches."""
     env, params = toy_env
-    network = networks.NetworkConfig(encoder="flat", core="mlp", core_size=32, core_layers=2)
-    config = dataclasses.replace(tiny_config, network=network)
-    state = ppo.make_init(config, env, mesh)(params, jax.random.PRNGKey(0))
-    step = ppo.make_train_step(config, env, mesh)
-    assert state.core.cell.shape == (2, config.num_envs, 1)
+    network = networks.make_network(
+        networks.NetworkConfig(encoder="flat", core="mlp", core_size=32, core_layers=2),
+        env.action_size,
+    )
+    config = tiny_config
+    state = ppo.make_init(config, env, network, mesh)(params, jax.random.PRNGKey(0))
+    step = ppo.make_train_step(config, env, network, mesh)
+    assert state.actor.policy.core.cell.shape == (2, config.num_envs, 1)
     history = []
     for i in range(12):
         state, metrics = step(params, state, _key(i))

@@ -1,16 +1,16 @@
 """The bars every low-level controller must clear in the MJX backend (Raibert, MPC, ...).
 
-Each check takes a :class:`legnav_jax.control.tracking.Rollout` of 1 s steps on flat
+Each check takes a :class:`legnav_jax.envs.command_rollout.Rollout` of 1 s steps on flat
 ground and the rows of the batch it applies to.
 """
 
 import numpy as np
 
-from legnav_jax import robots
-from legnav_jax.control import tracking
+from legnav_jax import robots, tracking
+from legnav_jax.envs import command_rollout
 
 
-def check_stands_still(robot: str, run: tracking.Rollout, row: int = 0) -> None:
+def check_stands_still(robot: str, run: command_rollout.Rollout, row: int = 0) -> None:
     """Row ``row`` (a zero command) stands 5 s: no fall, < 0.02 m drift, < 0.02 rad yaw."""
     poses = run.poses[row, : 5 + 1]
     assert not run.fell[row, :5].any() and not run.invalid[row, :5].any()
@@ -19,9 +19,11 @@ def check_stands_still(robot: str, run: tracking.Rollout, row: int = 0) -> None:
     assert np.abs(poses[:, 2]).max() < 0.02
 
 
-def check_tracks(robot: str, commands: np.ndarray, run: tracking.Rollout, rows: slice) -> None:
+def check_tracks(
+    robot: str, commands: np.ndarray, run: command_rollout.Rollout, rows: slice
+) -> None:
     """Rows ``rows`` (random commands) track within 25% of the limits after 2 s, and move."""
-    velocity = tracking.body_velocity(run.poses[rows], 1.0)
+    velocity = command_rollout.body_velocity(run.poses[rows], 1.0)
     err = np.abs(tracking.tracking_errors(commands[rows], velocity, warmup=2)).mean(0)
     limits = np.asarray(robots.load(robot).velocity_limits)
     assert np.all(err < 0.25 * limits), f"{robot}: mean |error| {err} vs limits {limits}"
@@ -30,7 +32,7 @@ def check_tracks(robot: str, commands: np.ndarray, run: tracking.Rollout, rows: 
 
 
 def check_never_falls(
-    robot: str, run: tracking.Rollout, rows: slice = slice(None), seconds: int = 20
+    robot: str, run: command_rollout.Rollout, rows: slice = slice(None), seconds: int = 20
 ) -> None:
     """``seconds`` s on flat ground: rows ``rows`` never fall; none goes invalid or hits a wall."""
     assert run.poses.shape[1] == seconds + 1

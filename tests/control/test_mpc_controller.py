@@ -181,3 +181,32 @@ def test_bad_mpc_table_raises(monkeypatch):
     del table["mu"]
     with pytest.raises(ValueError, match="missing mu"):
         mpc.srb_config(ROBOT)
+
+
+def test_advance_reference_moves_the_held_pose_by_the_body_command():
+    # Facing +y (yaw pi/2): 0.2 m/s forward and 0.1 m/s left for 0.5 s, turning 0.4 rad/s.
+    pose = jnp.array([1.0, 2.0, np.pi / 2])
+    moved = mpc.advance_reference(pose, jnp.array([0.2, 0.1, 0.4]), 0.5)
+    np.testing.assert_allclose(moved, [1.0 - 0.05, 2.0 + 0.1, np.pi / 2 + 0.2], atol=1e-6)
+
+
+def test_the_leash_pulls_a_held_reference_within_its_length(setup):
+    """A held reference farther than the leash (m, rad) from the measured pose is pulled
+    back along the same direction to exactly the leash; a closer one is kept."""
+    controller, params, data, _ = setup
+    x0, _, _ = controller.srb_state(data)
+    measured = np.array(
+        [float(x0[srb.POS.start]), float(x0[srb.POS.start + 1]), float(x0[srb.YAW])]
+    )
+    leash_m, leash_rad = (float(v) for v in params.leash)
+    state = controller.init(params).replace(anchored=jnp.ones((), bool))
+    far = measured + np.array([3 * leash_m, 4 * leash_m, 2.5 * leash_rad])
+    start = np.asarray(controller.leashed_reference(params, state.replace(reference=far), x0))
+    np.testing.assert_allclose(start[:2] - measured[:2], [0.6 * leash_m, 0.8 * leash_m], atol=1e-6)
+    np.testing.assert_allclose(start[2] - measured[2], leash_rad, atol=1e-6)
+    near = measured + np.array([0.3 * leash_m, 0.0, -0.5 * leash_rad])
+    kept = np.asarray(controller.leashed_reference(params, state.replace(reference=near), x0))
+    np.testing.assert_allclose(kept, near, atol=1e-6)
+    # Before the first tick nothing is held: the reference is the measured pose.
+    fresh = controller.leashed_reference(params, controller.init(params), x0)
+    np.testing.assert_allclose(np.asarray(fresh), measured, atol=1e-6)

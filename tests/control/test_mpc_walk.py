@@ -18,8 +18,7 @@ import pytest
 from controller_bars import check_never_falls, check_stands_still, check_tracks
 
 from legnav_jax import robots
-from legnav_jax.control import tracking
-from legnav_jax.envs import dynamic
+from legnav_jax.envs import command_rollout, dynamic
 
 ROBOTS = ("a1", "aliengo", "spot")
 WALK_STEPS = 20  # navigation steps of 1 s
@@ -39,19 +38,19 @@ class Walk(NamedTuple):
     """
 
     commands: np.ndarray
-    run: tracking.Rollout
+    run: command_rollout.Rollout
     early: np.ndarray
 
 
 def rollout(backend, params, boxes, commands, pushes):
-    """Like ``tracking.rollout``, plus a lateral velocity impulse [B] m/s at PUSH_STEP.
+    """Like ``command_rollout.rollout``, plus a lateral velocity impulse [B] m/s at PUSH_STEP.
 
     Returns:
       (Rollout at 1 s steps, [B, S, 3] poses 1 / SPLIT s into each step).
     """
     batch, steps = commands.shape[:2]
-    start = tracking.batched_start(backend, params, boxes, batch)
-    move = tracking.batched_move(backend, params)
+    start = command_rollout.batched_start(backend, params, boxes, batch)
+    move = command_rollout.batched_move(backend, params)
 
     def step(state, inputs):
         i, v = inputs
@@ -72,7 +71,7 @@ def rollout(backend, params, boxes, commands, pushes):
     _, (motion, early) = jax.lax.scan(step, start, inputs)
     motion, early = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (motion, early))
     poses = jnp.concatenate([jnp.zeros((batch, 1, 3), jnp.float32), motion.pose], 1)
-    return tracking.Rollout(poses, motion.fell, motion.collided, motion.invalid), early
+    return command_rollout.Rollout(poses, motion.fell, motion.collided, motion.invalid), early
 
 
 @functools.cache
@@ -80,9 +79,9 @@ def walk(robot: str) -> Walk:
     """The batch described in the module docstring."""
     backend = dynamic.make(robot, "mpc", dynamic.DynamicConfig(nav_dt=1.0 / SPLIT, walls=False))
     params = backend.default_params()
-    boxes = tracking.flat_ground_boxes()
+    boxes = command_rollout.flat_ground_boxes()
     limits = robots.load(robot).velocity_limits
-    random = tracking.random_commands(jax.random.key(7), limits, NUM_RANDOM, WALK_STEPS)
+    random = command_rollout.random_commands(jax.random.key(7), limits, NUM_RANDOM, WALK_STEPS)
     forward = jnp.zeros((1, WALK_STEPS, 3), jnp.float32).at[..., 0].set(0.5 * limits[0])
     commands = jnp.concatenate([jnp.zeros((1, WALK_STEPS, 3), jnp.float32), random, forward])
     pushes = jnp.zeros(commands.shape[0]).at[-1].set(PUSH_SPEED)
@@ -118,9 +117,9 @@ def test_survives_a_lateral_push_and_walks_on(robot):
     # The push moved it sideways (mean lateral velocity over the first 1 / SPLIT s after
     # the impulse), and it walks forward again afterwards.
     window = np.stack([run.poses[-1, PUSH_STEP], early[-1, PUSH_STEP]])
-    sideways = tracking.body_velocity(window, 1.0 / SPLIT)[0, 1]
+    sideways = command_rollout.body_velocity(window, 1.0 / SPLIT)[0, 1]
     assert abs(sideways) > 0.05, f"{robot}: {sideways:.3f} m/s sideways after the push"
-    velocity = tracking.body_velocity(run.poses[-1:], 1.0)[0]
+    velocity = command_rollout.body_velocity(run.poses[-1:], 1.0)[0]
     after = velocity[PUSH_STEP + 3 :, 0].mean()
     target = commands[-1, 0, 0]
     assert abs(after - target) < 0.25 * target + 0.02, f"{robot}: {after:.3f} m/s vs {target}"

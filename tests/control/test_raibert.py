@@ -110,3 +110,88 @@ def test_walking_restarts_cleanly_after_standing():
     t = float(cstate.time)
     cstate, _ = act(params, cstate, data, jnp.zeros(3))
     assert float(cstate.time) == pytest.approx(t + controller.control_dt, rel=1e-5)
+
+
+def _foot_targets(controller, params, time, v_cmd, vx=0.0):
+    """Trunk-frame foot targets [4, 3] (FK of the commanded joint angles) of the tick at
+    gait time ``time``, the trunk standing with forward velocity ``vx``, every leg's phase
+    begun at time 0 from the nominal foot position."""
+    from mujoco import mjx
+
+    from legnav_jax import robot_model
+    from legnav_jax.control import kinematics
+
+    mj_model = robot_model.load_mj_model(controller.robot)
+    data = mjx.make_data(mjx.put_model(mj_model))
+    qpos = data.qpos.at[robot_model.ROOT_QUAT].set(jnp.array([1.0, 0, 0, 0]))
+    qpos = qpos.at[robot_model.JOINT_QPOS].set(
+        robot_model.standing_pose(controller.robot).joint_vector()
+    )
+    data = data.replace(qpos=qpos, qvel=data.qvel.at[robot_model.ROOT_LINVEL].set([vx, 0, 0]))
+    period = float(params.stance_duration / params.duty_factor)
+    phase = np.mod(time / period + np.asarray(raibert.TROT_OFFSETS), 1.0)
+    cstate = raibert.RaibertState(
+        time=jnp.float32(time),
+        anchor=controller.nominal_feet()[:, :2],
+        anchor_time=jnp.zeros(4, jnp.float32),
+        in_stance=jnp.asarray(phase < float(params.duty_factor)),  # no phase change now
+        stand_time=jnp.float32(0.0),
+    )
+    _, command = jax.jit(controller.act)(params, cstate, data, jnp.asarray(v_cmd, jnp.float32))
+    q = command.q_des.reshape(4, 3)
+    sides = jnp.asarray(robot_model.LEG_SIDE)
+    hips = jnp.asarray(controller.leg.hip_positions())
+    return np.asarray(kinematics.legs_fk(q, sides, controller.leg) + hips), phase
+
+
+def test_swing_feet_land_at_the_raibert_point_with_velocity_feedback():
+    """p = p_hip + v T_stance / 2 + k (v - v_des): a trunk faster than commanded lands its
+    swing foot further ahead, by k (v - v_des)."""
+    controller = registry.make("raibert", "a1")
+    params = controller.default_params()
+    duty, stance_s = float(params.duty_factor), float(params.stance_duration)
+    period = stance_s / duty
+    time = 0.999 * period  # FR (and RL) at the very end of their swing
+    k = float(params.placement_gain)
+    vx = 0.3
+    slow, phase = _foot_targets(controller, params, time, [0.1, 0.0, 0.0], vx=vx)
+    matched, _ = _foot_targets(controller, params, time, [vx, 0.0, 0.0], vx=vx)
+    swing_s = (phase[0] - duty) / (1.0 - duty)
+    blend = 0.5 * (1.0 - np.cos(np.pi * swing_s))
+    nominal = np.asarray(controller.nominal_feet())
+    # Commanded what it does: the landing point is p_hip + v T / 2 (x; y unchanged).
+    np.testing.assert_allclose(
+        matched[0, :2], nominal[0, :2] + blend * np.array([vx * 0.5 * stance_s, 0.0]), atol=2e-4
+    )
+    # Commanded slower than it goes: further ahead by k (v - v_des).
+    np.testing.assert_allclose(slow[0, 0] - matched[0, 0], blend * k * (vx - 0.1), atol=2e-4)
+    assert slow[0, 0] - matched[0, 0] > 0.5 * k * (vx - 0.1)
+    np.testing.assert_allclose(slow[0, 1], matched[0, 1], atol=2e-4)
+
+
+def test_swing_apex_is_the_swing_height_over_the_stance_feet():
+    controller = registry.make("raibert", "a1")
+    params = controller.default_params()
+    duty, period = float(params.duty_factor), float(params.stance_duration / params.duty_factor)
+    time = period * (duty + 0.5 * (1.0 - duty))  # FR and RL mid-swing, FL and RR in stance
+    targets, phase = _foot_targets(controller, params, time, [0.2, 0.0, 0.0])
+    assert phase[0] > duty and phase[1] < duty
+    np.testing.assert_allclose(targets[0, 2] - targets[1, 2], float(params.swing_height), atol=2e-4)
+
+
+def test_stance_feet_sweep_back_at_the_hip_velocity_of_a_turn():
+    """A stance foot moves at minus the commanded hip velocity, turning included: v +
+    wz x p_hip, so under a pure turn the feet circle the trunk."""
+    controller = registry.make("raibert", "a1")
+    params = controller.default_params()
+    duty, period = float(params.duty_factor), float(params.stance_duration / params.duty_factor)
+    time = 0.25 * duty * period  # FR and RL a quarter into their stance
+    wz = 0.4
+    targets, phase = _foot_targets(controller, params, time, [0.0, 0.0, wz])
+    nominal = np.asarray(controller.nominal_feet())
+    for leg in (0, 3):
+        assert phase[leg] < duty
+        hip_velocity = wz * np.array([-nominal[leg, 1], nominal[leg, 0]])
+        np.testing.assert_allclose(
+            targets[leg, :2], nominal[leg, :2] - hip_velocity * time, atol=2e-4
+        )

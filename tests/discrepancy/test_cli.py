@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from legnav_jax import noise
+from legnav_jax import actuation
 from legnav_jax.discrepancy import EffectSpec, ExtendedModel
 from legnav_jax.discrepancy.__main__ import main
 
@@ -66,9 +66,9 @@ def test_report_files_and_keys(analysed):
     assert h["extended_nll"] < h["base_nll"] and h["extended_rmse"] < h["base_rmse"]
     assert "latency" in (rep / "report.md").read_text()
     assert not [p for p in analysed.iterdir() if p.name.startswith(".")]  # no temp folders
-    model = noise.load(rep / "model.json")
+    model = actuation.load(rep / "model.json")
     assert isinstance(model, ExtendedModel) and model.vx.delay == 2
-    assert noise.load(rep / "report.json") == model
+    assert actuation.load(rep / "report.json") == model
 
 
 def test_extended_model_as_base_leaves_nothing_to_find(analysed, capsys):

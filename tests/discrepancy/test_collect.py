@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from legnav_jax.discrepancy import collect
-from legnav_jax.discrepancy.log import read_log
+from legnav_jax.velocity_log import read_log
 
 LIMITS = (0.5, 0.4, 0.3)
 

@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from legnav_jax import noise
+from legnav_jax import actuation
+from legnav_jax.bench.discrepancy import full_model
 from legnav_jax.discrepancy import AxisParams, ExtendedModel, predict_mean, predict_scale
-from legnav_jax.discrepancy.bench import full_model
 
 BATCH, STEPS = 256, 40
 
@@ -49,10 +49,10 @@ def test_json_round_trip_and_noise_load(tmp_path):
     text = json.dumps(model.to_dict())
     assert ExtendedModel.from_dict(json.loads(text)) == model
     (tmp_path / "model.json").write_text(text)
-    assert noise.load(tmp_path / "model.json") == model
+    assert actuation.load(tmp_path / "model.json") == model
     # A report.json holds the model under "extended_model".
     (tmp_path / "report.json").write_text(json.dumps({"extended_model": model.to_dict()}))
-    assert noise.load(str(tmp_path / "report.json")) == model
+    assert actuation.load(str(tmp_path / "report.json")) == model
     # inf (no saturation, Gaussian noise) is written as JSON null, not Infinity.
     plain = ExtendedModel()
     assert "Infinity" not in json.dumps(plain.to_dict())
@@ -72,7 +72,7 @@ def test_bad_parameters_raise():
 
 def test_default_is_the_table2_gaussian(cmds):
     """Every effect off: v = v_cmd + N(mean, std^2) with the coupled preset's numbers."""
-    preset = noise.PRESETS["coupled"]
+    preset = actuation.PRESETS["coupled"]
     v = run_batch(ExtendedModel.from_gaussian(preset), cmds)
     err = (v - cmds).reshape(-1, 3)
     se = np.asarray(preset.std) / math.sqrt(len(err))

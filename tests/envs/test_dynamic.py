@@ -8,6 +8,7 @@ import pytest
 
 from legnav_jax import robot_model
 from legnav_jax.envs import dynamic
+from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs.types import Motion
 from legnav_jax.scenes.types import PAD_BOX, WALL_HEIGHT
 
@@ -121,27 +122,34 @@ def test_nan_state_ends_invalid_with_finite_pose_and_state(spot):
     np.testing.assert_allclose(np.asarray(after.pose[0]), np.asarray(clean.pose[0]), atol=0.05)
 
 
-def test_friction_and_payload_hooks_reach_the_model(spot):
-    backend, params, _, _, _ = spot
-    boxes = _boxes()
-    base = backend._model(params, boxes, jnp.zeros(2))
-    tuned = backend._model(
-        params.replace(friction=jnp.float32(0.5), payload=jnp.float32(3.0)), boxes, jnp.zeros(2)
+def _factors(**changes):
+    return factors_lib.nominal_factors().replace(
+        **{k: jnp.asarray(v, jnp.float32) for k, v in changes.items()}
     )
-    ids = backend.friction_ids
+
+
+def test_friction_and_payload_factors_reach_the_model(spot):
+    backend, params, _, _, _ = spot
+    boxes, sim = _boxes(), backend.robot
+    base = backend._model(params, _factors(), boxes, jnp.zeros(2))
+    tuned = backend._model(params, _factors(friction=0.5, payload=3.0), boxes, jnp.zeros(2))
+    ids = sim.friction_ids
     np.testing.assert_allclose(tuned.geom_friction[ids, 0], 0.5 * base.geom_friction[ids, 0])
-    trunk = backend.trunk_id
+    trunk = sim.trunk_id
     np.testing.assert_allclose(tuned.body_mass[trunk], base.body_mass[trunk] + 3.0, rtol=1e-6)
     # The params' model itself never changes.
-    np.testing.assert_array_equal(params.model.body_mass, backend.default_params().model.body_mass)
+    np.testing.assert_array_equal(
+        params.physics.model.body_mass, backend.default_params().physics.model.body_mass
+    )
 
 
-def test_without_walls_the_hooks_still_apply_and_wall_slots_stay_put():
+def test_without_walls_the_factors_still_apply_and_wall_slots_stay_put():
     backend = dynamic.make("a1", "raibert", dynamic.DynamicConfig(walls=False))
-    params = backend.default_params().replace(friction=jnp.float32(0.5), payload=jnp.float32(3.0))
-    model = backend._model(params, _boxes((0.2, -1.0, 0.4, 1.0)), jnp.zeros(2))
-    m = backend.mj_model
-    ids, trunk, walls = backend.friction_ids, backend.trunk_id, backend.wall_ids
+    params = backend.default_params()
+    factors = _factors(friction=0.5, payload=3.0)
+    model = backend._model(params, factors, _boxes((0.2, -1.0, 0.4, 1.0)), jnp.zeros(2))
+    m, sim = backend.mj_model, backend.robot
+    ids, trunk, walls = sim.friction_ids, sim.trunk_id, sim.wall_ids
     np.testing.assert_allclose(
         model.geom_friction[ids, 0], 0.5 * m.geom_friction[ids, 0], rtol=1e-6
     )
@@ -164,7 +172,7 @@ def test_bad_inputs_raise():
 
 @pytest.mark.slow
 def test_oracle_reaches_an_easy_goal_in_the_dynamic_backend():
-    from legnav_jax.tasks.oracle import oracle_action
+    from legnav_jax.planners.oracle import oracle_action
     from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
     config = PointNavConfig(robot=ROBOT, sim="dynamic", split="val", num_scenes=1)
@@ -177,7 +185,7 @@ def test_oracle_reaches_an_easy_goal_in_the_dynamic_backend():
 
     @jax.jit
     def step(state):
-        return env.step(params, state, oracle_action(env, params, state))
+        return env.step(params, state, oracle_action(env, params, state.obs))
 
     # Spot covers at most 0.5 m per 1 s step; allow detours and turning.
     for _ in range(int(3 * start_distance / 0.5) + 10):
@@ -196,31 +204,36 @@ def test_oracle_reaches_an_easy_goal_in_the_dynamic_backend():
 def test_walls_option_decides_whether_wall_slots_collide(walls):
     backend = dynamic.make("a1", "raibert", dynamic.DynamicConfig(walls=walls))
     m = backend.mj_model
-    slot = int(backend.wall_ids[0])
+    slot = int(backend.robot.wall_ids[0])
     # Wall slot 0 as a box right in front of the standing trunk, overlapping it.
     m.geom_pos[slot] = (0.3, 0.0, 0.3)
     m.geom_size[slot] = (0.1, 0.5, 0.3)
     m.geom_rbound[slot] = np.linalg.norm(m.geom_size[slot])
     m.geom_aabb[slot] = (0.0, 0.0, 0.0, *m.geom_size[slot])
     d = mujoco.MjData(m)
-    d.qpos[:] = backend.standing_qpos
+    d.qpos[:] = backend.robot.standing_qpos
     mujoco.mj_forward(m, d)
     touching = [c for c in d.contact[: d.ncon] if slot in c.geom]
     assert bool(touching) == walls
-    assert backend.config.walls == walls and len(backend.wall_ids) == len(
-        dynamic.make("a1", "raibert").wall_ids
+    assert backend.config.walls == walls and len(backend.robot.wall_ids) == len(
+        dynamic.make("a1", "raibert").robot.wall_ids
     )
 
 
-def test_terrain_hook_builds_a_height_field_and_writes_its_heights():
+def test_terrain_factor_scales_the_height_field():
     config = dynamic.DynamicConfig(terrain_cells=8, terrain_size=4.0, terrain_max_height=0.05)
     backend = dynamic.make("a1", "raibert", config)
     assert backend.mj_model.nhfield == 1
     np.testing.assert_allclose(backend.mj_model.hfield_size[0][:3], [2.0, 2.0, 0.05])
     params = backend.default_params()
-    assert params.terrain.shape == (8, 8)
-    heights = jnp.linspace(0.0, 1.0, 64, dtype=jnp.float32).reshape(8, 8)
-    model = backend._model(params.replace(terrain=heights), _boxes(), jnp.zeros(2))
-    np.testing.assert_allclose(np.asarray(model.hfield_data), np.asarray(heights).reshape(-1))
+    pattern = np.asarray(params.physics.terrain)
+    assert pattern.shape == (8, 8) and 0.0 <= pattern.min() < pattern.max() <= 1.0
+    # A terrain scale of 0.02 m on a field whose unit is 0.05 m: data = pattern x 0.4.
+    model = backend._model(params, _factors(terrain_scale=0.02), _boxes(), jnp.zeros(2))
+    np.testing.assert_allclose(np.asarray(model.hfield_data), 0.4 * pattern.reshape(-1), rtol=1e-6)
+    flat = backend._model(params, _factors(), _boxes(), jnp.zeros(2))
+    assert not np.asarray(flat.hfield_data).any()
     with pytest.raises(ValueError, match="terrain_cells >= 2"):
         dynamic.make("a1", "raibert", dynamic.DynamicConfig(terrain_cells=1))
+    with pytest.raises(ValueError, match="needs a height-field floor"):
+        dynamic.make("a1", "raibert").default_params("seed")

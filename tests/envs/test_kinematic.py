@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from legnav_jax import noise, robots
+from legnav_jax import actuation, robots
 from legnav_jax.envs.kinematic import KinematicBackend, integrate_twist, slide
 
 SPOT = robots.load("spot")
@@ -100,7 +100,7 @@ def test_collisions_fall_at_the_given_rate_and_free_steps_never():
 def test_fall_on_collision_leaves_the_actuation_draws_alone():
     # The fall draw has a key of its own: with the same key, the noisy motion is that of
     # the paper's simulator, and probability 1 makes every collision a fall.
-    coupled = noise.PRESETS["coupled"]
+    coupled = actuation.PRESETS["coupled"]
     plain = KinematicBackend(footprint=SPOT.footprint, actuation=coupled)
     falling = KinematicBackend(footprint=SPOT.footprint, actuation=coupled, fall_on_collision=1.0)
     for start in ([1.0, 1.0, 0.0], [5.0, 1.0, 0.0]):
@@ -148,7 +148,7 @@ def _dense_overlap(boxes: np.ndarray, pose: np.ndarray, length: float, width: fl
 
 @pytest.fixture(scope="module")
 def rollout():
-    backend = KinematicBackend(footprint=SPOT.footprint, actuation=noise.PRESETS["coupled"])
+    backend = KinematicBackend(footprint=SPOT.footprint, actuation=actuation.PRESETS["coupled"])
 
     @jax.jit
     def run(actions, key):

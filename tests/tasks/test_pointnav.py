@@ -95,6 +95,73 @@ def test_timeout_truncates(jitted):
         state = step(params, state, jnp.zeros(3))
         assert bool(state.done) == (t == env.robot.nav.max_steps - 1)
     assert state.truncated and float(state.metrics.success) == 0
+    # Standing still until the limit: no path, so SPL's path term alone would be
+    # l / max(l, 0) = 1; the success factor makes it 0.
+    m = state.metrics
+    assert float(m.path_length) == 0 and float(m.spl) == 0
+    assert float(m.episode_length) == env.robot.nav.max_steps
+    assert float(m.reward_terms.success) == 0 and float(m.collisions) == 0
+    assert float(m.episode_return) == pytest.approx(-0.002 * env.robot.nav.max_steps, rel=1e-5)
+
+
+def test_an_episode_that_ends_without_success_scores_no_spl(jitted):
+    env, params, reset_to, step = jitted
+    state = reset_to(params, jax.random.key(0), jnp.asarray(0))
+    # 3 m straight at the goal (SPL's path term 4 / max(4, 3) = 1), then standing: 1 m short.
+    for t in range(env.robot.nav.max_steps):
+        state = step(params, state, jnp.array([1.0 if t < 6 else 0.0, 0.0, 0.0]))
+    m = state.metrics
+    assert bool(state.truncated) and float(m.success) == 0
+    assert float(m.path_length) == pytest.approx(3.0, abs=1e-4)
+    assert float(m.distance_to_goal) == pytest.approx(1.0, abs=0.05)
+    assert float(m.spl) == 0
+
+
+def test_a_fall_ends_the_episode_as_a_failure_with_its_penalty(corridor_env):
+    env, params = corridor_env
+    falling, _ = make_env(
+        dataclasses.replace(env.config, collision_fall_prob=1.0), params.scenes, params.episodes
+    )
+    state = falling.reset_to(params, jax.random.key(0), jnp.asarray(1))  # facing the wall
+    state = jax.jit(falling.step)(params, state, jnp.array([1.0, 0.0, 0.0]))
+    m = state.metrics
+    assert bool(state.done) and not bool(state.truncated)
+    assert float(m.fell) == 1 and float(m.success) == 0 and float(m.spl) == 0
+    assert float(m.reward_terms.fall) == pytest.approx(-5.0)
+    assert float(state.reward) == pytest.approx(-5.0 - 0.03 - 0.002, abs=1e-6)
+
+
+class _NanActuation:
+    """An actuation model whose simulator goes non-finite on every step."""
+
+    def init(self):
+        return ()
+
+    def apply(self, mstate, v_cmd, key):
+        del key
+        return mstate, v_cmd * jnp.nan
+
+    def to_dict(self):
+        return {"kind": "nan"}
+
+
+def test_a_non_finite_simulator_ends_the_episode_flagged_with_a_finite_reward(corridor_env):
+    env, params = corridor_env
+    broken = dataclasses.replace(
+        env, backend=dataclasses.replace(env.backend, actuation=_NanActuation())
+    )
+    state = broken.reset_to(params, jax.random.key(0), jnp.asarray(0))
+    start = np.asarray(state.sim.backend.pose)
+    state = jax.jit(broken.step)(params, state, jnp.array([1.0, 0.0, 0.0]))
+    m = state.metrics
+    assert bool(state.done) and not bool(state.truncated)
+    assert float(m.sim_invalid) == 1 and float(m.success) == 0 and float(m.spl) == 0
+    assert np.isfinite(float(state.reward))
+    # No progress is rewarded for a step the simulator could not take.
+    assert float(m.reward_terms.geodesic_progress) == 0
+    np.testing.assert_array_equal(np.asarray(state.sim.backend.pose), start)
+    for leaf in jax.tree_util.tree_leaves(state.obs):
+        assert np.all(np.isfinite(np.asarray(leaf)))
 
 
 def test_bad_actions_are_sanitised_and_flagged(jitted):

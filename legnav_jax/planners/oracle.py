@@ -1,33 +1,44 @@
 """A scripted oracle for PointNav that follows the geodesic distance field.
 
 It shows that episodes are solvable within the robots' limits, and is the scripted
-policy of the dynamic-backend tests. Each step it simulates a grid of candidate actions
-one step ahead with the noise-free kinematic model, discards those whose swept footprint
-hits a box, and picks the one that ends closest to the goal along a guide field, with a
-cost for not facing down the field (so the long body turns into corridors before it
-enters them). The guide is the task's geodesic field, or one computed with a clearance
-margin (:func:`guide_fields`) that keeps a long body such as Spot's out of gaps it
-cannot turn in.
+policy of the dynamic-backend tests. It is a policy function like a learned policy's
+(:func:`make_policy`), reading the simulator's truth (``obs.privileged``: the true pose
+and the episode, hence its scene and field) where a learned policy reads depth, so the
+same episode loop (:func:`legnav_jax.agents.acting.evaluate`) runs both.
+
+Each step it simulates a grid of candidate actions one step ahead with the noise-free
+kinematic model, discards those whose swept footprint hits a box, and picks the one that
+ends closest to the goal along a guide field, with a cost for not facing down the field
+(so the long body turns into corridors before it enters them). The guide is the task's
+geodesic field, or one computed with a clearance margin (:func:`guide_fields`) that
+keeps a long body such as Spot's out of gaps it cannot turn in.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from legnav_jax.agents import acting
+from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep
 from legnav_jax.envs.kinematic import integrate_twist
-from legnav_jax.envs.types import State
 from legnav_jax.scenes import geodesic, grid
 from legnav_jax.scenes.geometry import swept_overlaps
 from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE
-from legnav_jax.tasks.pointnav import NavMetrics, NavParams, PointNav
+from legnav_jax.tasks.pointnav import NavMetrics, NavObs, NavParams, PointNav
 
 _LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 CANDIDATES = np.array(list(itertools.product(_LEVELS, _LEVELS, _LEVELS)), np.float32)
 """[125, 3] candidate actions in [-1, 1]^3."""
+
+GUIDE_MARGINS = {"spot": 0.1}
+"""Extra clearance of the guide field over the footprint's inscribed radius, m, per robot
+(others: 0, the task's field). Spot's 1.1 m body cannot turn in every gap its 0.25 m
+inscribed radius fits through."""
 
 _PROBE_ANGLES = np.linspace(-np.pi, np.pi, 32, endpoint=False, dtype=np.float32)
 
@@ -72,26 +83,29 @@ def guide_fields(params: NavParams, radius: float) -> np.ndarray:
 def oracle_action(
     env: PointNav,
     params: NavParams,
-    state: State,
+    obs: NavObs,
     guide: jax.Array | None = None,
     heading_weight: float = 2.0,
     substeps: int = 8,
 ) -> jax.Array:
-    """The oracle's action [3] for one environment's state (jittable, vmappable).
+    """The oracle's action [3] for one environment's observation (jittable, vmappable).
 
     Args:
-      env, params, state: the PointNav environment, its params and one env's state.
+      env, params: the PointNav environment and its params.
+      obs: one environment's observation; the oracle reads its ``privileged`` truth.
       guide: [E, H, W] per-episode guide fields (:func:`guide_fields`); None follows
         the task's geodesic field.
       heading_weight: cost per unit of (1 - cos) between the heading and the field's
         descent direction, m.
       substeps: footprint checks along each candidate's arc.
     """
-    sim = state.sim
-    scenes = params.scenes
-    field = scenes.geodesic[sim.field] if guide is None else guide[sim.episode]
-    boxes = scenes.boxes[params.episodes.scene[sim.episode]]
-    pose = env.backend.pose(sim.backend)
+    truth = obs.privileged
+    scenes, episodes = params.scenes, params.episodes
+    field = (
+        scenes.geodesic[episodes.field[truth.episode]] if guide is None else guide[truth.episode]
+    )
+    boxes = scenes.boxes[episodes.scene[truth.episode]]
+    pose = truth.pose
 
     def geo(xy):
         return geodesic.lookup(field, scenes.resolution, xy)
@@ -118,29 +132,61 @@ def oracle_action(
     return jnp.asarray(CANDIDATES)[jnp.argmin(scores)]
 
 
+def make_policy(env: PointNav, params: NavParams, guide: jax.Array | None = None) -> Act:
+    """The oracle as a policy function ``act(obs, carry, keys, deterministic)``.
+
+    It has no memory (``carry.core`` is ``()``), never samples (its action is the same
+    deterministic or not), and reports a log-probability and value of 0.
+    """
+
+    def act(obs: NavObs, carry: PolicyCarry, keys, deterministic: bool = False):
+        del keys, deterministic
+        action = jax.vmap(lambda o: oracle_action(env, params, o, guide))(obs)
+        zero = jnp.zeros(action.shape[:1], jnp.float32)
+        step = PolicyStep(
+            action=action,
+            log_prob=zero,
+            mean=action,
+            log_std=jnp.full_like(action, -jnp.inf),
+            value=zero,
+        )
+        return carry.replace(start=jnp.zeros_like(carry.start)), step
+
+    return act
+
+
+def initial_carry(batch_size: int) -> PolicyCarry:
+    """The oracle's carry for ``batch_size`` environments: no memory."""
+    return PolicyCarry(core=(), start=jnp.ones(batch_size, bool))
+
+
+def make_planner(env: PointNav, params: NavParams) -> Agent:
+    """The oracle with its robot's guide margin (:data:`GUIDE_MARGINS`), for the planner
+    registry; its params are the guide fields (None: the task's own)."""
+    margin = GUIDE_MARGINS.get(env.robot.name, 0.0)
+    guide = None
+    if margin > 0:
+        guide = jnp.asarray(guide_fields(params, env.robot.footprint.inscribed_radius + margin))
+    return Agent(
+        params=guide,
+        make_policy=functools.partial(make_policy, env),
+        initial_carry=initial_carry,
+    )
+
+
 def run_episodes(
     env: PointNav, params: NavParams, episodes: jax.Array, guide: jax.Array | None = None
 ) -> NavMetrics:
     """Runs ``episodes`` ([E] int32 indices of ``params.episodes``) once with the oracle.
 
-    All episodes step together until every one has ended (at most the robot's step
-    limit, which ends any PointNav episode); one that has ended keeps its final state.
-    Episode ``i``'s reset and step keys come from ``jax.random.key(i)``, so an episode runs
-    the same in any subset. Jittable with ``env`` static.
+    The evaluation loop of learned policies (:func:`legnav_jax.agents.acting.evaluate`):
+    all episodes step together until every one has ended (at most the robot's step
+    limit, which ends any PointNav episode), each episode's reset key folded from its
+    index, so an episode runs the same in any subset. Jittable with ``env`` static.
 
     Returns:
       NavMetrics with [E] leaves: each episode's metrics at its end.
     """
-
-    def one(episode):
-        state = env.reset_to(params, jax.random.key(episode), episode)
-
-        def step(state):
-            return env.step(params, state, oracle_action(env, params, state, guide))
-
-        # Under vmap the loop runs while any episode is running; the batching rule keeps
-        # the state of those that have ended.
-        state = jax.lax.while_loop(lambda s: ~s.done, step, state)
-        return state.metrics
-
-    return jax.vmap(one)(episodes)
+    act = make_policy(env, params, guide)
+    carry = initial_carry(episodes.shape[0])
+    return acting.evaluate(env, params, act, carry, episodes, jax.random.key(0), True)

@@ -1,6 +1,6 @@
 """Velocity-tracking statistics of a low-level controller in the MJX backend.
 
-``python -m legnav_jax.control.tracking --robot spot --controller raibert
+``python -m legnav_jax.tracking --robot spot --controller raibert
 --num-commands 1000 --out experiments/results/`` holds random body-velocity commands within
 the robot's Table 1 limits for a few navigation steps each, in a batch on flat ground, and
 writes:
@@ -20,140 +20,16 @@ import argparse
 import dataclasses
 import json
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
 from legnav_jax import robots
-from legnav_jax.discrepancy.log import MIN_STEPS, write_log
-from legnav_jax.scenes.types import PAD_BOX
+from legnav_jax.envs import command_rollout
+from legnav_jax.velocity_log import MIN_STEPS, write_log
 
 AXES = ("vx", "vy", "wz")
-
-
-@struct.dataclass
-class Rollout:
-    """A batch of navigation-step rollouts.
-
-    Attributes:
-      poses: [B, S + 1, 3] (x, y, yaw) before the first and after every step.
-      fell: [B, S] bool, the step ended in (or passed through) a fall.
-      collided: [B, S] bool.
-      invalid: [B, S] bool.
-    """
-
-    poses: jax.Array
-    fell: jax.Array
-    collided: jax.Array
-    invalid: jax.Array
-
-
-def batched_start(backend: Any, params: Any, boxes: jax.Array, batch: int) -> Any:
-    """``batch`` copies of the backend state standing at the origin, batched on axis 0.
-
-    Every leaf has the batch axis, so a scan over ``batched_move`` carries batched values
-    from its first step. A vmapped function that scans ``move`` from an unbatched start
-    instead makes jax's scan batching rule re-batch the traced MJX step until it finds
-    which carries are batched (A1 + Raibert, 5 x 20 s on a 2-core CPU: tracing
-    21.5 s -> 16.3 s, running 7.3 s -> 5.3 s).
-    """
-    key = jax.random.key(0)
-    return jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
-        jnp.arange(batch)
-    )
-
-
-def batched_move(backend: Any, params: Any) -> Callable[[Any, jax.Array], tuple[Any, Any]]:
-    """``move`` of a batch: (states [B], commands [B, 3]) -> (states [B], Motion [B])."""
-    key = jax.random.key(0)
-    return jax.vmap(lambda state, v: backend.move(params, state, v, key))
-
-
-def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) -> Rollout:
-    """Runs commands [B, S, 3] (m/s, m/s, rad/s) from standing at the origin; jittable.
-
-    Args:
-      backend: a MotionBackend (e.g. ``legnav_jax.envs.dynamic.make(robot)``).
-      params: its params, shared by the batch.
-      boxes: [N, 4] scene boxes, shared by the batch.
-      commands: [B, S, 3] velocity command of every step.
-
-    Returns:
-      The batch's Rollout.
-    """
-    batch = commands.shape[0]
-    start = batched_start(backend, params, boxes, batch)
-    _, motion = jax.lax.scan(batched_move(backend, params), start, jnp.swapaxes(commands, 0, 1))
-    motion = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), motion)
-    poses = jnp.concatenate([jnp.zeros((batch, 1, 3), jnp.float32), motion.pose], 1)
-    return Rollout(poses, motion.fell, motion.collided, motion.invalid)
-
-
-def flat_ground_boxes(count: int = 48) -> jax.Array:
-    """[count, 4] scene boxes that are all padding: flat ground, no walls."""
-    return jnp.asarray(np.tile(PAD_BOX, (count, 1)))
-
-
-def rollout_in_chunks(
-    backend: Any,
-    make_commands: Callable[[jax.Array], jax.Array],
-    num_episodes: int,
-    batch: int,
-    seed: int,
-) -> tuple[np.ndarray, Rollout]:
-    """Rolls out ``num_episodes`` on flat ground, one jitted batch of commands at a time.
-
-    Args:
-      backend: a MotionBackend; its default params are used.
-      make_commands: key -> [batch, S, 3] commands of one chunk.
-      num_episodes: episodes wanted; the last chunk's surplus is dropped.
-      batch: episodes per chunk.
-      seed: PRNG seed; chunk k draws its commands from the k-th split of it.
-
-    Returns:
-      (commands [E, S, 3], Rollout of [E, ...] host arrays), E = ``num_episodes``.
-    """
-    params = backend.default_params()
-    boxes = flat_ground_boxes()
-    run = jax.jit(lambda c: rollout(backend, params, boxes, c))
-    cmds, runs = [], []
-    for key in jax.random.split(jax.random.key(seed), -(-num_episodes // batch)):
-        c = make_commands(key)
-        cmds.append(np.asarray(c))
-        runs.append(jax.device_get(run(c)))
-
-    def first(*chunks: np.ndarray) -> np.ndarray:
-        return np.concatenate(chunks)[:num_episodes]
-
-    return first(*cmds), jax.tree_util.tree_map(first, *runs)
-
-
-def body_velocity(poses: np.ndarray, dt: float) -> np.ndarray:
-    """Mean body-frame velocity of every step from poses [..., S + 1, 3]; [..., S, 3].
-
-    The displacement of a step is expressed in the heading at its start; the yaw change is
-    wrapped to (-pi, pi].
-    """
-    start, end = poses[..., :-1, :], poses[..., 1:, :]
-    d = end[..., :2] - start[..., :2]
-    c, s = np.cos(start[..., 2]), np.sin(start[..., 2])
-    forward = c * d[..., 0] + s * d[..., 1]
-    lateral = -s * d[..., 0] + c * d[..., 1]
-    dyaw = np.angle(np.exp(1j * (end[..., 2] - start[..., 2])))
-    return np.stack([forward, lateral, dyaw], -1) / dt
-
-
-def random_commands(
-    key: jax.Array, limits: tuple[float, float, float], batch: int, steps: int
-) -> jax.Array:
-    """[B, S, 3] commands uniform in [-limit, limit] per axis, held for the S steps."""
-    cmd = jax.random.uniform(key, (batch, 1, 3), minval=-1.0, maxval=1.0) * jnp.asarray(limits)
-    return jnp.broadcast_to(cmd, (batch, steps, 3)).astype(jnp.float32)
 
 
 def tracking_errors(commands: np.ndarray, velocity: np.ndarray, warmup: int) -> np.ndarray:
@@ -300,9 +176,11 @@ def main(argv: list[str] | None = None) -> None:
     robot = robots.load(cfg.robot)
     backend = dynamic.make(cfg.robot, cfg.controller, dynamic.DynamicConfig(walls=False))
     t0 = time.perf_counter()
-    cmd, run = rollout_in_chunks(
+    cmd, run = command_rollout.rollout_in_chunks(
         backend,
-        lambda key: random_commands(key, robot.velocity_limits, cfg.batch, cfg.steps),
+        lambda key: command_rollout.random_commands(
+            key, robot.velocity_limits, cfg.batch, cfg.steps
+        ),
         cfg.num_commands,
         cfg.batch,
         cfg.seed,
@@ -310,7 +188,7 @@ def main(argv: list[str] | None = None) -> None:
     wall_s = time.perf_counter() - t0
     pose = run.poses
     dt = backend.config.nav_dt
-    vel = body_velocity(pose, dt)
+    vel = command_rollout.body_velocity(pose, dt)
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import pytest
 
 from legnav_jax.eval import episode_subset
-from legnav_jax.tasks.oracle import guide_fields, run_episodes
+from legnav_jax.planners.oracle import guide_fields, run_episodes
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
 NUM_EPISODES = 110

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from legnav_jax.control import tracking
-from legnav_jax.discrepancy.log import read_log
+from legnav_jax import tracking
+from legnav_jax.velocity_log import read_log
 
 
 def _commands_and_velocities(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

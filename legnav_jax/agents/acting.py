@@ -1,0 +1,187 @@
+"""The episode loop: a policy function acting in a batch of environments.
+
+:func:`actor_step` is the one step that every loop takes: the policy acts on the batch's
+observations, the environments step on the action clipped to [-1, 1], and the policy's
+carry is marked with the episodes that ended. Training rollouts
+(:mod:`legnav_jax.agents.rollout`, auto-resetting environments) and evaluation on fixed
+episodes (:func:`evaluate`, for learned policies and scripted planners alike) are both
+built on it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from legnav_jax.agents.policy import Act, PolicyCarry, PolicyStep
+from legnav_jax.envs.types import EvalEnv, State
+from legnav_jax.envs.wrappers import VmapEnv
+
+
+class BatchEnv(Protocol):
+    """A batch of environments (e.g. :class:`~legnav_jax.envs.wrappers.VmapEnv`)."""
+
+    def step(self, params: Any, state: State, action: jax.Array) -> State: ...
+
+
+@struct.dataclass
+class ActorCarry:
+    """Where a batch of B environments and its policy stand.
+
+    Attributes:
+      env_state: the environments' State, leaves [B, ...].
+      policy: the policy's carry (memory [L, B, ...], start flags [B]).
+    """
+
+    env_state: State
+    policy: PolicyCarry
+
+
+def actor_step(
+    env: BatchEnv,
+    env_params: Any,
+    act: Act,
+    carry: ActorCarry,
+    keys: Any,
+    deterministic: bool = False,
+) -> tuple[ActorCarry, PolicyStep]:
+    """The policy acts once in every environment of the batch.
+
+    Args:
+      env: the batch of environments.
+      env_params: their params.
+      act: the policy function.
+      carry: the batch and its policy's carry.
+      keys: [B] per-environment PRNG keys of the policy's sampling (None when
+        deterministic).
+      deterministic: take the policy's mean action.
+
+    Returns:
+      (carry, step): the carry after the environments stepped (its ``policy.start`` is
+      the step's ``done``), and what the policy decided.
+    """
+    policy, step = act(carry.env_state.obs, carry.policy, keys, deterministic)
+    state = env.step(env_params, carry.env_state, jnp.clip(step.action, -1.0, 1.0))
+    return ActorCarry(env_state=state, policy=policy.replace(start=state.done)), step
+
+
+@struct.dataclass
+class EvalCarry:
+    """Carry of the evaluation loop over fixed episodes (arrays [E, ...]).
+
+    Attributes:
+      actor: the environments and the policy's carry.
+      finished: [E] bool, the episode has ended.
+      result: the metrics pytree recorded when each episode ended ([E] leaves).
+    """
+
+    actor: ActorCarry
+    finished: jax.Array
+    result: Any
+
+
+def start_episodes(
+    env: EvalEnv, env_params: Any, policy: PolicyCarry, episodes: jax.Array, key: jax.Array
+) -> tuple[EvalCarry, jax.Array]:
+    """The evaluation carry at the start of ``episodes`` ([E] int32), and the key of the steps.
+
+    Each episode's reset key is folded from its index, so an episode starts the same
+    whichever subset it is evaluated in.
+
+    Args:
+      policy: the policy's carry for E environments at an episode start.
+    """
+    reset_key, step_key = jax.random.split(key)
+    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
+    state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
+    num = episodes.shape[0]
+    carry = EvalCarry(
+        actor=ActorCarry(env_state=state, policy=policy),
+        finished=jnp.zeros(num, bool),
+        result=state.metrics,
+    )
+    return carry, step_key
+
+
+def episode_step(
+    env: EvalEnv,
+    env_params: Any,
+    act: Act,
+    deterministic: bool,
+    carry: EvalCarry,
+    key: jax.Array,
+) -> EvalCarry:
+    """One step of every episode; records the metrics of each episode at its end.
+
+    Actions are the policy mean when ``deterministic``, else sampled with per-episode
+    keys split from ``key``. An episode that has ended keeps stepping (its recorded
+    result no longer changes).
+    """
+    num = carry.finished.shape[0]
+    keys = None if deterministic else jax.random.split(key, num)
+    actor, _ = actor_step(VmapEnv(env), env_params, act, carry.actor, keys, deterministic)
+    state = actor.env_state
+    ends = state.done & ~carry.finished
+
+    def keep_first(new: jax.Array, old: jax.Array) -> jax.Array:
+        mask = ends.reshape(ends.shape + (1,) * (new.ndim - 1))
+        return jnp.where(mask, new, old)
+
+    return EvalCarry(
+        actor=actor,
+        finished=carry.finished | state.done,
+        result=jax.tree_util.tree_map(keep_first, state.metrics, carry.result),
+    )
+
+
+def evaluate(
+    env: EvalEnv,
+    env_params: Any,
+    act: Act,
+    policy: PolicyCarry,
+    episodes: jax.Array,
+    key: jax.Array,
+    deterministic: bool = False,
+) -> Any:
+    """Runs ``episodes`` ([E] int32 indices) to their end; returns their final metrics.
+
+    All episodes step together until every one has ended or the env's step limit
+    (which ends every PointNav episode) is reached; step t's keys are the t-th of
+    ``max_steps`` keys split from one, so the result does not depend on when the loop
+    stops. An episode still running at the limit reports its metrics there.
+
+    Args:
+      env: the environment (with the evaluation interface: ``reset_to``, ``max_steps``).
+      env_params: its params.
+      act: the policy function (learned or scripted).
+      policy: the policy's carry for E environments at an episode start.
+      episodes: [E] int32 episode indices.
+      key: PRNG key of the resets and the policy's sampling.
+      deterministic: take the policy's mean action.
+
+    Returns:
+      The env's metrics pytree with [E] leaves.
+    """
+    carry, step_key = start_episodes(env, env_params, policy, episodes, key)
+    max_steps = env.max_steps
+    keys = jax.random.split(step_key, max_steps)
+
+    def running(loop: tuple[jax.Array, EvalCarry]) -> jax.Array:
+        t, carry = loop
+        return (t < max_steps) & ~jnp.all(carry.finished)
+
+    def body(loop: tuple[jax.Array, EvalCarry]) -> tuple[jax.Array, EvalCarry]:
+        t, carry = loop
+        return t + 1, episode_step(env, env_params, act, deterministic, carry, keys[t])
+
+    _, carry = jax.lax.while_loop(running, body, (jnp.int32(0), carry))
+    unfinished = ~carry.finished
+
+    def fill(last: jax.Array, recorded: jax.Array) -> jax.Array:
+        mask = unfinished.reshape(unfinished.shape + (1,) * (last.ndim - 1))
+        return jnp.where(mask, last, recorded)
+
+    return jax.tree_util.tree_map(fill, carry.actor.env_state.metrics, carry.result)

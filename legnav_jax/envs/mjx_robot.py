@@ -1,0 +1,444 @@
+"""A legged robot in MJX, apart from any task: model preparation, the environment factors
+it is simulated with, standing, torques, contacts and falls.
+
+The navigation backend (:mod:`legnav_jax.envs.dynamic`) walks it with a low-level
+controller among scene walls; a locomotion task can drive it with joint targets of its
+own. Everything here is a pure function of an :class:`MjxRobot` (static: the C model,
+ids, limits) and pytrees.
+
+**Environment factors** (:class:`~legnav_jax.envs.factors.Factors`) are what an episode
+is simulated with beyond the model: foot-floor friction scale, a payload on the trunk and
+where it sits, the strength of each motor, and the height scale of a rough height-field
+floor. A :class:`~legnav_jax.envs.factors.Randomization` gives each a range;
+:func:`randomize` draws them, which the navigation backend does at every episode's reset,
+so every episode of an environment slot gets new ones;
+:func:`~legnav_jax.envs.factors.privileged_factors` lays them out as RMA's e_t (17
+values), the privileged observation that a critic or an environment-factor encoder may
+read.
+
+**Contacts** are read through MJX's public API: :func:`make_robot` adds a MuJoCo contact
+sensor (``data="found"``: the number of contacts) for every wall slot and for every foot
+against the floor, and :func:`contact_counts` reads ``data.sensordata``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from legnav_jax import robot_model
+from legnav_jax.control import kinematics
+from legnav_jax.envs.factors import Factors, Randomization
+
+WALL_SENSOR_PREFIX = "wall_contact_"
+FOOT_SENSOR_PREFIX = "foot_contact_"
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    """Static settings of the simulated robot (defaults: the paper's dynamic mode).
+
+    Attributes:
+      fall_height_drop: the robot fell when the trunk sinks this far below its start
+        clearance over the floor under it, m (the paper: 0.1 below its start height).
+      fall_tilt: ... or when |roll| or |pitch| exceeds this, rad.
+      max_wall_pairs: robot-wall geom pairs kept per collision function by MJX's
+        bounding-sphere broadphase (``max_geom_pairs``).
+      max_wall_contacts: contacts kept per condim group (``max_contact_points``).
+      solver_iterations: MJX constraint-solver iterations (Playground uses 1; speed
+        against contact accuracy).
+      ls_iterations: line-search iterations of the solver (Playground: 5).
+      terrain_cells: rows and columns of a height-field floor that replaces the flat
+        plane (0: flat plane); :attr:`PhysicsParams.terrain` holds its unit heights.
+      terrain_size: side of the square height field, m; it covers [0, size]^2, where
+        the scenes lie.
+      terrain_max_height: the largest terrain scale, m (MuJoCo's height-field z size).
+      walls: False leaves the wall slots out of collision (open ground).
+    """
+
+    fall_height_drop: float = 0.1
+    fall_tilt: float = 0.8
+    max_wall_pairs: int = 8
+    max_wall_contacts: int = 16
+    solver_iterations: int = 4
+    ls_iterations: int = 6
+    terrain_cells: int = 0
+    terrain_size: float = 12.0
+    terrain_max_height: float = 0.1
+    walls: bool = True
+
+
+@struct.dataclass
+class PhysicsParams:
+    """The simulated robot's arrays, shared by a batch of environments.
+
+    Attributes:
+      model: the mjx.Model as written (factors are applied per step, never here).
+      terrain: [C, C] unit heights in [0, 1] of the height-field floor (row: y, column:
+        x, as MuJoCo stores them); [1, 1] zeros with a flat floor.
+      randomization: the factor ranges drawn at every reset (static).
+    """
+
+    model: mjx.Model
+    terrain: jax.Array
+    randomization: Randomization = struct.field(pytree_node=False, default=Randomization())
+
+
+def randomize(params: PhysicsParams, key: jax.Array) -> Factors:
+    """The factors of one episode, drawn uniformly from ``params.randomization``.
+
+    A factor whose range is a single value is that value exactly (no draw), so the
+    default randomisation costs nothing and reproduces the model as written.
+    """
+    ranges = params.randomization
+    keys = iter(jax.random.split(key, 6))
+
+    def draw(bounds: tuple[float, float], shape: tuple[int, ...] = ()) -> jax.Array:
+        low, high = bounds
+        k = next(keys)  # every factor has its own key, drawn or not
+        if low == high:
+            return jnp.full(shape, low, jnp.float32)
+        return jax.random.uniform(k, shape, jnp.float32, low, high)
+
+    return Factors(
+        friction=draw(ranges.friction),
+        payload=draw(ranges.payload),
+        payload_pos=jnp.stack([draw(ranges.payload_x), draw(ranges.payload_y)]),
+        motor_strength=draw(ranges.motor_strength, (robot_model.NUM_JOINTS,)),
+        terrain_scale=draw(ranges.terrain_scale),
+    )
+
+
+def terrain_pattern(cells: int, seed: int = 0) -> np.ndarray:
+    """[cells, cells] float32 unit heights of a rough floor: independent uniform heights
+    per cell (legged_gym's random uniform terrain), from a fixed seed."""
+    return np.random.default_rng(seed).uniform(0.0, 1.0, (cells, cells)).astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MjxRobot:
+    """A robot's MJX model and what the functions here need to know of it; build it with
+    :func:`make_robot`.
+
+    Attributes:
+      name: robot name.
+      config: static settings.
+      mj_model: the C MuJoCo model (host side).
+      standing_qpos: [19] standing qpos at the origin on flat ground, yaw 0.
+      leg: the leg dimensions (from the model).
+      wall_ids: [K] geom ids of the wall slots.
+      robot_ids: geom ids of the robot's wall colliders.
+      friction_ids: geom ids whose friction :attr:`Factors.friction` scales.
+      trunk_id: body id of the trunk.
+      trunk_path: body ids of the trunk and its ancestors, up to the world.
+      torque_limit: [12, 2] actuator torque range, Nm.
+      wall_sensors: [K] sensordata addresses of the wall-slot contact counts.
+      foot_sensors: [4] sensordata addresses of the foot-floor contact counts.
+    """
+
+    name: str
+    config: PhysicsConfig
+    mj_model: mujoco.MjModel
+    standing_qpos: np.ndarray
+    leg: robot_model.LegGeometry
+    wall_ids: np.ndarray
+    robot_ids: np.ndarray
+    friction_ids: np.ndarray
+    trunk_id: int
+    trunk_path: tuple[int, ...]
+    torque_limit: np.ndarray
+    wall_sensors: np.ndarray
+    foot_sensors: np.ndarray
+
+    @property
+    def physics_dt(self) -> float:
+        """Seconds of one MJX physics step, s."""
+        return float(self.mj_model.opt.timestep)
+
+    def default_params(self, randomization: Randomization | None = None) -> PhysicsParams:
+        """The model as written, its floor's unit heights, and the factor ranges (default:
+        none, the model as written)."""
+        randomization = randomization or Randomization()
+        cells = self.config.terrain_cells
+        if randomization.rough and not cells:
+            raise ValueError(
+                f"randomization with terrain_scale {randomization.terrain_scale} needs a "
+                "height-field floor: set terrain_cells > 0"
+            )
+        if randomization.terrain_scale[1] > self.config.terrain_max_height + 1e-9:
+            raise ValueError(
+                f"randomization terrain_scale up to {randomization.terrain_scale[1]} m exceeds "
+                f"the height field's terrain_max_height {self.config.terrain_max_height} m"
+            )
+        terrain = terrain_pattern(cells) if cells else np.zeros((1, 1), np.float32)
+        return PhysicsParams(
+            model=mjx.put_model(self.mj_model),
+            terrain=jnp.asarray(terrain),
+            randomization=randomization,
+        )
+
+
+def _set_numeric(spec: mujoco.MjSpec, name: str, value: int) -> None:
+    for numeric in spec.numerics:
+        if numeric.name == name:
+            numeric.data = [float(value)]
+            return
+    raise ValueError(f"the MJCF model has no <numeric name={name!r}>; add it under <custom>")
+
+
+def _add_terrain(spec: mujoco.MjSpec, config: PhysicsConfig) -> None:
+    """Turns the floor plane into a (flat until written) height field."""
+    if config.terrain_cells < 2 or config.terrain_size <= 0 or config.terrain_max_height <= 0:
+        raise ValueError(
+            "a height-field floor needs terrain_cells >= 2 and positive terrain_size and "
+            f"terrain_max_height; got {config.terrain_cells}, {config.terrain_size}, "
+            f"{config.terrain_max_height}"
+        )
+    half = 0.5 * config.terrain_size
+    field = spec.add_hfield()
+    field.name = "terrain"
+    field.nrow = field.ncol = config.terrain_cells
+    field.size = [half, half, config.terrain_max_height, 0.1]
+    field.userdata = [0.0] * (config.terrain_cells * config.terrain_cells)
+    floor = spec.geom(robot_model.FLOOR_GEOM)
+    floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+    floor.hfieldname = "terrain"
+    floor.pos = [half, half, 0.0]
+
+
+def _add_contact_sensors(spec: mujoco.MjSpec, walls: list[str]) -> None:
+    """A contact-count sensor per wall slot (any geom) and per foot (against the floor)."""
+    for wall in walls:
+        sensor = spec.add_sensor(
+            name=WALL_SENSOR_PREFIX + wall,
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=wall,
+        )
+        sensor.intprm[:3] = [1, 0, 1]  # data "found", no reduction, one slot
+        sensor.dim = 1
+    for foot in robot_model.FOOT_GEOMS:
+        sensor = spec.add_sensor(
+            name=FOOT_SENSOR_PREFIX + foot,
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=foot,
+            reftype=mujoco.mjtObj.mjOBJ_GEOM,
+            refname=robot_model.FLOOR_GEOM,
+        )
+        sensor.intprm[:3] = [1, 0, 1]
+        sensor.dim = 1
+
+
+def _sensor_addresses(mj_model: mujoco.MjModel, names: list[str]) -> np.ndarray:
+    ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, n) for n in names]
+    return np.asarray(mj_model.sensor_adr[ids], np.int32)
+
+
+def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
+    """The MJX model of robot ``name`` prepared for batched simulation.
+
+    Sets MJX's broadphase limits and solver iterations, the height-field floor when the
+    config has terrain cells, the wall slots' collisions (off without walls) and the
+    contact sensors; reads the leg geometry and the standing pose.
+
+    Raises:
+      ValueError: an unknown robot, a model without the names the project's models
+        have, bad terrain settings or iteration counts.
+    """
+    config = config or PhysicsConfig()
+    if config.solver_iterations < 1 or config.ls_iterations < 1:
+        raise ValueError("solver_iterations and ls_iterations must be at least 1")
+    spec = mujoco.MjSpec.from_file(str(robot_model.model_path(name)))
+    if config.terrain_cells:
+        _add_terrain(spec, config)
+    _set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
+    _set_numeric(spec, "max_contact_points", config.max_wall_contacts)
+    walls = sorted(
+        (g.name for g in spec.geoms if robot_model.is_wall_slot(g.name)),
+        key=robot_model.wall_slot_index,
+    )
+    _add_contact_sensors(spec, walls)
+    mj_model = spec.compile()
+    wall_ids = robot_model.wall_geom_ids(mj_model)
+    if not config.walls:
+        mj_model.geom_contype[wall_ids] = 0
+        mj_model.geom_conaffinity[wall_ids] = 0
+    mj_model.opt.iterations = config.solver_iterations
+    mj_model.opt.ls_iterations = config.ls_iterations
+    joint_ids = mj_model.actuator_trnid[:, 0]
+    if list(joint_ids) != list(range(1, 1 + robot_model.NUM_JOINTS)):
+        raise ValueError("robot.xml's motors must drive the 12 leg joints in joint order")
+
+    leg = robot_model.leg_geometry(mj_model)
+    pose = robot_model.standing_pose(name)
+    standing = np.zeros(mj_model.nq, np.float32)
+    standing[robot_model.ROOT_POS] = (0.0, 0.0, kinematics.standing_height(pose.joints, leg))
+    standing[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
+    standing[robot_model.JOINT_QPOS] = pose.joint_vector()
+
+    floor = robot_model.geom_ids(mj_model, (robot_model.FLOOR_GEOM,))
+    feet = robot_model.geom_ids(mj_model, robot_model.FOOT_GEOMS)
+    trunk = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY)
+    path = [trunk]
+    while path[-1] != 0:
+        path.append(int(mj_model.body_parentid[path[-1]]))
+    return MjxRobot(
+        name=name,
+        config=config,
+        mj_model=mj_model,
+        standing_qpos=standing,
+        leg=leg,
+        wall_ids=wall_ids,
+        robot_ids=robot_model.geom_ids(mj_model, robot_model.ROBOT_COLLISION_GEOMS),
+        friction_ids=np.concatenate([floor, feet]),
+        trunk_id=trunk,
+        trunk_path=tuple(path),
+        torque_limit=np.asarray(mj_model.actuator_ctrlrange, np.float32),
+        wall_sensors=_sensor_addresses(mj_model, [WALL_SENSOR_PREFIX + w for w in walls]),
+        foot_sensors=_sensor_addresses(
+            mj_model, [FOOT_SENSOR_PREFIX + f for f in robot_model.FOOT_GEOMS]
+        ),
+    )
+
+
+def terrain_height(robot: MjxRobot, params: PhysicsParams, factors: Factors, xy: jax.Array):
+    """[...] floor height at world points ``xy`` [..., 2], m (0 with a flat floor).
+
+    The surface MuJoCo collides with: the height field covers [0, terrain_size]^2 with its
+    C x C values at the cell corners (row: y, column: x), and each cell is two triangles
+    split along the diagonal from its (x0, y0) corner to its (x1, y1) corner, interpolated
+    linearly; points outside clamp to the edge.
+    """
+    cells = robot.config.terrain_cells
+    if not cells:
+        return jnp.zeros(xy.shape[:-1], jnp.float32)
+    grid = (cells - 1) * jnp.clip(xy / robot.config.terrain_size, 0.0, 1.0)
+    lo = jnp.clip(jnp.floor(grid), 0, cells - 2).astype(jnp.int32)
+    fx, fy = (grid - lo)[..., 0], (grid - lo)[..., 1]
+    field = params.terrain
+
+    def at(dx, dy):
+        return field[lo[..., 1] + dy, lo[..., 0] + dx]
+
+    h00, h10, h01, h11 = at(0, 0), at(1, 0), at(0, 1), at(1, 1)
+    below = h00 + fx * (h10 - h00) + fy * (h11 - h10)  # triangle (x0 y0, x1 y0, x1 y1)
+    above = h00 + fy * (h01 - h00) + fx * (h11 - h01)  # triangle (x0 y0, x0 y1, x1 y1)
+    return jnp.where(fx >= fy, below, above) * factors.terrain_scale
+
+
+def apply_factors(robot: MjxRobot, params: PhysicsParams, factors: Factors) -> mjx.Model:
+    """The model of one episode: friction, payload and terrain applied.
+
+    The payload is a point mass at (x, y) in the trunk frame at the height of the
+    trunk's centre of mass: the trunk's mass, centre of mass and (the diagonal of) its
+    inertia change accordingly (the products of inertia a lateral offset adds are
+    dropped; they are at most m x y, under 6 kg x 0.01 m^2).
+    """
+    model = params.model
+    trunk = robot.trunk_id
+    friction = model.geom_friction.at[robot.friction_ids, 0].multiply(factors.friction)
+    mass = model.body_mass[trunk]
+    total = mass + factors.payload
+    offset = jnp.concatenate([factors.payload_pos, jnp.zeros(1, jnp.float32)])
+    # The centre of mass moves towards the payload by m_p / (m + m_p) of its offset;
+    # written as a shift so that no payload leaves the model exactly as it was.
+    shift = factors.payload * offset / total
+    # Parallel-axis terms of the trunk and the payload about the new centre of mass.
+    diagonal = lambda r: jnp.sum(r * r) - r * r  # noqa: E731
+    inertia = (
+        model.body_inertia[trunk]
+        + mass * diagonal(-shift)
+        + factors.payload * diagonal(offset - shift)
+    )
+    model = model.replace(
+        geom_friction=friction,
+        body_mass=model.body_mass.at[trunk].set(total),
+        body_ipos=model.body_ipos.at[trunk].add(shift),
+        body_inertia=model.body_inertia.at[trunk].set(inertia),
+        # The trunk and the world above it carry the payload in their subtrees.
+        body_subtreemass=model.body_subtreemass.at[jnp.asarray(robot.trunk_path)].add(
+            factors.payload
+        ),
+    )
+    if robot.config.terrain_cells:
+        scale = factors.terrain_scale / robot.config.terrain_max_height
+        model = model.replace(hfield_data=(params.terrain * scale).reshape(-1))
+    return model
+
+
+def torque(robot: MjxRobot, factors: Factors, desired: jax.Array) -> jax.Array:
+    """[12] motor torques, Nm: ``desired`` [12] times each motor's strength, clipped to
+    the actuators' limits."""
+    lo, hi = jnp.asarray(robot.torque_limit[:, 0]), jnp.asarray(robot.torque_limit[:, 1])
+    return jnp.clip(factors.motor_strength * desired, lo, hi)
+
+
+def standing_qpos(robot: MjxRobot, pose: jax.Array, floor_height: jax.Array = 0.0) -> jax.Array:
+    """[19] qpos of the robot standing at ``pose`` ([3] x, y, yaw) on a floor this high
+    (m) under its feet."""
+    qpos = jnp.asarray(robot.standing_qpos)
+    height = qpos[robot_model.ROOT_POS][2] + floor_height
+    qpos = qpos.at[robot_model.ROOT_POS].set(jnp.stack([pose[0], pose[1], height]))
+    yaw = pose[2]
+    quat = jnp.stack([jnp.cos(0.5 * yaw), 0.0 * yaw, 0.0 * yaw, jnp.sin(0.5 * yaw)])
+    return qpos.at[robot_model.ROOT_QUAT].set(quat)
+
+
+def feet_floor_height(
+    robot: MjxRobot, params: PhysicsParams, factors: Factors, pose: jax.Array
+) -> jax.Array:
+    """[] highest floor under the nominal feet of a robot standing at ``pose``, m (what
+    :func:`standing_qpos` lifts it by, so that no foot starts inside a bump)."""
+    hips = jnp.asarray(robot.leg.hip_positions()[:, :2])
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    feet = pose[:2] + hips @ jnp.array([[c, s], [-s, c]])
+    return jnp.max(terrain_height(robot, params, factors, feet))
+
+
+def base_pose(qpos: jax.Array) -> jax.Array:
+    """[3] trunk (x, y, yaw) of a qpos."""
+    rot = kinematics.quat_to_matrix(qpos[robot_model.ROOT_QUAT])
+    xy = qpos[robot_model.ROOT_POS][:2]
+    return jnp.concatenate([xy, jnp.arctan2(rot[1, 0], rot[0, 0])[None]])
+
+
+def clearance(
+    robot: MjxRobot, params: PhysicsParams, factors: Factors, qpos: jax.Array
+) -> jax.Array:
+    """[] height of the trunk over the floor under it, m."""
+    pos = qpos[robot_model.ROOT_POS]
+    return pos[2] - terrain_height(robot, params, factors, pos[:2])
+
+
+def fallen(robot: MjxRobot, data: mjx.Data, clearance_now: jax.Array, start: jax.Array):
+    """[] bool: the trunk sank ``fall_height_drop`` below its start clearance, or tilted
+    past ``fall_tilt``."""
+    frame = kinematics.heading_frame(data.qpos, data.qvel)
+    low = clearance_now < start - robot.config.fall_height_drop
+    tilted = jnp.maximum(jnp.abs(frame.roll), jnp.abs(frame.pitch)) > robot.config.fall_tilt
+    return low | tilted
+
+
+def contact_counts(data: mjx.Data, addresses: np.ndarray) -> jax.Array:
+    """[n] contact counts of the contact sensors at ``addresses`` (``data.sensordata``,
+    computed by ``mjx.step`` for the state the step started from)."""
+    return data.sensordata[jnp.asarray(addresses)]
+
+
+def wall_contact(robot: MjxRobot, data: mjx.Data) -> jax.Array:
+    """[] bool: some wall slot penetrates some geom."""
+    if not robot.config.walls:
+        return jnp.zeros((), bool)
+    return jnp.any(contact_counts(data, robot.wall_sensors) > 0)
+
+
+def foot_contacts(robot: MjxRobot, data: mjx.Data) -> jax.Array:
+    """[4] bool: each foot (FR, FL, RR, RL) touches the floor."""
+    return contact_counts(data, robot.foot_sensors) > 0

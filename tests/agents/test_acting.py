@@ -1,0 +1,115 @@
+"""The episode loop shared by training rollouts, evaluation and planners: one policy
+function, metrics recorded at each episode's first end, early stopping that changes
+nothing."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from legnav_jax.agents import acting, normalize, policy
+from legnav_jax.envs import toy
+
+EPISODES = jnp.arange(12, dtype=jnp.int32)
+
+
+def _homing(obs, carry, keys, deterministic=False):
+    """A scripted toy policy: turn towards the goal, drive when facing it."""
+    del keys, deterministic
+    bearing = jnp.arctan2(obs.goal[:, 2], obs.goal[:, 1])
+    forward = jnp.where(jnp.abs(bearing) < 0.3, 1.0, 0.0)
+    action = jnp.stack([forward, jnp.zeros_like(forward), jnp.clip(bearing / 0.6, -1, 1)], -1)
+    zero = jnp.zeros(action.shape[:1])
+    step = policy.PolicyStep(action, zero, action, jnp.zeros_like(action), zero)
+    return carry.replace(start=jnp.zeros_like(carry.start)), step
+
+
+def _carry(n):
+    return policy.PolicyCarry(core=(), start=jnp.ones(n, bool))
+
+
+def test_each_episode_is_recorded_at_its_first_end():
+    env, params = toy.make_env()
+    metrics = jax.jit(functools.partial(acting.evaluate, env, act=_homing, deterministic=True))(
+        params, policy=_carry(EPISODES.shape[0]), episodes=EPISODES, key=jax.random.key(0)
+    )
+    # The same episodes stepped one by one in Python, stopping at the first done.
+    carry, step_key = acting.start_episodes(
+        env, params, _carry(EPISODES.shape[0]), EPISODES, jax.random.key(0)
+    )
+    state = carry.actor.env_state
+    lengths = []
+    for i in range(EPISODES.shape[0]):
+        single = jax.tree_util.tree_map(lambda x, i=i: x[i : i + 1], state)
+        p = _carry(1)
+        for _ in range(env.max_steps):
+            p, step = _homing(single.obs, p, None)
+            single = jax.vmap(env.step, (None, 0, 0))(params, single, step.action)
+            if bool(single.done[0]):
+                break
+        lengths.append(float(single.metrics.episode_length[0]))
+        assert float(metrics.success[i]) == float(single.metrics.success[0])
+        assert float(metrics.spl[i]) == float(single.metrics.spl[0])
+    np.testing.assert_array_equal(np.asarray(metrics.episode_length), lengths)
+    # Successes end early; the loop must not have overwritten them with later steps.
+    assert 0 < min(lengths) < env.max_steps and float(jnp.mean(metrics.success)) > 0.5
+
+
+def test_stopping_when_every_episode_has_ended_changes_nothing():
+    env, params = toy.make_env()
+    n = EPISODES.shape[0]
+    early = acting.evaluate(env, params, _homing, _carry(n), EPISODES, jax.random.key(1), True)
+    carry, step_key = acting.start_episodes(env, params, _carry(n), EPISODES, jax.random.key(1))
+
+    def body(carry, key):
+        return acting.episode_step(env, params, _homing, True, carry, key), None
+
+    carry, _ = jax.lax.scan(body, carry, jax.random.split(step_key, env.max_steps))
+    jax.tree_util.tree_map(np.testing.assert_array_equal, early, carry.result)
+
+
+@pytest.mark.slow
+def test_a_learned_policy_runs_in_the_same_loop_and_samples_only_when_asked(micro_network):
+    env, params = toy.make_env()
+    n = EPISODES.shape[0]
+    obs = jax.tree_util.tree_map(lambda x: x[None], env.reset(params, jax.random.key(0)).obs)
+    weights = micro_network.init(jax.random.key(2), obs)
+    stats = normalize.init_stats(jax.tree_util.tree_map(lambda x: x[0], obs), ("goal",))
+    act = policy.make_inference_fn(micro_network, 5.0)(weights, stats)
+    carry = policy.initial_carry(micro_network, n)
+    run = jax.jit(functools.partial(acting.evaluate, env, act=act), static_argnames="deterministic")
+    mean_a = run(params, policy=carry, episodes=EPISODES, key=jax.random.key(3), deterministic=True)
+    mean_b = run(params, policy=carry, episodes=EPISODES, key=jax.random.key(4), deterministic=True)
+    sampled = run(params, policy=carry, episodes=EPISODES, key=jax.random.key(3))
+    # The mean action does not depend on the key; sampled actions do.
+    jax.tree_util.tree_map(np.testing.assert_array_equal, mean_a, mean_b)
+    assert not np.array_equal(np.asarray(sampled.path_length), np.asarray(mean_a.path_length))
+
+
+def test_act_samples_around_the_mean_with_the_policys_std(micro_network):
+    env, params = toy.make_env()
+    batch = 4096
+    keys = jax.random.split(jax.random.key(5), batch)
+    states = jax.vmap(env.reset, (None, 0))(params, keys)
+    weights = micro_network.init(
+        jax.random.key(6), jax.tree_util.tree_map(lambda x: x[:1], states.obs)
+    )
+    stats = normalize.init_stats(jax.tree_util.tree_map(lambda x: x[0], states.obs), ())
+    act = policy.make_inference_fn(micro_network, 5.0)(weights, stats)
+    carry = policy.initial_carry(micro_network, batch)
+    _, mean = act(states.obs, carry, None, True)
+    _, sample = act(states.obs, carry, keys, False)
+    np.testing.assert_array_equal(mean.action, mean.mean)
+    np.testing.assert_array_equal(sample.mean, mean.mean)
+    z = np.asarray((sample.action - sample.mean) / jnp.exp(sample.log_std))
+    assert abs(z.mean()) < 0.05 and abs(z.std() - 1.0) < 0.05
+    np.testing.assert_allclose(
+        sample.log_prob,
+        np.sum(-0.5 * z**2 - np.asarray(sample.log_std) - 0.5 * np.log(2 * np.pi), -1),
+        rtol=1e-4,
+        atol=1e-4,
+    )

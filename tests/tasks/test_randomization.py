@@ -1,0 +1,99 @@
+"""Per-environment randomisation end to end: factors drawn at every reset, applied by the
+simulator and reported as the privileged observation."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import CORRIDOR, GOAL, corridor_params
+
+from legnav_jax import robots, train
+from legnav_jax.envs import factors as factors_lib
+from legnav_jax.envs import kinematic
+from legnav_jax.envs.wrappers import AutoReset, VmapEnv
+from legnav_jax.tasks.pointnav import PointNavConfig, make_env
+
+RANGES = factors_lib.Randomization(
+    friction=(0.2, 2.0), payload=(0.5, 5.0), payload_x=(-0.1, 0.1), motor_strength=(0.9, 1.1)
+)
+
+
+def _one_step_episodes(robot):
+    """The corridor, with one episode that starts 0.2 m from the goal: standing still
+    succeeds at the first step, so every step starts a new episode."""
+    bank, episodes = corridor_params(robot)
+    start = np.array([[GOAL[0] - 0.2, GOAL[1], 0.0]], np.float32)
+    episodes = episodes.replace(
+        scene=episodes.scene[:1],
+        field=episodes.field[:1],
+        start=jnp.asarray(start),
+        goal=episodes.goal[:1],
+        start_geodesic=jnp.asarray([0.2], jnp.float32),
+    )
+    assert CORRIDOR.extent[0] > start[0, 0] + 1.0
+    return bank, episodes
+
+
+@pytest.mark.slow
+def test_every_reset_draws_new_factors_that_the_simulator_applies_and_reports():
+    robot = robots.load("spot")
+    bank, episodes = _one_step_episodes(robot)
+    env, params = make_env(PointNavConfig(robot="spot", sim="dynamic"), bank, episodes)
+    physics = params.backend.physics.replace(randomization=RANGES)
+    params = params.replace(backend=params.backend.replace(physics=physics))
+    batch = VmapEnv(AutoReset(env))
+    state = jax.jit(batch.reset)(params, jax.random.split(jax.random.key(0), 2))
+    step = jax.jit(batch.step)
+    seen, done = [np.asarray(state.obs.privileged.factors)], []
+    for _ in range(3):
+        state = step(params, state, jnp.zeros((2, 3)))
+        done.append(np.asarray(state.done))
+        seen.append(np.asarray(state.obs.privileged.factors))
+    assert np.all(done), "the one-step episodes did not end"
+    seen = np.stack(seen)  # [4 episodes, 2 slots, 17]
+    # A new episode in a slot gets new factors, and the two slots differ.
+    for t in range(3):
+        assert np.all(np.abs(seen[t + 1, :, 15] - seen[t, :, 15]) > 1e-4)  # friction
+        assert np.all(np.abs(seen[t + 1, :, 0] - seen[t, :, 0]) > 1e-4)  # payload
+    assert np.all(np.abs(seen[:, 0, 3:15] - seen[:, 1, 3:15]) > 0)
+    for name, column in (("friction", 15), ("payload", 0), ("payload_x", 1)):
+        low, high = getattr(RANGES, name)
+        assert seen[..., column].min() >= low and seen[..., column].max() <= high
+    np.testing.assert_array_equal(seen[..., 2], 0.0)  # payload_y fixed at 0
+    np.testing.assert_array_equal(seen[..., 16], 0.0)  # flat floor
+    # The observation is what the simulator of that episode applies.
+    backend = env.backend
+    factors = jax.tree_util.tree_map(lambda x: x[0], state.sim.backend.factors)
+    model = backend._model(params.backend, factors, bank.boxes[0], jnp.zeros(2))
+    base = params.backend.physics.model
+    trunk, feet = backend.robot.trunk_id, backend.robot.friction_ids
+    e = seen[-1, 0]
+    np.testing.assert_allclose(model.body_mass[trunk] - base.body_mass[trunk], e[0], rtol=1e-5)
+    np.testing.assert_allclose(
+        model.geom_friction[feet, 0] / base.geom_friction[feet, 0], e[15], rtol=1e-5
+    )
+    np.testing.assert_array_equal(np.asarray(factors.motor_strength), e[3:15])
+
+
+def test_the_kinematic_backend_reports_nominal_factors_and_refuses_randomization():
+    robot = robots.load("spot")
+    bank, episodes = _one_step_episodes(robot)
+    env, params = make_env(PointNavConfig(robot="spot"), bank, episodes)
+    state = jax.jit(env.reset)(params, jax.random.key(0))
+    np.testing.assert_array_equal(state.obs.privileged.factors, factors_lib.NOMINAL_PRIVILEGED)
+    np.testing.assert_allclose(state.obs.privileged.pose, episodes.start[0])
+    assert int(state.obs.privileged.episode) == 0
+    options = dataclasses.replace(PointNavConfig(), randomization="seed")
+    with pytest.raises(ValueError, match="randomization 'seed' varies physical factors"):
+        kinematic.make_backend(robot, options)
+    with pytest.raises(ValueError, match="unknown randomization 'ice'"):
+        train.make_env(train.TrainConfig(sim="dynamic", randomization="ice"), num_scenes=1)
+
+
+def test_the_train_command_line_passes_randomization_to_the_environment():
+    args = train._parser().parse_args(["--sim", "dynamic", "--randomize", "seed"])
+    assert train.config_from_args(args).randomization == "seed"
+    with pytest.raises(SystemExit):
+        train._parser().parse_args(["--randomize", "ice"])
