@@ -5,8 +5,9 @@ should see it.
 
 Each mutation replaces one exact piece of source (it must occur exactly once, so the
 list breaks loudly when the code moves), runs the named test files with pytest, and
-counts the bug as caught when pytest fails. The file is restored afterwards, whatever
-happens. Run it from a clean working tree: it edits the package in place.
+counts the bug as caught when a test fails (pytest's exit status 1; an error that stops
+collection is reported as such, not as a catch). The file is restored afterwards,
+whatever happens. Run it in a clean clone: it edits the package in place.
 """
 
 from __future__ import annotations
@@ -227,11 +228,16 @@ def run(mutation: Mutation) -> dict:
     finally:
         path.write_text(source)
     failed = [line for line in out.stdout.splitlines() if line.startswith("FAILED")]
+    if out.returncode not in (0, 1):
+        raise SystemExit(
+            f"{mutation.name}: pytest stopped with status {out.returncode} (not a test "
+            f"failure):\n{out.stdout[-2000:]}{out.stderr[-2000:]}"
+        )
     return {
         "name": mutation.name,
         "file": mutation.path,
         "tests": list(mutation.tests),
-        "caught": out.returncode != 0,
+        "caught": out.returncode == 1,
         "failed": failed[:3],
         "seconds": round(time.perf_counter() - t0, 1),
     }

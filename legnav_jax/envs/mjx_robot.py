@@ -115,10 +115,31 @@ def randomize(params: PhysicsParams, key: jax.Array) -> Factors:
     )
 
 
-def terrain_pattern(cells: int, seed: int = 0) -> np.ndarray:
-    """[cells, cells] float32 unit heights of a rough floor: independent uniform heights
-    per cell (legged_gym's random uniform terrain), from a fixed seed."""
-    return np.random.default_rng(seed).uniform(0.0, 1.0, (cells, cells)).astype(np.float32)
+TERRAIN_OCTAVES = ((2.0, 0.5), (0.8, 0.3), (0.3, 0.2))
+"""Rough-floor value noise: (wavelength m, share of the height) per octave. Mounds of a
+few metres, bumps under a metre and stones of a foot's size; a terrain scale is the
+largest height difference, so slopes stay walkable at the seed's 0.23 m."""
+
+
+def terrain_pattern(cells: int, size: float, seed: int = 0) -> np.ndarray:
+    """[cells, cells] float32 unit heights in [0, 1] of a rough floor of side ``size`` m:
+    octaves of value noise (random heights on a grid of each octave's wavelength,
+    interpolated bilinearly), summed with the shares of :data:`TERRAIN_OCTAVES` and
+    stretched to [0, 1]; from a fixed seed, so every run sees the same ground."""
+    rng = np.random.default_rng(seed)
+    coords = np.linspace(0.0, size, cells)
+    total = np.zeros((cells, cells))
+    for wavelength, share in TERRAIN_OCTAVES:
+        knots = max(2, int(np.ceil(size / wavelength)) + 1)
+        values = rng.uniform(0.0, 1.0, (knots, knots))
+        grid = coords / size * (knots - 1)
+        lo = np.minimum(np.floor(grid).astype(int), knots - 2)
+        f = grid - lo
+        rows = values[lo] * (1 - f)[:, None] + values[lo + 1] * f[:, None]  # along y
+        layer = rows[:, lo] * (1 - f)[None, :] + rows[:, lo + 1] * f[None, :]  # along x
+        total += share * layer
+    total -= total.min()
+    return (total / max(total.max(), 1e-9)).astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -176,7 +197,8 @@ class MjxRobot:
                 f"randomization terrain_scale up to {randomization.terrain_scale[1]} m exceeds "
                 f"the height field's terrain_max_height {self.config.terrain_max_height} m"
             )
-        terrain = terrain_pattern(cells) if cells else np.zeros((1, 1), np.float32)
+        size = self.config.terrain_size
+        terrain = terrain_pattern(cells, size) if cells else np.zeros((1, 1), np.float32)
         return PhysicsParams(
             model=mjx.put_model(self.mj_model),
             terrain=jnp.asarray(terrain),

@@ -45,3 +45,28 @@ def test_bootstrap_value_comes_from_the_finished_episode(micro_config, micro_net
     # ... but at a truncation it is the value of the finished episode's last observation,
     # not of the new episode's first one (with a reset core).
     assert np.all(np.abs(boot[truncated] - next_value[truncated]) > 1e-6)
+
+
+@pytest.mark.slow
+def test_a_truncated_step_bootstraps_from_its_final_observation(micro_config, micro_network):
+    """Step by step: at a truncation the bootstrap value is V(final_obs) with the memory
+    after the step, which differs from V of the new episode's first observation."""
+    env, params = toy.make_env(toy.ToyConfig(max_steps=2, max_linear_velocity=0.05))
+    state = ppo.init_train_state(micro_config, env, micro_network, params, jax.random.PRNGKey(0))
+    act = policy.make_inference_fn(micro_network, micro_config.obs_clip)(
+        state.params, state.obs_stats
+    )
+    step = jax.jit(
+        lambda carry, key: rollout.rollout_step(
+            rollout.batched_env(env), params, act, None, carry, key
+        )
+    )
+    carry = state.actor
+    for t in range(2):
+        carry, transition = step(carry, jax.random.PRNGKey(t))
+    assert np.asarray(transition.truncated).all()
+    after = carry.policy.replace(start=np.zeros_like(carry.policy.start))
+    final = act(carry.env_state.final_obs, after, None, True)[1].value
+    fresh = act(carry.env_state.obs, after, None, True)[1].value
+    np.testing.assert_allclose(transition.bootstrap_value, final, rtol=1e-5, atol=1e-6)
+    assert np.all(np.abs(np.asarray(final) - np.asarray(fresh)) > 1e-6)

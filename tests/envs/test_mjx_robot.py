@@ -234,3 +234,14 @@ def test_a_fall_is_a_sunk_or_a_tilted_trunk(a1):
         pitch = jnp.array([jnp.cos(angle / 2), 0.0, jnp.sin(angle / 2), 0.0])
         assert fallen(qpos.at[robot_model.ROOT_QUAT].set(roll)) == falls
         assert fallen(qpos.at[robot_model.ROOT_QUAT].set(pitch)) == falls
+
+
+def test_the_rough_floor_is_smooth_value_noise_spanning_its_scale():
+    pattern = mjx_robot.terrain_pattern(128, 12.0)
+    assert pattern.shape == (128, 128) and pattern.min() == 0.0 and pattern.max() == 1.0
+    # Neighbouring corners 9.4 cm apart differ by at most 0.15 of the scale (a 3.5 cm step
+    # at the seed's 0.23 m): mounds and bumps, not a bed of nails.
+    assert np.abs(np.diff(pattern, axis=0)).max() < 0.15
+    assert np.abs(np.diff(pattern, axis=1)).max() < 0.15
+    np.testing.assert_array_equal(pattern, mjx_robot.terrain_pattern(128, 12.0))
+    assert not np.array_equal(pattern, mjx_robot.terrain_pattern(128, 12.0, seed=1))
