@@ -13,7 +13,7 @@ TRAIN_ARGS ?=
 # (whole suite on a 2-core CPU, cold compilation cache: 2 workers 981 s, 3 889 s, 4 1004 s).
 TEST_WORKERS ?= 3
 
-.PHONY: venv test lint train eval bench clean
+.PHONY: venv test lint train rma eval bench clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ test: venv lint
 train: venv
 	$(PY) -m legnav_jax.train --robot $(ROBOT) --sim $(SIM) --noise $(NOISE) \
 		--controller $(CONTROLLER) $(if $(STEPS),--total-steps $(STEPS),) $(TRAIN_ARGS)
+
+# The RMA walking policy of ROBOT, both phases (runs/rma_$(ROBOT)/rma_policy.msgpack).
+RMA_ARGS ?=
+rma: venv
+	$(PY) -m legnav_jax.rma train --robot $(ROBOT) $(RMA_ARGS)
 
 bench: venv
 	$(PY) -m legnav_jax.bench kinematic

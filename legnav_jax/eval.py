@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax import train
-from legnav_jax.agents import acting, checkpoint, networks, policy, ppo
+from legnav_jax.agents import acting, checkpoint, policy, ppo
 from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.planners import registry as planner_registry
 from legnav_jax.tasks import registry as env_registry
@@ -84,7 +84,7 @@ def restore_policy(
 ) -> tuple[policy.Agent, dict[str, Any]]:
     """A run's policy (its checkpoint's parameters and observation statistics), shaped
     for ``env``, and the checkpoint's meta."""
-    network = networks.make_network(config.network, env.action_size)
+    network = train.make_network(config, env)
     shapes = jax.eval_shape(
         functools.partial(ppo.init_train_state, config.ppo, env, network),
         env_params,

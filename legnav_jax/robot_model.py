@@ -51,6 +51,9 @@ ROBOT_COLLISION_GEOMS = (
 )
 """Robot geoms that collide with walls (trunk capsules, leg capsules, foot spheres)."""
 
+WALL_SENSOR_PREFIX = "wall_contact_"
+FOOT_SENSOR_PREFIX = "foot_contact_"
+
 PARK_DISTANCE = 1.0e4
 """Where unused wall slots wait, m from the origin: beyond any scene (like PAD_BOX)."""
 
@@ -98,6 +101,55 @@ def wall_geom_ids(mj_model: mujoco.MjModel) -> np.ndarray:
     if not walls:
         raise ValueError("the model has no wall slots; add box geoms named wall0, wall1, ...")
     return geom_ids(mj_model, tuple(walls))
+
+
+def add_contact_sensors(spec: mujoco.MjSpec) -> None:
+    """Adds a contact-count sensor (``data="found"``, one slot) per wall slot, touching
+    any geom, and per foot, touching the floor: how the simulated robot and the walking
+    policy's foot contacts are read from ``mjx.Data.sensordata`` (MJX's public API)."""
+    walls = sorted((g.name for g in spec.geoms if is_wall_slot(g.name)), key=wall_slot_index)
+    pairs = [(WALL_SENSOR_PREFIX + w, w, None) for w in walls] + [
+        (FOOT_SENSOR_PREFIX + f, f, FLOOR_GEOM) for f in FOOT_GEOMS
+    ]
+    for name, geom, other in pairs:
+        sensor = spec.add_sensor(
+            name=name,
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=geom,
+        )
+        if other is not None:
+            sensor.reftype = mujoco.mjtObj.mjOBJ_GEOM
+            sensor.refname = other
+        sensor.intprm[:3] = [1, 0, 1]  # data "found", no reduction, one slot
+        sensor.dim = 1
+
+
+def _sensor_addresses(mj_model: mujoco.MjModel, names: list[str]) -> np.ndarray:
+    ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, n) for n in names]
+    missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
+    if missing:
+        raise ValueError(f"the model has no sensors {missing}; prepare it with add_contact_sensors")
+    return np.asarray(mj_model.sensor_adr[ids], np.int32)
+
+
+def wall_sensor_addresses(mj_model: mujoco.MjModel) -> np.ndarray:
+    """[K] ``sensordata`` addresses of the wall slots' contact counts, in slot order."""
+    names = [mj_model.geom(int(i)).name for i in wall_geom_ids(mj_model)]
+    return _sensor_addresses(mj_model, [WALL_SENSOR_PREFIX + n for n in names])
+
+
+def foot_sensor_addresses(mj_model: mujoco.MjModel) -> np.ndarray:
+    """[4] ``sensordata`` addresses of the feet's floor-contact counts (FR, FL, RR, RL)."""
+    return _sensor_addresses(mj_model, [FOOT_SENSOR_PREFIX + f for f in FOOT_GEOMS])
+
+
+def load_sensed_model(name: str) -> mujoco.MjModel:
+    """Robot ``name``'s model with its contact sensors (:func:`add_contact_sensors`): the
+    sensor layout of the simulated robot, for code that reads its ``sensordata``."""
+    spec = mujoco.MjSpec.from_file(str(model_path(name)))
+    add_contact_sensors(spec)
+    return spec.compile()
 
 
 @dataclasses.dataclass(frozen=True)

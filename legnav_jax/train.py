@@ -30,8 +30,9 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel
-from legnav_jax.agents import checkpoint, networks
+from legnav_jax.agents import checkpoint, network_registry, networks
 from legnav_jax.agents import ppo as ppo_lib
+from legnav_jax.agents.rma import networks as rma_networks
 from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.logging import RunLogger
 from legnav_jax.tasks import registry as env_registry
@@ -77,7 +78,8 @@ class TrainConfig:
         written).
       print_every: iterations between progress lines (every iteration is logged to
         metrics.jsonl and TensorBoard).
-      network: the policy and value network's sizes.
+      network: the policy and value network's config (its ``kind`` picks the network:
+        ``legnav_jax.agents.network_registry``).
       ppo: PPO configuration.
     """
 
@@ -93,7 +95,7 @@ class TrainConfig:
     seed: int = 0
     checkpoint_every: int = 50
     print_every: int = 1
-    network: networks.NetworkConfig = networks.NetworkConfig()
+    network: Any = networks.NetworkConfig()
     ppo: ppo_lib.PPOConfig = ppo_lib.PPOConfig()
 
     def __post_init__(self):
@@ -129,10 +131,11 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     ppo_data = dict(data.pop("ppo"))
     network_data = data.pop("network", None) or ppo_data.pop("network")
     ppo_data.pop("network", None)
-    net = {k: tuple(v) if isinstance(v, list) else v for k, v in network_data.items()}
     ppo_data["normalize_fields"] = tuple(ppo_data["normalize_fields"])
     return TrainConfig(
-        **data, network=networks.NetworkConfig(**net), ppo=ppo_lib.PPOConfig(**ppo_data)
+        **data,
+        network=network_registry.config_from_dict(network_data),
+        ppo=ppo_lib.PPOConfig(**ppo_data),
     )
 
 
@@ -147,9 +150,12 @@ CPU_NETWORK = networks.NetworkConfig(
 """Small network of the CPU preset."""
 
 
-def preset(backend: str, env: str) -> dict[str, Any]:
-    """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}`` (the CPU
-    preset also sets ``network``).
+def _on_accelerator(backend: str) -> bool:
+    return backend in ("gpu", "tpu", "cuda", "rocm")
+
+
+def _navigation_preset(backend: str, env: str) -> dict[str, Any]:
+    """PointNav and the toy env.
 
     GPU/TPU: 4096 environments, 128-step rollouts (the seed's), the default network, the
     adaptive-KL learning rate (target 0.01, from the seed's 2.5e-4), as legged_gym does
@@ -163,7 +169,7 @@ def preset(backend: str, env: str) -> dict[str, Any]:
     (PointNav) 4 scenes, so that learning shows within minutes on two cores; the update's
     loops unrolled (``update_unroll``: XLA:CPU runs convolutions in loops slowly).
     """
-    if backend in ("gpu", "tpu", "cuda", "rocm"):
+    if _on_accelerator(backend):
         gpu = ppo_lib.PPOConfig(
             num_envs=4096, rollout_length=128, num_minibatches=4, num_epochs=2, desired_kl=0.01
         )
@@ -178,7 +184,7 @@ def preset(backend: str, env: str) -> dict[str, Any]:
         learning_rate=1e-3,
         update_unroll=True,
     )
-    overrides: dict[str, Any] = {
+    overrides = {
         "ppo": cpu,
         "network": CPU_NETWORK,
         "total_steps": 1_000_000,
@@ -191,15 +197,77 @@ def preset(backend: str, env: str) -> dict[str, Any]:
     return overrides
 
 
+LOCOMOTION_FIELDS = ("state", "prev_action", "command", "privileged")
+"""Observation fields the locomotion policy normalises (all of them)."""
+
+
+def _locomotion_preset(backend: str, env: str) -> dict[str, Any]:
+    """The RMA walking policy (phase 1), with the seed's randomisation.
+
+    GPU/TPU: 4096 environments x 20 steps = 81,920 samples per iteration, the seed's
+    batch of 80,000, in its 4 minibatches; 5 epochs (legged_gym's), the adaptive-KL
+    learning rate from 1e-3, gamma 0.99 over 0.01 s steps (a 1 s horizon: tracking a
+    command is a short-horizon task); 300M steps, a quarter of the seed's 1.2B (Playground
+    trains Go1 to track commands in 200M). CPU: 32 environments x 20 steps, so the tests
+    and a smoke run compile and step.
+    """
+    del env
+    network = rma_networks.RMANetworkConfig()
+    common = dict(
+        rollout_length=20,
+        num_minibatches=4,
+        num_epochs=5,
+        learning_rate=1e-3,
+        entropy_coef=0.005,
+        normalize_fields=LOCOMOTION_FIELDS,
+    )
+    if _on_accelerator(backend):
+        ppo = ppo_lib.PPOConfig(num_envs=4096, desired_kl=0.01, **common)
+        return {
+            "ppo": ppo,
+            "network": network,
+            "total_steps": 300_000_000,
+            "randomization": "seed",
+            "checkpoint_every": 200,
+            "print_every": 20,
+        }
+    ppo = ppo_lib.PPOConfig(num_envs=32, update_unroll=True, **common)
+    return {
+        "ppo": ppo,
+        "network": network,
+        "total_steps": 20_480,
+        "randomization": "seed",
+        "checkpoint_every": 50,
+    }
+
+
+PRESETS = {
+    "pointnav": _navigation_preset,
+    "toy": _navigation_preset,
+    "locomotion": _locomotion_preset,
+}
+"""Device presets by environment: ``(backend, env) -> field overrides``."""
+
+
+def preset(backend: str, env: str) -> dict[str, Any]:
+    """Field overrides that size a run to the device: ``{"ppo": PPOConfig, ...}`` (and
+    ``network``, ``total_steps`` ... where the environment's preset sets them); see
+    :data:`PRESETS` for each environment's."""
+    if env not in PRESETS:
+        raise ValueError(f"no device preset for env {env!r}; add one to train.PRESETS")
+    return PRESETS[env](backend, env)
+
+
 def make_env(config: TrainConfig, split: str = "train", num_scenes: int | None = None):
     """The (env, params) of a run (its registered env); ``split`` and ``num_scenes``
     select PointNav scenes."""
     return env_registry.make(config.env, config, split, num_scenes)
 
 
-def make_network(config: TrainConfig, env: Any) -> networks.ActorCriticNetwork:
-    """The run's network for ``env``'s actions (the network factory PPO is handed)."""
-    return networks.make_network(config.network, env.action_size)
+def make_network(config: TrainConfig, env: Any) -> Any:
+    """The run's network for ``env``'s actions (its kind's factory, the network PPO is
+    handed)."""
+    return network_registry.make(config.network, env.action_size)
 
 
 @functools.lru_cache(maxsize=8)
@@ -348,20 +416,39 @@ def add_network_flags(p: argparse.ArgumentParser) -> None:
         help="MLP core: the value head gets its own dense stack (--encoder flat "
         "--core mlp --core-layers 2 --separate-value: brax's PPO network)",
     )
+    p.add_argument(
+        "--extrinsics",
+        action=argparse.BooleanOptionalAction,
+        help="RMA (--env locomotion): the base policy reads z = encoder(e_t) (the expert, "
+        "the default); --no-extrinsics trains the robust baseline without z",
+    )
 
 
-def network_from_args(
-    network: networks.NetworkConfig, args: argparse.Namespace
-) -> networks.NetworkConfig:
-    """``network`` with the fields that :func:`add_network_flags`' flags gave."""
-    overrides = {
-        "core_size": args.core_size,
-        "core_layers": args.core_layers,
-        "core": args.core,
-        "encoder": args.encoder,
-        "separate_value": args.separate_value,
+def network_from_args(network: Any, args: argparse.Namespace) -> Any:
+    """``network`` with the fields that :func:`add_network_flags`' flags gave.
+
+    Raises:
+      ValueError: a flag of another kind of network than ``network``'s.
+    """
+    flags = {
+        "actor_critic": {
+            "core_size": args.core_size,
+            "core_layers": args.core_layers,
+            "core": args.core,
+            "encoder": args.encoder,
+            "separate_value": args.separate_value,
+        },
+        "rma": {"extrinsics": getattr(args, "extrinsics", None)},
     }
-    return dataclasses.replace(network, **{k: v for k, v in overrides.items() if v is not None})
+    for kind, values in flags.items():
+        given = [k for k, v in values.items() if v is not None]
+        if kind != network.kind and given:
+            raise ValueError(
+                f"--{given[0].replace('_', '-')} is a flag of the {kind} network; this run's "
+                f"network is {network.kind}"
+            )
+    overrides = {k: v for k, v in flags.get(network.kind, {}).items() if v is not None}
+    return dataclasses.replace(network, **overrides)
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -40,7 +40,8 @@ FLOORS = {
     "train": 6,
     "tracking": 6,
     "eval": 7,
-    "bench": 8,
+    "rma": 8,
+    "bench": 9,
 }
 """Floor of every top-level module or package of ``legnav_jax`` (higher imports lower)."""
 

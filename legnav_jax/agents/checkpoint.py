@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
 
 FORMAT_VERSION = 3
@@ -27,6 +29,38 @@ POLICY_FORMATS = (2, 3)
 """Formats whose policy (parameters, observation statistics) :meth:`Checkpointer.
 restore_subset` reads: the network and statistics layouts are the same in both, so older
 runs still evaluate; resuming training needs :data:`FORMAT_VERSION`."""
+
+
+def _empty(x: Any) -> bool:
+    return hasattr(x, "shape") and 0 in tuple(x.shape)
+
+
+def _fill_empty(tree: Any) -> Any:
+    """``tree`` with every zero-size array replaced by a 1-element placeholder: orbax
+    cannot write zero-size arrays, which simulator states hold (an MJX state without
+    actuator activations has ``act`` of shape [B, 0])."""
+    return jax.tree_util.tree_map(lambda x: np.zeros((1,), x.dtype) if _empty(x) else x, tree)
+
+
+def _abstract_filled(target: Any, default: Any = None) -> Any:
+    """The abstract arrays orbax restores into: ``target``'s, placeholders for its
+    zero-size arrays (on ``default``'s sharding, or the first local device)."""
+    device = default or jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+
+    def one(x: Any) -> jax.ShapeDtypeStruct:
+        if _empty(x):
+            return jax.ShapeDtypeStruct((1,), x.dtype, sharding=device)
+        sharding = getattr(x, "sharding", None) or device
+        return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+
+    return jax.tree_util.tree_map(one, target)
+
+
+def _unfill_empty(restored: Any, target: Any) -> Any:
+    """``restored`` with ``target``'s zero-size arrays back in their placeholders' places."""
+    return jax.tree_util.tree_map(
+        lambda r, t: jnp.zeros(t.shape, t.dtype) if _empty(t) else r, restored, target
+    )
 
 
 class Checkpointer:
@@ -55,7 +89,9 @@ class Checkpointer:
         meta = {**meta, "format": FORMAT_VERSION, "iteration": int(iteration)}
         self._manager.save(
             int(iteration),
-            args=ocp.args.Composite(state=ocp.args.PyTreeSave(state), meta=ocp.args.JsonSave(meta)),
+            args=ocp.args.Composite(
+                state=ocp.args.PyTreeSave(_fill_empty(state)), meta=ocp.args.JsonSave(meta)
+            ),
             force=True,
         )
         self._manager.wait_until_finished()
@@ -114,7 +150,7 @@ class Checkpointer:
         """
         iteration = self._require(iteration)
         meta = self.read_meta(iteration, formats=(FORMAT_VERSION,))
-        abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, target)
+        abstract = _abstract_filled(jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, target))
         args = ocp.args.PyTreeRestore(
             abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)
         )
@@ -125,7 +161,7 @@ class Checkpointer:
                 f"checkpoint {self.directory / str(iteration)} is unreadable or does not fit "
                 f"this run's train state (different network, env or num_envs?): {e}"
             ) from e
-        return restored["state"], meta
+        return _unfill_empty(restored["state"], target), meta
 
     def restore_subset(
         self, target: dict[str, Any], iteration: int | None = None
@@ -145,13 +181,7 @@ class Checkpointer:
         """
         iteration = self._require(iteration)
         meta = self.read_meta(iteration)
-        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-
-        def placed(x: Any) -> jax.ShapeDtypeStruct:
-            sharding = getattr(x, "sharding", None) or device
-            return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
-
-        abstract = jax.tree_util.tree_map(placed, target)
+        abstract = _abstract_filled(target)
         args = ocp.args.PyTreeRestore(
             abstract,
             restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
@@ -164,7 +194,7 @@ class Checkpointer:
                 f"checkpoint {self.directory / str(iteration)} is unreadable or its "
                 f"{', '.join(target)} do not fit this network: {e}"
             ) from e
-        return dict(restored["state"]), meta
+        return _unfill_empty(dict(restored["state"]), target), meta
 
     def close(self) -> None:
         self._manager.close()

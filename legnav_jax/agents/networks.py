@@ -49,6 +49,8 @@ class NetworkConfig:
     CNN + a 1-layer LSTM of 256, which trains much faster on one GPU.
 
     Attributes:
+      kind: ``"actor_critic"`` (names this config's network in
+        ``legnav_jax.agents.network_registry``).
       cnn_features: output channels of each conv layer of the depth encoder.
       cnn_kernels: kernel size of each conv layer (square).
       cnn_strides: stride of each conv layer.
@@ -65,6 +67,7 @@ class NetworkConfig:
         twice the core's FLOPs).
     """
 
+    kind: str = "actor_critic"
     cnn_features: tuple[int, ...] = (16, 32, 32)
     cnn_kernels: tuple[int, ...] = (5, 3, 3)
     cnn_strides: tuple[int, ...] = (2, 2, 1)
@@ -78,6 +81,8 @@ class NetworkConfig:
     separate_value: bool = False
 
     def __post_init__(self):
+        if self.kind != "actor_critic":
+            raise ValueError(f"NetworkConfig kind must be 'actor_critic', got {self.kind!r}")
         if self.encoder not in ENCODERS:
             raise ValueError(
                 f"NetworkConfig encoder {self.encoder!r} is unknown; use one of "

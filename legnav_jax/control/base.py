@@ -47,7 +47,11 @@ class JointCommand:
 
 
 class Controller(Protocol):
-    """A jittable low-level controller."""
+    """A jittable low-level controller.
+
+    A controller may also have ``physics_dt`` (s): the physics step it needs (a learned
+    walking policy runs at the step it was trained at); the MJX backend then uses it.
+    """
 
     @property
     def control_dt(self) -> float:

@@ -14,6 +14,7 @@ from typing import Any
 FACTORIES: dict[str, str] = {
     "mpc": "legnav_jax.control.mpc:make",
     "raibert": "legnav_jax.control.raibert:make",
+    "rma": "legnav_jax.control.rma:make",
 }
 """Registered controllers: name -> ``"module:factory"`` of a ``make(robot)`` function."""
 

@@ -36,8 +36,11 @@ class Rollout:
     invalid: jax.Array
 
 
-def batched_start(backend: Any, params: Any, boxes: jax.Array, batch: int) -> Any:
-    """``batch`` copies of the backend state standing at the origin, batched on axis 0.
+def batched_start(
+    backend: Any, params: Any, boxes: jax.Array, batch: int, start: jax.Array | None = None
+) -> Any:
+    """``batch`` copies of the backend state standing at ``start`` ([3] x, y, yaw; default
+    the origin), batched on axis 0.
 
     Every leaf has the batch axis, so a scan over ``batched_move`` carries batched values
     from its first step. A vmapped function that scans ``move`` from an unbatched start
@@ -46,9 +49,8 @@ def batched_start(backend: Any, params: Any, boxes: jax.Array, batch: int) -> An
     21.5 s -> 16.3 s, running 7.3 s -> 5.3 s).
     """
     key = jax.random.key(0)
-    return jax.vmap(lambda _: backend.init(params, key, boxes, jnp.zeros(3, jnp.float32)))(
-        jnp.arange(batch)
-    )
+    pose = jnp.zeros(3, jnp.float32) if start is None else jnp.asarray(start, jnp.float32)
+    return jax.vmap(lambda _: backend.init(params, key, boxes, pose))(jnp.arange(batch))
 
 
 def batched_move(backend: Any, params: Any) -> Callable[[Any, jax.Array], tuple[Any, Any]]:
@@ -57,23 +59,31 @@ def batched_move(backend: Any, params: Any) -> Callable[[Any, jax.Array], tuple[
     return jax.vmap(lambda state, v: backend.move(params, state, v, key))
 
 
-def rollout(backend: Any, params: Any, boxes: jax.Array, commands: jax.Array) -> Rollout:
-    """Runs commands [B, S, 3] (m/s, m/s, rad/s) from standing at the origin; jittable.
+def rollout(
+    backend: Any,
+    params: Any,
+    boxes: jax.Array,
+    commands: jax.Array,
+    start: jax.Array | None = None,
+) -> Rollout:
+    """Runs commands [B, S, 3] (m/s, m/s, rad/s) from standing at ``start``; jittable.
 
     Args:
       backend: a MotionBackend (e.g. ``legnav_jax.envs.dynamic.make(robot)``).
       params: its params, shared by the batch.
       boxes: [N, 4] scene boxes, shared by the batch.
       commands: [B, S, 3] velocity command of every step.
+      start: [3] (x, y, yaw) every robot starts standing at (default the origin).
 
     Returns:
       The batch's Rollout.
     """
     batch = commands.shape[0]
-    start = batched_start(backend, params, boxes, batch)
-    _, motion = jax.lax.scan(batched_move(backend, params), start, jnp.swapaxes(commands, 0, 1))
+    state = batched_start(backend, params, boxes, batch, start)
+    _, motion = jax.lax.scan(batched_move(backend, params), state, jnp.swapaxes(commands, 0, 1))
     motion = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), motion)
-    poses = jnp.concatenate([jnp.zeros((batch, 1, 3), jnp.float32), motion.pose], 1)
+    first = jax.vmap(backend.pose)(state)[:, None]
+    poses = jnp.concatenate([first, motion.pose], 1)
     return Rollout(poses, motion.fell, motion.collided, motion.invalid)
 
 

@@ -77,6 +77,8 @@ class DynamicConfig:
         instant change of momentum, and Spot's Raibert trot tips over in about half of 30 s
         episodes of piecewise-random commands; real robots' velocity interfaces ramp
         commands the same way. With 1 m/s^2, Spot's full-range reversal takes 1 s.
+      timestep: the physics step, s (None: the model's, or the controller's own
+        ``physics_dt`` when it has one: a walking policy runs at the step it learnt at).
     """
 
     nav_dt: float = 1.0
@@ -92,6 +94,7 @@ class DynamicConfig:
     terrain_max_height: float = 0.1
     walls: bool = True
     max_accel: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    timestep: float | None = None
 
     @property
     def physics(self) -> PhysicsConfig:
@@ -274,12 +277,17 @@ class DynamicBackend:
     ) -> DynamicState:
         """A robot standing at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 4]), with
         environment factors drawn from ``key``."""
+        return self.init_with(params, mjx_robot.randomize(params.physics, key), boxes, pose)
+
+    def init_with(
+        self, params: DynamicParams, factors: Factors, boxes: jax.Array, pose: jax.Array
+    ) -> DynamicState:
+        """:meth:`init` with the given environment factors (benchmarks fix them)."""
         if boxes.ndim != 2 or boxes.shape[-1] != 4:
             raise ValueError(
                 f"boxes must be [N, 4] (x_min, y_min, x_max, y_max), got {boxes.shape}"
             )
         pose = jnp.asarray(pose, jnp.float32)
-        factors = mjx_robot.randomize(params.physics, key)
         model = self._model(params, factors, boxes, pose[:2])
         data = mjx.make_data(model).replace(qpos=self._standing_qpos(params, factors, pose))
         data = mjx.forward(model, data)
@@ -373,6 +381,9 @@ def make(
     config = config or DynamicConfig()
     if isinstance(controller, str):
         controller = registry.make(controller, robot)
+    wanted = getattr(controller, "physics_dt", None)
+    if config.timestep is None and wanted is not None:
+        config = dataclasses.replace(config, timestep=wanted)
     sim = mjx_robot.make_robot(robot, config.physics)
     dt = sim.physics_dt
     substeps = round(controller.control_dt / dt)

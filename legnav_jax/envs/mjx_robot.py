@@ -18,7 +18,8 @@ read.
 
 **Contacts** are read through MJX's public API: :func:`make_robot` adds a MuJoCo contact
 sensor (``data="found"``: the number of contacts) for every wall slot and for every foot
-against the floor, and :func:`contact_counts` reads ``data.sensordata``.
+against the floor (:func:`legnav_jax.robot_model.add_contact_sensors`), and
+:func:`contact_counts` reads ``data.sensordata``.
 """
 
 from __future__ import annotations
@@ -35,9 +36,6 @@ from mujoco import mjx
 from legnav_jax import robot_model
 from legnav_jax.control import kinematics
 from legnav_jax.envs.factors import Factors, Randomization
-
-WALL_SENSOR_PREFIX = "wall_contact_"
-FOOT_SENSOR_PREFIX = "foot_contact_"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +58,8 @@ class PhysicsConfig:
         the scenes lie.
       terrain_max_height: the largest terrain scale, m (MuJoCo's height-field z size).
       walls: False leaves the wall slots out of collision (open ground).
+      timestep: the physics step, s (None: the model's own; a walking policy trained
+        at another one sets its own).
     """
 
     fall_height_drop: float = 0.1
@@ -72,6 +72,7 @@ class PhysicsConfig:
     terrain_size: float = 12.0
     terrain_max_height: float = 0.1
     walls: bool = True
+    timestep: float | None = None
 
 
 @struct.dataclass
@@ -234,35 +235,6 @@ def _add_terrain(spec: mujoco.MjSpec, config: PhysicsConfig) -> None:
     floor.pos = [half, half, 0.0]
 
 
-def _add_contact_sensors(spec: mujoco.MjSpec, walls: list[str]) -> None:
-    """A contact-count sensor per wall slot (any geom) and per foot (against the floor)."""
-    for wall in walls:
-        sensor = spec.add_sensor(
-            name=WALL_SENSOR_PREFIX + wall,
-            type=mujoco.mjtSensor.mjSENS_CONTACT,
-            objtype=mujoco.mjtObj.mjOBJ_GEOM,
-            objname=wall,
-        )
-        sensor.intprm[:3] = [1, 0, 1]  # data "found", no reduction, one slot
-        sensor.dim = 1
-    for foot in robot_model.FOOT_GEOMS:
-        sensor = spec.add_sensor(
-            name=FOOT_SENSOR_PREFIX + foot,
-            type=mujoco.mjtSensor.mjSENS_CONTACT,
-            objtype=mujoco.mjtObj.mjOBJ_GEOM,
-            objname=foot,
-            reftype=mujoco.mjtObj.mjOBJ_GEOM,
-            refname=robot_model.FLOOR_GEOM,
-        )
-        sensor.intprm[:3] = [1, 0, 1]
-        sensor.dim = 1
-
-
-def _sensor_addresses(mj_model: mujoco.MjModel, names: list[str]) -> np.ndarray:
-    ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, n) for n in names]
-    return np.asarray(mj_model.sensor_adr[ids], np.int32)
-
-
 def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
     """The MJX model of robot ``name`` prepared for batched simulation.
 
@@ -282,11 +254,7 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         _add_terrain(spec, config)
     _set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
     _set_numeric(spec, "max_contact_points", config.max_wall_contacts)
-    walls = sorted(
-        (g.name for g in spec.geoms if robot_model.is_wall_slot(g.name)),
-        key=robot_model.wall_slot_index,
-    )
-    _add_contact_sensors(spec, walls)
+    robot_model.add_contact_sensors(spec)
     mj_model = spec.compile()
     wall_ids = robot_model.wall_geom_ids(mj_model)
     if not config.walls:
@@ -294,6 +262,10 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         mj_model.geom_conaffinity[wall_ids] = 0
     mj_model.opt.iterations = config.solver_iterations
     mj_model.opt.ls_iterations = config.ls_iterations
+    if config.timestep is not None:
+        if not config.timestep > 0:
+            raise ValueError(f"timestep must be > 0 s, got {config.timestep}")
+        mj_model.opt.timestep = config.timestep
     joint_ids = mj_model.actuator_trnid[:, 0]
     if list(joint_ids) != list(range(1, 1 + robot_model.NUM_JOINTS)):
         raise ValueError("robot.xml's motors must drive the 12 leg joints in joint order")
@@ -323,10 +295,8 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         trunk_id=trunk,
         trunk_path=tuple(path),
         torque_limit=np.asarray(mj_model.actuator_ctrlrange, np.float32),
-        wall_sensors=_sensor_addresses(mj_model, [WALL_SENSOR_PREFIX + w for w in walls]),
-        foot_sensors=_sensor_addresses(
-            mj_model, [FOOT_SENSOR_PREFIX + f for f in robot_model.FOOT_GEOMS]
-        ),
+        wall_sensors=robot_model.wall_sensor_addresses(mj_model),
+        foot_sensors=robot_model.foot_sensor_addresses(mj_model),
     )
 
 

@@ -17,6 +17,7 @@ from typing import Any
 from legnav_jax.envs.types import EvalEnv
 
 FACTORIES: dict[str, str] = {
+    "locomotion": "legnav_jax.tasks.locomotion:make_for_run",
     "pointnav": "legnav_jax.tasks.pointnav:make_for_run",
     "toy": "legnav_jax.envs.toy:make_for_run",
 }

@@ -127,3 +127,19 @@ def test_corrupt_checkpoint_raises(runs, tmp_path):
     (step_dir / "meta" / "metadata").write_text("not json")
     with pytest.raises(ValueError, match="not a legnav_jax checkpoint"):
         checkpoint.Checkpointer(tmp_path / "bad").read_meta()
+
+
+def test_zero_size_arrays_round_trip(tmp_path):
+    """Simulator states hold zero-size arrays (an MJX state's ``act`` without actuator
+    activations), which orbax refuses to write: they come back with their shapes."""
+    import jax.numpy as jnp
+
+    state = {"act": jnp.zeros((4, 0)), "qpos": jnp.arange(6.0).reshape(2, 3), "none": jnp.zeros(0)}
+    ckpt = checkpoint.Checkpointer(tmp_path / "run")
+    ckpt.save(1, state, {"robot": "a1"})
+    restored, meta = ckpt.restore(state)
+    subset, _ = ckpt.restore_subset({"act": state["act"], "qpos": state["qpos"]})
+    ckpt.close()
+    assert restored["act"].shape == (4, 0) and restored["none"].shape == (0,)
+    np.testing.assert_array_equal(restored["qpos"], state["qpos"])
+    assert subset["act"].shape == (4, 0) and meta["iteration"] == 1
