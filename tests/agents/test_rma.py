@@ -9,12 +9,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import struct
 
 from legnav_jax import robot_model
 from legnav_jax.agents import normalize
 from legnav_jax.agents.rma import adaptation
 from legnav_jax.agents.rma import networks as rma_networks
 from legnav_jax.control import registry, rma
+from legnav_jax.envs.types import State
 from legnav_jax.tasks.locomotion import LocoObs
 
 
@@ -162,41 +164,75 @@ def test_missing_or_foreign_weights_are_named(tmp_path, weights_file):
         dataclasses.replace(rma.make("a1", weights_file), robot="spot").default_params()
 
 
-@pytest.mark.slow
-def test_phase2_regression_loss_falls_and_beats_a_constant():
-    """A tiny phase 2 on the CPU with an untrained teacher: the module learns z."""
-    from legnav_jax import parallel
-    from legnav_jax.tasks import locomotion
+@struct.dataclass
+class _SignalMetrics:
+    episode_length: jax.Array
 
-    env, env_params = locomotion.make_env(
-        locomotion.LocomotionConfig(robot="a1", randomization="none")
-    )
-    ranges = dataclasses.replace(
-        env_params.physics.randomization,
-        friction=(0.2, 2.0),
-        payload=(0.0, 6.0),
-        motor_strength=(0.8, 1.2),
-    )
-    env_params = env_params.replace(physics=env_params.physics.replace(randomization=ranges))
-    obs = jax.tree_util.tree_map(lambda x: x[None], env.reset(env_params, jax.random.key(0)).obs)
+
+@dataclasses.dataclass(frozen=True)
+class _SignalEnv:
+    """A stand-in for the locomotion task whose proprioception reveals e_t: each episode
+    draws e_t in [0, 1]^17 and x_t oscillates with amplitudes e_t (and echoes the action),
+    so the history holds z = encoder(e_t); it compiles in seconds, where MJX takes minutes."""
+
+    action_size: int = 12
+    max_steps: int = 30
+
+    def _obs(self, e, t, action):
+        wave = jnp.cos(0.4 * t + jnp.arange(30)) * e[jnp.arange(30) % 17]
+        state = wave + 0.1 * action[jnp.arange(30) % 12]
+        return LocoObs(state=state, prev_action=action, command=jnp.array([0.5, 0.1]), privileged=e)
+
+    def _state(self, e, t, action, key, reward=0.0, done=False):
+        obs = self._obs(e, t, action)
+        return State(
+            obs=obs,
+            reward=jnp.float32(reward),
+            done=jnp.bool_(done),
+            truncated=jnp.bool_(done),
+            final_obs=obs,
+            metrics=_SignalMetrics(jnp.float32(t)),
+            sim=(e, t),
+            key=key,
+        )
+
+    def reset(self, params, key):
+        key, k = jax.random.split(key)
+        return self._state(jax.random.uniform(k, (17,)), jnp.float32(0.0), jnp.zeros(12), key)
+
+    def step(self, params, state, action):
+        e, t = state.sim
+        t = t + 1.0
+        return self._state(e, t, action, state.key, done=t >= self.max_steps)
+
+
+def test_phase2_regression_loss_falls_and_beats_a_constant():
+    """Phase 2 end to end (rollouts driven by its own estimates, history, regression,
+    sharding) on a stand-in env: the module learns z far better than a constant."""
+    from legnav_jax import parallel
+
+    env = _SignalEnv()
+    obs = jax.tree_util.tree_map(lambda x: x[None], env.reset(None, jax.random.key(0)).obs)
     net = rma_networks.make_network(rma_networks.RMANetworkConfig(), 12)
     parts = net.split(net.init(jax.random.key(3), obs))
     stats = normalize.init_stats(jax.tree_util.tree_map(lambda x: x[0], obs), ())
     teacher = adaptation.Teacher(policy=parts["policy"], encoder=parts["encoder"], obs_stats=stats)
     config = adaptation.AdaptationConfig(
-        num_envs=16, rollout_length=20, num_minibatches=2, num_epochs=4, learning_rate=3e-3
+        num_envs=32, rollout_length=20, num_minibatches=2, num_epochs=4, learning_rate=3e-3
     )
     mesh = parallel.make_mesh()
-    state = adaptation.make_init(config, env, mesh)(teacher, env_params, jax.random.key(4))
+    state = adaptation.make_init(config, env, mesh)(teacher, None, jax.random.key(4))
     step = adaptation.make_step(config, env, mesh)
     history = []
-    for i in range(12):
-        state, metrics = step(teacher, env_params, state, jax.random.key(10 + i))
+    for i in range(25):
+        state, metrics = step(teacher, None, state, jax.random.key(10 + i))
         history.append({k: float(v) for k, v in metrics.items()})
-    assert history[-1]["adaptation/z_mse"] < 0.5 * history[0]["adaptation/z_mse"]
-    # Better than the best constant estimate of the batch: some of z's variance explained.
-    assert history[-1]["adaptation/explained"] > 0.0
-    assert np.isfinite(history[-1]["adaptation/loss"])
+    assert step._cache_size() == 1
+    assert history[-1]["adaptation/z_mse"] < 0.2 * history[0]["adaptation/z_mse"]
+    # The share of z's variance the estimates explain, against the best constant.
+    assert history[-1]["adaptation/explained"] > 0.5, history[-1]
+    ended = [h for h in history if h["episode/count"] > 0]
+    assert ended and all(h["episode/length"] == 30.0 for h in ended)  # auto-reset at the limit
 
 
 @pytest.mark.slow

@@ -18,6 +18,9 @@ from legnav_jax.envs import mjx_robot
 from legnav_jax.envs.wrappers import AutoReset, VmapEnv
 from legnav_jax.tasks import locomotion
 
+BATCH = 4
+"""Every test steps the same batch size, so reset and step compile once."""
+
 RANGES = factors_lib.Randomization(
     friction=(0.3, 1.8),
     payload=(1.0, 5.0),
@@ -54,8 +57,8 @@ def test_the_seeds_command_ranges_scaled_by_froude_number():
 
 def test_x_t_and_e_t_are_what_the_simulator_holds_and_applies(a1):
     env, params, reset, step = a1
-    state = reset(params, jax.random.split(jax.random.key(1), 4))
-    state = step(params, state, 0.1 * jnp.ones((4, 12)))
+    state = reset(params, jax.random.split(jax.random.key(1), BATCH))
+    state = step(params, state, 0.1 * jnp.ones((BATCH, 12)))
     data, factors = state.sim.data, state.sim.factors
     obs = state.obs
     np.testing.assert_allclose(obs.state[:, :12], data.qpos[:, robot_model.JOINT_QPOS])
@@ -65,7 +68,7 @@ def test_x_t_and_e_t_are_what_the_simulator_holds_and_applies(a1):
     e = np.asarray(obs.privileged)
     base = params.physics.model
     trunk = env.robot.trunk_id
-    for i in range(4):
+    for i in range(BATCH):
         f = jax.tree_util.tree_map(lambda x, i=i: x[i], factors)
         model = mjx_robot.apply_factors(env.robot, params.physics, f)
         np.testing.assert_allclose(
@@ -79,13 +82,13 @@ def test_x_t_and_e_t_are_what_the_simulator_holds_and_applies(a1):
     np.testing.assert_allclose(e[:, 3:15], factors.motor_strength)
     np.testing.assert_array_equal(e[:, 16], 0.0)  # a flat floor
     # Every factor is drawn anew per episode and per slot.
-    assert np.unique(e[:, 0]).size == 4 and np.unique(e[:, 15]).size == 4
+    assert np.unique(e[:, 0]).size == BATCH and np.unique(e[:, 15]).size == BATCH
 
 
 def test_the_reward_is_the_seeds_terms_by_hand(a1):
     env, params, reset, step = a1
-    state = reset(params, jax.random.split(jax.random.key(2), 4))
-    action = jax.random.uniform(jax.random.key(3), (4, 12), minval=-0.3, maxval=0.3)
+    state = reset(params, jax.random.split(jax.random.key(2), BATCH))
+    action = jax.random.uniform(jax.random.key(3), (BATCH, 12), minval=-0.3, maxval=0.3)
     new = step(params, state, action)
     data = new.sim.data
     frame = jax.vmap(kinematics.heading_frame)(data.qpos, data.qvel)
@@ -116,27 +119,27 @@ def test_the_reward_is_the_seeds_terms_by_hand(a1):
 
 def test_commands_change_with_the_seeds_probability(a1):
     env, params, reset, step = a1
-    state = reset(params, jax.random.split(jax.random.key(4), 32))
+    state = reset(params, jax.random.split(jax.random.key(4), BATCH))
     changes, steps = 0, 0
-    for _ in range(40):
-        new = step(params, state, jnp.zeros((32, 12)))
+    for _ in range(320):
+        new = step(params, state, jnp.zeros((BATCH, 12)))
         live = ~np.asarray(new.done)
         changes += int(np.any(np.asarray(new.obs.command != state.obs.command), -1)[live].sum())
         steps += int(live.sum())
         state = new
     # 0.004 per step: about 5 changes in 1280 steps; a rate 5x off would be ~25 or ~1.
-    assert 0 < changes < 15, changes
+    assert steps > 800 and 0 < changes < 15, (changes, steps)
 
 
 def test_a_tilted_robot_falls_and_a_non_finite_state_is_flagged(a1):
     env, params, reset, step = a1
-    state = reset(params, jax.random.split(jax.random.key(5), 2))
+    state = reset(params, jax.random.split(jax.random.key(5), BATCH))
     data = state.sim.data
     tilt = jnp.array([math.cos(0.6), math.sin(0.6), 0.0, 0.0])  # 1.2 rad of roll
     qpos = data.qpos.at[0, robot_model.ROOT_QUAT].set(tilt)
     qvel = data.qvel.at[1].set(jnp.nan)
     sim = state.sim.replace(data=data.replace(qpos=qpos, qvel=qvel))
-    new = step(params, state.replace(sim=sim), jnp.zeros((2, 12)))
+    new = step(params, state.replace(sim=sim), jnp.zeros((BATCH, 12)))
     assert bool(new.done[0]) and float(new.metrics.fell[0]) == 1
     assert float(new.metrics.success[0]) == 0 and not bool(new.truncated[0])
     assert bool(new.done[1]) and float(new.metrics.sim_invalid[1]) == 1

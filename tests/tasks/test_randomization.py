@@ -7,7 +7,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import CORRIDOR, GOAL, corridor_params
 
 from legnav_jax import robots, train
 from legnav_jax.envs import factors as factors_lib
@@ -20,11 +19,14 @@ RANGES = factors_lib.Randomization(
 )
 
 
-def _one_step_episodes(robot):
-    """The corridor, with one episode that starts 0.2 m from the goal: standing still
-    succeeds at the first step, so every step starts a new episode."""
-    bank, episodes = corridor_params(robot)
-    start = np.array([[GOAL[0] - 0.2, GOAL[1], 0.0]], np.float32)
+def _one_step_episodes(corridor_env):
+    """The corridor (of the ``corridor_env`` fixture), with one episode that starts 0.2 m
+    from the goal: standing still succeeds at the first step, so every step starts a new
+    episode."""
+    _, params = corridor_env
+    bank, episodes = params.scenes, params.episodes
+    goal = np.asarray(episodes.goal[0])
+    start = np.array([[goal[0] - 0.2, goal[1], 0.0]], np.float32)
     episodes = episodes.replace(
         scene=episodes.scene[:1],
         field=episodes.field[:1],
@@ -32,14 +34,13 @@ def _one_step_episodes(robot):
         goal=episodes.goal[:1],
         start_geodesic=jnp.asarray([0.2], jnp.float32),
     )
-    assert CORRIDOR.extent[0] > start[0, 0] + 1.0
+    assert float(bank.extent[0, 0]) > start[0, 0] + 1.0
     return bank, episodes
 
 
 @pytest.mark.slow
-def test_every_reset_draws_new_factors_that_the_simulator_applies_and_reports():
-    robot = robots.load("spot")
-    bank, episodes = _one_step_episodes(robot)
+def test_every_reset_draws_new_factors_that_the_simulator_applies_and_reports(corridor_env):
+    bank, episodes = _one_step_episodes(corridor_env)
     env, params = make_env(PointNavConfig(robot="spot", sim="dynamic"), bank, episodes)
     physics = params.backend.physics.replace(randomization=RANGES)
     params = params.replace(backend=params.backend.replace(physics=physics))
@@ -77,9 +78,9 @@ def test_every_reset_draws_new_factors_that_the_simulator_applies_and_reports():
     np.testing.assert_array_equal(np.asarray(factors.motor_strength), e[3:15])
 
 
-def test_the_kinematic_backend_reports_nominal_factors_and_refuses_randomization():
+def test_the_kinematic_backend_reports_nominal_factors_and_refuses_randomization(corridor_env):
     robot = robots.load("spot")
-    bank, episodes = _one_step_episodes(robot)
+    bank, episodes = _one_step_episodes(corridor_env)
     env, params = make_env(PointNavConfig(robot="spot"), bank, episodes)
     state = jax.jit(env.reset)(params, jax.random.key(0))
     np.testing.assert_array_equal(state.obs.privileged.factors, factors_lib.NOMINAL_PRIVILEGED)
