@@ -3,6 +3,7 @@
     python -m legnav_jax.eval --checkpoint runs/NAME [--sim dynamic --noise coupled
         --controller raibert] [--split val] [--seeds 3]
     python -m legnav_jax.eval --planner oracle [--robot spot --sim dynamic]
+    python -m legnav_jax.eval --planner visual [--robot a1 --sim dynamic --controller rma]
 
 Every episode of the split is run exactly once per seed, all in parallel, with actions
 sampled from the policy (Habitat's default; ``--deterministic`` takes the mean action).
@@ -184,6 +185,12 @@ def _parser() -> argparse.ArgumentParser:
         choices=tuple(RANDOMIZATIONS),
         help="dynamic sim: environment factors drawn at every reset (default: the training ones)",
     )
+    p.add_argument(
+        "--control-dt",
+        type=float,
+        help="seconds per action (default: the training run's; --planner: the planner's "
+        "own rate, 0.1 s for visual)",
+    )
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     p.add_argument(
@@ -213,6 +220,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
     overrides = {k: getattr(args, k) for k in _SIM_FLAGS if getattr(args, k)}
+    if getattr(args, "control_dt", None) is not None:
+        overrides["control_dt"] = args.control_dt
+    elif args.planner:
+        overrides["control_dt"] = planner_registry.control_dt(args.planner)
     if args.planner:
         trained = None
         config = train.TrainConfig(robot=args.robot or train.TrainConfig.robot, **overrides)
@@ -245,6 +256,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "env": config.env,
         "trained_in": {k: getattr(trained, k) for k in _SIM_FLAGS} if trained else None,
         "evaluated_in": sims,
+        "control_dt": config.control_dt,
         "split": args.split,
         "num_episodes": int(episodes.shape[0]),
         "seeds": args.seeds,

@@ -72,6 +72,8 @@ class TrainConfig:
         ends in a fall (0: the paper's simulator; see ``experiments/fall_contact.py``).
       randomization: dynamic backend: the named environment-factor randomisation drawn at
         every reset (``legnav_jax.envs.factors.RANDOMIZATIONS``: ``none``, ``seed``).
+      control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
+        time limit stays the robot's, in seconds).
       total_steps: environment steps to train for (rounded up to whole iterations).
       seed: seed of parameters, environments and actions.
       checkpoint_every: iterations between periodic checkpoints (a final one is always
@@ -91,6 +93,7 @@ class TrainConfig:
     num_scenes: int | None = None
     collision_fall_prob: float = 0.0
     randomization: str = "none"
+    control_dt: float = 1.0
     total_steps: int = 100_000_000
     seed: int = 0
     checkpoint_every: int = 50
@@ -105,6 +108,8 @@ class TrainConfig:
             )
         if self.total_steps < 1:
             raise ValueError(f"total_steps must be >= 1, got {self.total_steps}")
+        if not self.control_dt > 0:
+            raise ValueError(f"control_dt must be > 0 s, got {self.control_dt}")
         if self.checkpoint_every < 1:
             raise ValueError(f"checkpoint_every must be >= 1, got {self.checkpoint_every}")
         if not 0.0 <= self.collision_fall_prob <= 1.0:

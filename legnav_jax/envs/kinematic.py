@@ -190,6 +190,12 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend
             "payload, motors, terrain) that the kinematic backend does not simulate; use "
             "--sim dynamic, or --noise for the kinematic backend's actuation noise"
         )
+    if options.noise != "none" and abs(options.control_dt - 1.0) > 1e-9:
+        raise ValueError(
+            f"actuation noise {options.noise!r} is a model of 1 s navigation steps; "
+            f"control_dt={options.control_dt} s would apply it once per shorter step. Use "
+            "--noise none (or the dynamic backend) at other control rates"
+        )
     if options.collision_response not in COLLISION_RESPONSES:
         raise ValueError(
             f"unknown collision_response {options.collision_response!r}; "

@@ -18,13 +18,31 @@ from legnav_jax.agents.policy import Agent
 
 FACTORIES: dict[str, str] = {
     "oracle": "legnav_jax.planners.oracle:make_planner",
+    "visual": "legnav_jax.planners.visual:make_planner",
 }
-"""Registered planners: name -> ``"module:factory"``."""
+"""Registered planners: name -> ``"module:factory"``. A module may declare the seconds
+per action it is made for as ``CONTROL_DT`` (default: the task's 1 s)."""
 
 
 def names() -> tuple[str, ...]:
     """The registered planner names."""
     return tuple(sorted(FACTORIES))
+
+
+def _module(name: str) -> tuple[Any, str]:
+    if name not in FACTORIES:
+        raise ValueError(
+            f"unknown planner {name!r}; registered planners: {', '.join(names())}. "
+            "Register one in legnav_jax.planners.registry.FACTORIES."
+        )
+    module, factory = FACTORIES[name].split(":")
+    return importlib.import_module(module), factory
+
+
+def control_dt(name: str, default: float = 1.0) -> float:
+    """Seconds per action the planner ``name`` is made for (its ``CONTROL_DT``)."""
+    module, _ = _module(name)
+    return float(getattr(module, "CONTROL_DT", default))
 
 
 def make(name: str, env: Any, params: Any) -> Agent:
@@ -33,10 +51,5 @@ def make(name: str, env: Any, params: Any) -> Agent:
     Raises:
       ValueError: the planner is not registered (the message lists the known ones).
     """
-    if name not in FACTORIES:
-        raise ValueError(
-            f"unknown planner {name!r}; registered planners: {', '.join(names())}. "
-            "Register one in legnav_jax.planners.registry.FACTORIES."
-        )
-    module, factory = FACTORIES[name].split(":")
-    return getattr(importlib.import_module(module), factory)(env, params)
+    module, factory = _module(name)
+    return getattr(module, factory)(env, params)

@@ -45,6 +45,10 @@ class RewardScales:
     backward: float = -0.03
 
 
+TABLE_STEP_S = 1.0
+"""Seconds per navigation step of the robot table's ``max_steps`` (the paper's 1 Hz)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class PointNavConfig:
     """Everything that defines a PointNav environment; the defaults are the papers'.
@@ -264,8 +268,9 @@ class PointNav:
 
     @property
     def max_steps(self) -> int:
-        """The robot's episode step limit (Table 1), which ends every episode."""
-        return self.robot.nav.max_steps
+        """The episode step limit, which ends every episode: the robot's (Table 1, in
+        steps of :data:`TABLE_STEP_S`) as a time limit, in steps of ``control_dt``."""
+        return round(self.robot.nav.max_steps * TABLE_STEP_S / self.config.control_dt)
 
     def num_episodes(self, params: NavParams) -> int:
         """Number of fixed episodes in ``params``."""
@@ -347,7 +352,7 @@ class PointNav:
         steps = sim.steps + 1
         success = (geo < nav.success_radius) & ~motion.invalid & ~motion.fell
         terminated = success | motion.fell | motion.invalid
-        truncated = (steps >= nav.max_steps) & ~terminated
+        truncated = (steps >= self.max_steps) & ~terminated
 
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         terms = RewardTerms(
@@ -408,6 +413,8 @@ def make_env(
     from legnav_jax.scenes import dataset
 
     robot = robots.load(config.robot)
+    if not config.control_dt > 0:
+        raise ValueError(f"control_dt must be > 0 s, got {config.control_dt}")
     if config.depth_width < 1 or config.depth_height < 1:
         raise ValueError(
             f"depth resolution must be positive, got {config.depth_width}x{config.depth_height}"
@@ -433,8 +440,9 @@ def make_for_run(
     """PointNav for a training run (registry factory).
 
     Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
-    ``randomization`` and ``seed``; training episodes are sampled with the run's seed,
-    evaluation splits with seed 0, so that every run is evaluated on the same episodes.
+    ``randomization``, ``control_dt`` and ``seed``; training episodes are sampled with
+    the run's seed, evaluation splits with seed 0, so that every run is evaluated on the
+    same episodes.
     """
     config = PointNavConfig(
         robot=run.robot,
@@ -446,5 +454,6 @@ def make_for_run(
         scene_seed=run.seed if split == "train" else 0,
         collision_fall_prob=run.collision_fall_prob,
         randomization=run.randomization,
+        control_dt=run.control_dt,
     )
     return make_env(config)
