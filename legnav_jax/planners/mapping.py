@@ -55,6 +55,8 @@ class MapConfig:
       clearance: width of a band beyond the inscribed radius that costs
         ``clearance_cost`` per m, m: it keeps paths off walls.
       clearance_cost: traversal cost per m in the clearance band (free space: 1).
+      join_gap: neighbouring image columns whose nearest hits are at most this far
+        apart saw one surface: the cells between them are hits too, m (0: off).
     """
 
     resolution: float = 0.1
@@ -70,6 +72,7 @@ class MapConfig:
     inflation_cost: float = 20.0
     clearance: float = 0.15
     clearance_cost: float = 3.0
+    join_gap: float = 0.3
 
     def __post_init__(self):
         if self.resolution <= 0 or min(self.shape) < 3:
@@ -177,6 +180,7 @@ def observe(
         returned & (height > config.obstacle_min_height) & (height < config.obstacle_max_height)
     )
     hits = _mark(_cell_index(xy, config), obstacle, config)
+    hits = hits | _join_columns(xy, ground_range, obstacle, config)
 
     # Free space along each column's floor-plane ray: up to the nearest hit, or up to the
     # farthest point the column saw (a floor point, or the far clip) when nothing was hit.
@@ -198,6 +202,28 @@ def observe(
 
     updated = log_odds + config.hit_log_odds * hits + config.miss_log_odds * free
     return jnp.clip(updated, -config.clamp, config.clamp)
+
+
+def _join_columns(
+    xy: jax.Array, ground_range: jax.Array, obstacle: jax.Array, config: MapConfig
+) -> jax.Array:
+    """[H, W] bool: cells on the segments between neighbouring columns' nearest hits.
+
+    Far from the camera the image's columns fall more than a cell apart (32 columns over
+    70 degrees: beyond 2.3 m), leaving holes in a wall that a planner would steer into.
+    Two neighbouring columns whose nearest hits lie within ``join_gap`` of each other saw
+    the same surface; the cells between them are marked as hits too.
+    """
+    nearest = jnp.argmin(jnp.where(obstacle, ground_range, jnp.inf), axis=0)  # [w]
+    columns = jnp.arange(xy.shape[1])
+    points = xy[nearest, columns]  # [w, 2]
+    valid = jnp.any(obstacle, axis=0)
+    a, b = points[:-1], points[1:]
+    joined = valid[:-1] & valid[1:] & (jnp.linalg.norm(b - a, axis=-1) <= config.join_gap)
+    steps = max(2, math.ceil(config.join_gap / (0.5 * config.resolution)) + 1)
+    t = jnp.linspace(0.0, 1.0, steps)[:, None, None]
+    samples = a[None] + t * (b - a)[None]  # [S, w - 1, 2]
+    return _mark(_cell_index(samples, config), jnp.broadcast_to(joined, samples.shape[:2]), config)
 
 
 def occupied(log_odds: jax.Array) -> jax.Array:

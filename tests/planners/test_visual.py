@@ -1,6 +1,7 @@
 """The visual planner: its map from depth, its shortest paths, its heading law, and the
 whole planner walking an A1 through a doorway in the kinematic backend."""
 
+import dataclasses
 import math
 
 import jax
@@ -50,6 +51,29 @@ def test_map_marks_a_box_seen_in_a_rendered_depth_image():
     assert (lo[between] < 0).all()
     behind = (x > 3.7) & (x < 5.0) & (np.abs(y - 3.0) < 0.3)
     assert (lo[behind] == 0).all()
+
+
+def test_map_closes_the_gaps_between_columns_on_a_far_wall():
+    camera = robots.load("a1").camera
+    wall = np.array([[5.0, 1.5, 5.2, 4.5]], np.float32)  # 3.75 m from the camera
+    pose = jnp.array([1.0, 3.0, 0.0])
+    depth = render_depth(jnp.asarray(wall), pose, camera, 32, 24)
+    x, y = _cells()
+    face = (np.abs(x - 5.05) < 0.06) & (y > 2.0) & (y < 4.0)
+    joined = mapping.observe(mapping.empty_map(CONFIG), depth, pose, camera, CONFIG)
+    assert np.asarray(mapping.occupied(joined))[face].all()
+    # Column by column only, the face has holes (columns 0.16 m apart there).
+    apart = dataclasses.replace(CONFIG, join_gap=0.0)
+    holes = mapping.observe(mapping.empty_map(apart), depth, pose, camera, apart)
+    assert not np.asarray(mapping.occupied(holes))[face].all()
+    # Two boxes 1 m apart stay apart: the gap between them is not joined.
+    boxes = np.array([[5.0, 1.5, 5.2, 2.5], [5.0, 3.5, 5.2, 4.5]], np.float32)
+    depth = render_depth(jnp.asarray(boxes), pose, camera, 32, 24)
+    two = np.asarray(
+        mapping.occupied(mapping.observe(mapping.empty_map(CONFIG), depth, pose, camera, CONFIG))
+    )
+    doorway = (x > 4.9) & (x < 5.3) & (y > 2.7) & (y < 3.3)
+    assert not two[doorway].any()
 
 
 def test_map_forgets_a_cell_seen_free_often_enough():
