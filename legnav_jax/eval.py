@@ -220,7 +220,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
     overrides = {k: getattr(args, k) for k in _SIM_FLAGS if getattr(args, k)}
-    if getattr(args, "control_dt", None) is not None:
+    if args.control_dt is not None:
         overrides["control_dt"] = args.control_dt
     elif args.planner:
         overrides["control_dt"] = planner_registry.control_dt(args.planner)

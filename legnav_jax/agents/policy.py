@@ -112,6 +112,19 @@ class PolicyStep:
     log_std: jax.Array
     value: jax.Array
 
+    @classmethod
+    def scripted(cls, action: jax.Array) -> PolicyStep:
+        """The step of a scripted policy that chose ``action`` [B, A]: its own mean, never
+        sampled (log_std -inf), log-probability and value 0."""
+        zero = jnp.zeros(action.shape[:1], jnp.float32)
+        return cls(
+            action=action,
+            log_prob=zero,
+            mean=action,
+            log_std=jnp.full_like(action, -jnp.inf),
+            value=zero,
+        )
+
 
 Act = Callable[[Any, PolicyCarry, Any, bool], tuple[PolicyCarry, PolicyStep]]
 """``act(obs, carry, keys, deterministic) -> (carry, step)``: obs [B, ...], keys [B] PRNG

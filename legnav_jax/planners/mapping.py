@@ -306,18 +306,15 @@ def footprint_hits(log_odds: jax.Array, poses: jax.Array, outline: np.ndarray, c
     """[] bool: the footprint's outline at any of ``poses`` ([K, 3]) lies in an occupied
     cell of the map. A body sweeping in steps shorter than a cell cannot pass over an
     occupied cell without its outline entering it, so the outline is enough."""
-    rows, cols = config.shape
     outline = jnp.asarray(outline)
+    # Flat occupancy with one free cell past the end, where _cell_index sends off-map points.
+    flat = jnp.append(occupied(log_odds).reshape(-1), False)
 
     def at(pose):
         c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
         xy = pose[:2] + jnp.stack(
             [outline[:, 0] * c - outline[:, 1] * s, outline[:, 0] * s + outline[:, 1] * c], -1
         )
-        index = _cell_index(xy, config)
-        flat = occupied(log_odds).reshape(-1)
-        return jnp.any(
-            jnp.where(index < rows * cols, flat[jnp.minimum(index, rows * cols - 1)], False)
-        )
+        return jnp.any(flat[_cell_index(xy, config)])
 
     return jnp.any(jax.vmap(at)(poses))

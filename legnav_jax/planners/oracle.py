@@ -142,15 +142,7 @@ def make_policy(env: PointNav, params: NavParams, guide: jax.Array | None = None
     def act(obs: NavObs, carry: PolicyCarry, keys, deterministic: bool = False):
         del keys, deterministic
         action = jax.vmap(lambda o: oracle_action(env, params, o, guide))(obs)
-        zero = jnp.zeros(action.shape[:1], jnp.float32)
-        step = PolicyStep(
-            action=action,
-            log_prob=zero,
-            mean=action,
-            log_std=jnp.full_like(action, -jnp.inf),
-            value=zero,
-        )
-        return carry.replace(start=jnp.zeros_like(carry.start)), step
+        return carry.replace(start=jnp.zeros_like(carry.start)), PolicyStep.scripted(action)
 
     return act
 

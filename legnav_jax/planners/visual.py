@@ -70,7 +70,6 @@ class VisualMemory:
       log_odds: [B, H, W] float32 occupancy map.
       prev_pose: [B, 3] float32 pose at the previous action (for the yaw rate and to
         see whether the robot moved).
-      prev_twist: [B, 3] float32 the twist it commanded then, (m/s, m/s, rad/s).
       stuck: [B] int32 consecutive actions after which the robot did not move as
         commanded (it ran into something the map lacks); each one takes the next
         fallback of :func:`fallbacks`, whatever the map says.
@@ -83,7 +82,6 @@ class VisualMemory:
 
     log_odds: jax.Array
     prev_pose: jax.Array
-    prev_twist: jax.Array
     stuck: jax.Array
     turn_sign: jax.Array
     speed_limit: jax.Array
@@ -192,7 +190,6 @@ def initial_carry(env: PointNav, config: VisualPlannerConfig, batch_size: int) -
     memory = VisualMemory(
         log_odds=jnp.zeros((batch_size, *config.map.shape), jnp.float32),
         prev_pose=jnp.zeros((batch_size, 3), jnp.float32),
-        prev_twist=jnp.zeros((batch_size, 3), jnp.float32),
         stuck=jnp.zeros(batch_size, jnp.int32),
         turn_sign=jnp.zeros(batch_size, jnp.float32),
         speed_limit=jnp.full(batch_size, env.limits[0], jnp.float32),
@@ -218,7 +215,7 @@ def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams) -
         pose = obs.privileged.pose
         log_odds = jnp.where(start[:, None, None], fresh.log_odds, memory.log_odds)
         prev_pose = jnp.where(start[:, None], pose, memory.prev_pose)
-        prev_twist = jnp.where(start[:, None], 0.0, memory.prev_twist)
+        prev_twist = obs.prev_action * limits  # what it commanded (zeros after a reset)
         speed_limit = jnp.where(start, fresh.speed_limit, memory.speed_limit)
         # Moved less than a fifth of what was commanded, on both distance and yaw?
         moved = jnp.linalg.norm(pose[:, :2] - prev_pose[:, :2], axis=-1)
@@ -252,18 +249,10 @@ def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams) -
                 log_odds, pose, forward, turn, stuck, turn_sign
             )
         action = jnp.clip(twist / limits, -1.0, 1.0)
-        zero = jnp.zeros(action.shape[:1], jnp.float32)
-        step = PolicyStep(
-            action=action,
-            log_prob=zero,
-            mean=action,
-            log_std=jnp.full_like(action, -jnp.inf),
-            value=zero,
-        )
+        step = PolicyStep.scripted(action)
         memory = VisualMemory(
             log_odds=log_odds,
             prev_pose=pose,
-            prev_twist=action * limits,
             stuck=stuck,
             turn_sign=turn_sign,
             speed_limit=speed_limit,
