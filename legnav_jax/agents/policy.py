@@ -126,6 +126,12 @@ class PolicyStep:
         )
 
 
+def memoryless_carry(batch_size: int) -> PolicyCarry:
+    """The carry of a policy without memory (``core`` is ``()``) for ``batch_size``
+    environments at an episode's start."""
+    return PolicyCarry(core=(), start=jnp.ones(batch_size, bool))
+
+
 Act = Callable[[Any, PolicyCarry, Any, bool], tuple[PolicyCarry, PolicyStep]]
 """``act(obs, carry, keys, deterministic) -> (carry, step)``: obs [B, ...], keys [B] PRNG
 keys (one per environment, so that an environment's draws do not depend on the batch it

@@ -53,7 +53,7 @@ from legnav_jax import train
 from legnav_jax.agents import networks
 from legnav_jax.agents import policy as policy_lib
 from legnav_jax.agents.networks import flatten_observation
-from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep
+from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep, memoryless_carry
 from legnav_jax.bench import ppo as bench_ppo
 from legnav_jax.bench.common import device_info, write_result, xla_flops
 from legnav_jax.logging import RunLogger, read_jsonl
@@ -229,16 +229,11 @@ def brax_agent(policy: Callable[[jax.Array, jax.Array], Any]) -> Agent:
         def act(obs: Any, carry: PolicyCarry, keys: Any, deterministic: bool = True):
             del keys, deterministic  # made with deterministic=True: the key is not used
             action, _ = policy(flatten_observation(obs), jax.random.PRNGKey(0))
-            zero = jnp.zeros(action.shape[:1], jnp.float32)
-            step = PolicyStep(action, zero, action, jnp.full_like(action, -jnp.inf), zero)
-            return carry.replace(start=jnp.zeros_like(carry.start)), step
+            return carry.replace(start=jnp.zeros_like(carry.start)), PolicyStep.scripted(action)
 
         return act
 
-    def initial_carry(batch_size: int) -> PolicyCarry:
-        return PolicyCarry(core=(), start=jnp.ones(batch_size, bool))
-
-    return Agent(params=None, make_policy=make_policy, initial_carry=initial_carry)
+    return Agent(params=None, make_policy=make_policy, initial_carry=memoryless_carry)
 
 
 def evaluate_agent(env: Any, env_params: Any, agent: Agent, episodes: jax.Array) -> Any:

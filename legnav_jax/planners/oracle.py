@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax.agents import acting
-from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep
+from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep, memoryless_carry
 from legnav_jax.envs.kinematic import integrate_twist
 from legnav_jax.scenes import geodesic, grid
 from legnav_jax.scenes.geometry import swept_overlaps
@@ -147,11 +147,6 @@ def make_policy(env: PointNav, params: NavParams, guide: jax.Array | None = None
     return act
 
 
-def initial_carry(batch_size: int) -> PolicyCarry:
-    """The oracle's carry for ``batch_size`` environments: no memory."""
-    return PolicyCarry(core=(), start=jnp.ones(batch_size, bool))
-
-
 def make_planner(env: PointNav, params: NavParams) -> Agent:
     """The oracle with its robot's guide margin (:data:`GUIDE_MARGINS`), for the planner
     registry; its params are the guide fields (None: the task's own)."""
@@ -162,7 +157,7 @@ def make_planner(env: PointNav, params: NavParams) -> Agent:
     return Agent(
         params=guide,
         make_policy=functools.partial(make_policy, env),
-        initial_carry=initial_carry,
+        initial_carry=memoryless_carry,
     )
 
 
@@ -180,5 +175,5 @@ def run_episodes(
       NavMetrics with [E] leaves: each episode's metrics at its end.
     """
     act = make_policy(env, params, guide)
-    carry = initial_carry(episodes.shape[0])
+    carry = memoryless_carry(episodes.shape[0])
     return acting.evaluate(env, params, act, carry, episodes, jax.random.key(0), True)

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax.agents import normalize, policy
-from legnav_jax.agents.policy import Agent, PolicyCarry, PolicyStep
+from legnav_jax.agents.policy import Agent, PolicyCarry, PolicyStep, memoryless_carry
 from legnav_jax.agents.rma import adaptation
 from legnav_jax.control import rma
 
@@ -46,8 +46,7 @@ def rma_agent(teacher: adaptation.Teacher, adaptation_params: Any, obs_clip: flo
             keep = (~carry.start)[:, None, None].astype(jnp.float32)
             history = jnp.swapaxes(carry.core, 0, 1) * keep  # [B, 50, 42]
             action, history, _ = adaptation.act(teacher_, adapt, obs, history, obs_clip)
-            zero = jnp.zeros(action.shape[:1], jnp.float32)
-            step = PolicyStep(action, zero, action, jnp.full_like(action, -jnp.inf), zero)
+            step = PolicyStep.scripted(action)
             core = jnp.swapaxes(history, 0, 1)
             return PolicyCarry(core=core, start=jnp.zeros_like(carry.start)), step
 
@@ -104,16 +103,12 @@ def _feedforward(teacher: adaptation.Teacher, obs_clip: float, extrinsics: bool)
             action = rma.BasePolicy(teacher_.policy_hidden).apply(
                 teacher_.policy, norm.state, norm.prev_action, norm.command, z
             )
-            zero = jnp.zeros(action.shape[:1], jnp.float32)
-            step = PolicyStep(action, zero, action, jnp.full_like(action, -jnp.inf), zero)
+            step = PolicyStep.scripted(action)
             return carry.replace(start=jnp.zeros_like(carry.start)), step
 
         return act
 
-    def initial_carry(batch: int) -> PolicyCarry:
-        return PolicyCarry(core=(), start=jnp.ones(batch, bool))
-
-    return Agent(params=teacher, make_policy=make_policy, initial_carry=initial_carry)
+    return Agent(params=teacher, make_policy=make_policy, initial_carry=memoryless_carry)
 
 
 def agents_of(weights: dict[str, Any]) -> dict[str, Agent]:
