@@ -191,6 +191,7 @@ def _parser() -> argparse.ArgumentParser:
         help="seconds per action (default: the training run's; --planner: the planner's "
         "own rate, 0.1 s for visual)",
     )
+    train.add_measured_model_flags(p)
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     p.add_argument(
@@ -212,7 +213,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-_SIM_FLAGS = ("sim", "noise", "controller", "randomization")
+_SIM_FLAGS = ("sim", "noise", "controller", "randomization", "measured_model", "model_mapping")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -270,6 +271,9 @@ def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
     """Where the report goes when ``--out`` is not given."""
     where = report["evaluated_in"]
     stem = f"{args.split}_{where['sim']}_{Path(where['noise']).stem}"
+    if where["measured_model"]:
+        model = Path(where["measured_model"])
+        stem += f"_on_{model.parent.name}_{model.stem}"
     if args.planner:
         return Path("runs") / f"eval_{args.planner}_{report['robot']}_{stem}.json"
     return Path(args.checkpoint) / f"eval_{stem}.json"

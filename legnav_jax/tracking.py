@@ -110,6 +110,9 @@ class TrackingConfig:
       num_bins: commanded-speed bins of the JSON summary.
       seed: PRNG seed of the commands.
       out: output folder.
+      measured_model: a user's MJCF of the robot to track with instead of the project's
+        model ("": the project's).
+      model_mapping: its mapping file (TOML; "": inferred).
     """
 
     robot: str = "spot"
@@ -121,6 +124,8 @@ class TrackingConfig:
     num_bins: int = 5
     seed: int = 0
     out: str = "experiments/results"
+    measured_model: str = ""
+    model_mapping: str = ""
 
 
 def _parse(argv: list[str] | None) -> TrackingConfig:
@@ -174,7 +179,12 @@ def main(argv: list[str] | None = None) -> None:
 
     cfg = _parse(argv)
     robot = robots.load(cfg.robot)
-    backend = dynamic.make(cfg.robot, cfg.controller, dynamic.DynamicConfig(walls=False))
+    config = dynamic.DynamicConfig(
+        walls=False,
+        model_file=cfg.measured_model or None,
+        model_mapping=cfg.model_mapping or None,
+    )
+    backend = dynamic.make(cfg.robot, cfg.controller, config)
     t0 = time.perf_counter()
     cmd, run = command_rollout.rollout_in_chunks(
         backend,
@@ -193,6 +203,9 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"tracking_{cfg.robot}_{cfg.controller}"
+    if cfg.measured_model:
+        model = Path(cfg.measured_model)
+        stem += f"_on_{model.parent.name}_{model.stem}"
     write_tracking_log(out / f"{stem}.csv", cmd, vel, dt)
     limits = robot.velocity_limits
     summary = summarise(cmd, vel, cfg.warmup, cfg.num_bins, float(np.hypot(limits[0], limits[1])))

@@ -72,6 +72,10 @@ class TrainConfig:
         ends in a fall (0: the paper's simulator; see ``experiments/fall_contact.py``).
       randomization: dynamic backend: the named environment-factor randomisation drawn at
         every reset (``legnav_jax.envs.factors.RANDOMIZATIONS``: ``none``, ``seed``).
+      measured_model: dynamic backend: a user's MJCF of the robot simulated instead of the
+        project's model (the "measured" robot; ``legnav_jax.robot_model.external``);
+        "" for the project's.
+      model_mapping: the mapping file (TOML) of ``measured_model``; "" to infer it.
       control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
         time limit stays the robot's, in seconds).
       total_steps: environment steps to train for (rounded up to whole iterations).
@@ -93,6 +97,8 @@ class TrainConfig:
     num_scenes: int | None = None
     collision_fall_prob: float = 0.0
     randomization: str = "none"
+    measured_model: str = ""
+    model_mapping: str = ""
     control_dt: float = 1.0
     total_steps: int = 100_000_000
     seed: int = 0
@@ -502,6 +508,7 @@ def _parser() -> argparse.ArgumentParser:
         help="dynamic sim: environment factors drawn at every reset (seed: the safety "
         "advisor's friction, payload and terrain ranges)",
     )
+    add_measured_model_flags(p)
     p.add_argument("--seed", type=int, default=TrainConfig.seed)
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--print-every", type=int)
@@ -524,6 +531,21 @@ def _parser() -> argparse.ArgumentParser:
         help="multi-host: call jax.distributed.initialize() first",
     )
     return p
+
+
+def add_measured_model_flags(p: argparse.ArgumentParser) -> None:
+    """``--measured-model PATH.xml`` and ``--model-mapping MAP.toml``: simulate a user's
+    MJCF of the robot in the dynamic backend (``legnav_jax.robot_model.external``)."""
+    p.add_argument(
+        "--measured-model",
+        help="dynamic sim: a user's MJCF of the robot to simulate instead of the project's "
+        "model (mapped onto the project's layout; see legnav_jax.robot_model.external)",
+    )
+    p.add_argument(
+        "--model-mapping",
+        help="--measured-model: a TOML naming the trunk, legs' joints, feet, standing "
+        "pose or torque limits where inference cannot",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -556,6 +578,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "num_scenes": args.num_scenes,
         "collision_fall_prob": args.collision_fall_prob,
         "randomization": args.randomization,
+        "measured_model": args.measured_model,
+        "model_mapping": args.model_mapping,
         "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,
     }

@@ -55,6 +55,8 @@ def _collect(args: argparse.Namespace) -> None:
         p_zero=args.p_zero,
         batch=min(args.batch, args.episodes),
         seed=args.seed,
+        measured_model=args.measured_model or "",
+        model_mapping=args.model_mapping or "",
     )
     path, summary = collect_to_csv(cfg, args.out)
     print(
@@ -114,6 +116,12 @@ def parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--measured-model",
+        help="a user's MJCF of the robot to log instead of the project's model (mapped onto "
+        "the project's layout: legnav_jax.robot_model.external)",
+    )
+    c.add_argument("--model-mapping", help="--measured-model: its mapping file (TOML)")
     c.set_defaults(run=_collect)
     return p
 

@@ -38,6 +38,9 @@ class CollectConfig:
       p_zero: probability that an axis of a new command is zero.
       batch: episodes simulated at once.
       seed: PRNG seed of the commands.
+      measured_model: a user's MJCF of the robot to log instead of the project's model
+        (``legnav_jax.robot_model.external``; "": the project's).
+      model_mapping: its mapping file (TOML; "": inferred).
     """
 
     robot: str = "spot"
@@ -48,6 +51,8 @@ class CollectConfig:
     p_zero: float = 0.25
     batch: int = 64
     seed: int = 0
+    measured_model: str = ""
+    model_mapping: str = ""
 
     def __post_init__(self):
         if self.steps < MIN_STEPS:
@@ -86,7 +91,12 @@ def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
     from legnav_jax.envs import command_rollout, dynamic
 
     limits = robots.load(cfg.robot).velocity_limits
-    backend = dynamic.make(cfg.robot, cfg.controller, dynamic.DynamicConfig(walls=False))
+    config = dynamic.DynamicConfig(
+        walls=False,
+        model_file=cfg.measured_model or None,
+        model_mapping=cfg.model_mapping or None,
+    )
+    backend = dynamic.make(cfg.robot, cfg.controller, config)
     cmd, run = command_rollout.rollout_in_chunks(
         backend,
         lambda key: piecewise_commands(key, limits, cfg.batch, cfg.steps, cfg.hold, cfg.p_zero),

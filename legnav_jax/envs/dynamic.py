@@ -79,6 +79,11 @@ class DynamicConfig:
         commands the same way. With 1 m/s^2, Spot's full-range reversal takes 1 s.
       timestep: the physics step, s (None: the model's, or the controller's own
         ``physics_dt`` when it has one: a walking policy runs at the step it learnt at).
+      model_file: a user's MJCF of the robot (the "measured" robot) instead of the
+        project's model; see :class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`.
+      model_mapping: its mapping file (TOML), or None to infer the mapping.
+      self_collisions: False: the robot's parts never collide with each other (see
+        :class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`).
     """
 
     nav_dt: float = 1.0
@@ -95,6 +100,9 @@ class DynamicConfig:
     walls: bool = True
     max_accel: tuple[float, float, float] = (1.0, 1.0, 1.0)
     timestep: float | None = None
+    model_file: str | None = None
+    model_mapping: str | None = None
+    self_collisions: bool = True
 
     @property
     def physics(self) -> PhysicsConfig:
@@ -412,12 +420,17 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, 
     """The MJX backend of ``robot`` and its params (registry factory).
 
     Reads ``options.controller`` (a registered low-level controller),
-    ``options.control_dt`` (seconds of motion per navigation action) and
-    ``options.randomization`` (a named factor randomisation; one with rough ground gives
-    the floor a height field of :data:`TERRAIN_CELLS` cells).
+    ``options.control_dt`` (seconds of motion per navigation action),
+    ``options.measured_model`` / ``model_mapping`` (a user's MJCF instead of the
+    project's model) and ``options.randomization`` (a named factor randomisation; one
+    with rough ground gives the floor a height field of :data:`TERRAIN_CELLS` cells).
     """
     randomization = factors_lib.get_randomization(options.randomization)
-    config = DynamicConfig(nav_dt=options.control_dt)
+    config = DynamicConfig(
+        nav_dt=options.control_dt,
+        model_file=options.measured_model or None,
+        model_mapping=options.model_mapping or None,
+    )
     if randomization.rough:
         config = dataclasses.replace(
             config, terrain_cells=TERRAIN_CELLS, terrain_max_height=randomization.terrain_scale[1]

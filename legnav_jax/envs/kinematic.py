@@ -178,7 +178,8 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend
     """The kinematic backend of ``robot`` (registry factory; it has no params pytree).
 
     Reads ``options.noise``, ``control_dt``, ``collision_response``,
-    ``collision_fall_prob`` and ``randomization`` (which must be ``none``).
+    ``collision_fall_prob``, ``randomization`` (which must be ``none``) and
+    ``measured_model`` (which must be empty).
 
     Raises:
       ValueError: an unknown collision response or noise model, or a randomisation of
@@ -189,6 +190,11 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend
             f"randomization {options.randomization!r} varies physical factors (friction, "
             "payload, motors, terrain) that the kinematic backend does not simulate; use "
             "--sim dynamic, or --noise for the kinematic backend's actuation noise"
+        )
+    if options.measured_model:
+        raise ValueError(
+            f"measured model {options.measured_model!r} is a rigid-body model that only the "
+            "dynamic backend simulates; use --sim dynamic"
         )
     if options.noise != "none" and abs(options.control_dt - 1.0) > 1e-9:
         raise ValueError(

@@ -36,6 +36,7 @@ from mujoco import mjx
 from legnav_jax import robot_model
 from legnav_jax.control import kinematics
 from legnav_jax.envs.factors import Factors, Randomization
+from legnav_jax.robot_model import external
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +61,16 @@ class PhysicsConfig:
       walls: False leaves the wall slots out of collision (open ground).
       timestep: the physics step, s (None: the model's own; a walking policy trained
         at another one sets its own).
+      model_file: a user's MJCF of the robot to simulate instead of the project's
+        ``robots/<name>/robot.xml`` (the "measured" robot: mapped onto the project's
+        layout by :func:`legnav_jax.robot_model.external.load`); None: the project's.
+      model_mapping: the mapping file (TOML) for ``model_file``, where inference
+        cannot tell which part is which; None: inferred.
+      self_collisions: False stops the robot's parts from colliding with each other
+        (they still touch the floor and walls). The project's models have none; a
+        measured model keeps its own unless told: Menagerie's A1 has 667 candidate
+        part pairs, which double MJX's trace and run time (a Raibert walk's velocities
+        agree to 1e-3 m/s with and without them).
     """
 
     fall_height_drop: float = 0.1
@@ -73,6 +84,9 @@ class PhysicsConfig:
     terrain_max_height: float = 0.1
     walls: bool = True
     timestep: float | None = None
+    model_file: str | None = None
+    model_mapping: str | None = None
+    self_collisions: bool = True
 
 
 @struct.dataclass
@@ -249,7 +263,12 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
     config = config or PhysicsConfig()
     if config.solver_iterations < 1 or config.ls_iterations < 1:
         raise ValueError("solver_iterations and ls_iterations must be at least 1")
-    spec = mujoco.MjSpec.from_file(str(robot_model.model_path(name)))
+    if config.model_file:
+        measured = external.load(config.model_file, name, config.model_mapping)
+        spec, standing_joints = measured.spec, measured.mapping.standing_joints
+    else:
+        spec = mujoco.MjSpec.from_file(str(robot_model.model_path(name)))
+        standing_joints = robot_model.standing_pose(name).joints
     if config.terrain_cells:
         _add_terrain(spec, config)
     _set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
@@ -260,8 +279,9 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
     if not config.walls:
         mj_model.geom_contype[wall_ids] = 0
         mj_model.geom_conaffinity[wall_ids] = 0
-    mj_model.opt.iterations = config.solver_iterations
-    mj_model.opt.ls_iterations = config.ls_iterations
+    if not config.model_file:  # a measured model keeps its own solver, as it keeps its physics
+        mj_model.opt.iterations = config.solver_iterations
+        mj_model.opt.ls_iterations = config.ls_iterations
     if config.timestep is not None:
         if not config.timestep > 0:
             raise ValueError(f"timestep must be > 0 s, got {config.timestep}")
@@ -271,15 +291,29 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         raise ValueError("robot.xml's motors must drive the 12 leg joints in joint order")
 
     leg = robot_model.leg_geometry(mj_model)
-    pose = robot_model.standing_pose(name)
     standing = np.zeros(mj_model.nq, np.float32)
-    standing[robot_model.ROOT_POS] = (0.0, 0.0, kinematics.standing_height(pose.joints, leg))
+    standing[robot_model.ROOT_POS] = (0.0, 0.0, kinematics.standing_height(standing_joints, leg))
     standing[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
-    standing[robot_model.JOINT_QPOS] = pose.joint_vector()
+    standing[robot_model.JOINT_QPOS] = np.tile(np.asarray(standing_joints), robot_model.NUM_LEGS)
 
     floor = robot_model.geom_ids(mj_model, (robot_model.FLOOR_GEOM,))
     feet = robot_model.geom_ids(mj_model, robot_model.FOOT_GEOMS)
     trunk = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY)
+    parts = robot_model.robot_collision_geoms(mj_model, trunk)
+    if not config.self_collisions:
+        mj_model.geom_conaffinity[parts] = 0  # parts then meet only what has conaffinity
+    feet_touch = (mj_model.geom_contype[feet] & mj_model.geom_conaffinity[floor]) | (
+        mj_model.geom_conaffinity[feet] & mj_model.geom_contype[floor]
+    )
+    if not feet_touch.all():
+        raise ValueError(
+            f"the feet of {name}'s model do not collide with its floor (contype/conaffinity)"
+            + (
+                "; the floor needs conaffinity to keep self_collisions off"
+                if not config.self_collisions
+                else ""
+            )
+        )
     path = [trunk]
     while path[-1] != 0:
         path.append(int(mj_model.body_parentid[path[-1]]))
@@ -290,7 +324,7 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         standing_qpos=standing,
         leg=leg,
         wall_ids=wall_ids,
-        robot_ids=robot_model.geom_ids(mj_model, robot_model.ROBOT_COLLISION_GEOMS),
+        robot_ids=parts,
         friction_ids=np.concatenate([floor, feet]),
         trunk_id=trunk,
         trunk_path=tuple(path),

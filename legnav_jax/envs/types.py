@@ -132,3 +132,7 @@ class MotionOptions(Protocol):
     randomization: str
     """Dynamic backend: the named environment-factor randomisation drawn at every reset
     (``legnav_jax.envs.mjx_robot.RANDOMIZATIONS``)."""
+    measured_model: str
+    """Dynamic backend: a user's MJCF of the robot instead of the project's ("": none)."""
+    model_mapping: str
+    """Dynamic backend: the mapping file of ``measured_model`` ("": inferred)."""

@@ -73,6 +73,9 @@ class PointNavConfig:
       randomization: dynamic backend only: the named environment-factor randomisation
         (friction, payload, motors, terrain) drawn at every reset
         (``legnav_jax.envs.factors.RANDOMIZATIONS``; ``none``: the model as written).
+      measured_model: dynamic backend only: a user's MJCF of the robot to simulate
+        instead of the project's model ("": the project's).
+      model_mapping: its mapping file (TOML; "": inferred).
       rewards: reward term scales.
     """
 
@@ -90,6 +93,8 @@ class PointNavConfig:
     collision_response: str = "revert"
     collision_fall_prob: float = 0.0
     randomization: str = "none"
+    measured_model: str = ""
+    model_mapping: str = ""
     rewards: RewardScales = RewardScales()
 
 
@@ -440,9 +445,9 @@ def make_for_run(
     """PointNav for a training run (registry factory).
 
     Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
-    ``randomization``, ``control_dt`` and ``seed``; training episodes are sampled with
-    the run's seed, evaluation splits with seed 0, so that every run is evaluated on the
-    same episodes.
+    ``randomization``, ``measured_model``, ``model_mapping``, ``control_dt`` and ``seed``;
+    training episodes are sampled with the run's seed, evaluation splits with seed 0, so
+    that every run is evaluated on the same episodes.
     """
     config = PointNavConfig(
         robot=run.robot,
@@ -454,6 +459,8 @@ def make_for_run(
         scene_seed=run.seed if split == "train" else 0,
         collision_fall_prob=run.collision_fall_prob,
         randomization=run.randomization,
+        measured_model=run.measured_model,
+        model_mapping=run.model_mapping,
         control_dt=run.control_dt,
     )
     return make_env(config)

@@ -44,12 +44,6 @@ TRUNK_BODY = "trunk"
 FLOOR_GEOM = "floor"
 WALL_GEOM_PREFIX = "wall"
 FOOT_GEOMS = tuple(f"{leg}_foot" for leg in LEG_NAMES)
-ROBOT_COLLISION_GEOMS = (
-    "trunk_left",
-    "trunk_right",
-    *(f"{leg}_{part}" for leg in LEG_NAMES for part in ("thigh", "calf", "foot")),
-)
-"""Robot geoms that collide with walls (trunk capsules, leg capsules, foot spheres)."""
 
 WALL_SENSOR_PREFIX = "wall_contact_"
 FOOT_SENSOR_PREFIX = "foot_contact_"
@@ -81,6 +75,18 @@ def geom_ids(mj_model: mujoco.MjModel, names: tuple[str, ...]) -> np.ndarray:
             raise ValueError(f"the model has no geom named {n!r}")
         ids.append(i)
     return np.asarray(ids, np.int32)
+
+
+def robot_collision_geoms(mj_model: mujoco.MjModel, trunk: int) -> np.ndarray:
+    """[n] int32 ids of the colliding geoms (contype or conaffinity set) of the trunk's
+    subtree: the robot's parts that walls can touch."""
+    inside = {trunk}
+    for b in range(trunk + 1, mj_model.nbody):  # a parent's id precedes its children's
+        if int(mj_model.body_parentid[b]) in inside:
+            inside.add(b)
+    colliding = (mj_model.geom_contype != 0) | (mj_model.geom_conaffinity != 0)
+    on_robot = np.isin(mj_model.geom_bodyid, sorted(inside))
+    return np.flatnonzero(colliding & on_robot).astype(np.int32)
 
 
 def is_wall_slot(name: str) -> bool:

@@ -1,0 +1,79 @@
+"""The MJX backend on a user's MJCF (MuJoCo Menagerie's A1): our Raibert trot, tuned on
+the project's A1, stands and walks the lab's A1; the flags that ask for it reach it."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from legnav_jax import robot_model, robots, train
+from legnav_jax.discrepancy import __main__ as discrepancy_cli
+from legnav_jax.envs import command_rollout, dynamic, kinematic
+from legnav_jax.robot_model import external
+from legnav_jax.tasks.pointnav import PointNavConfig
+
+A1 = Path(__file__).resolve().parents[3] / "shared" / "external_robots" / "unitree_a1" / "scene.xml"
+pytestmark = pytest.mark.skipif(not A1.exists(), reason="../shared/external_robots is absent")
+
+
+@pytest.mark.slow
+def test_raibert_stands_and_walks_the_external_a1():
+    # Without the parts' self-collisions (half the CPU time; none happen in a trot).
+    config = dynamic.DynamicConfig(walls=False, model_file=str(A1), self_collisions=False)
+    backend = dynamic.make("a1", "raibert", config)
+    parts = backend.robot.robot_ids
+    assert not backend.robot.mj_model.geom_conaffinity[parts].any()
+    assert backend.physics_dt == pytest.approx(0.002)  # the file's step, not the project's
+    assert backend.robot.mj_model.opt.iterations == 100  # and its solver
+    steps = 3
+    commands = jnp.zeros((2, steps, 3)).at[1, :, 0].set(0.2)
+    _, run = command_rollout.rollout_in_chunks(backend, lambda key: commands, 2, 2, 0)
+    assert not run.fell.any() and not run.invalid.any()
+    vel = command_rollout.body_velocity(run.poses, backend.config.nav_dt)
+    standing, walking = vel[0, 1:], vel[1, 1:]
+    assert np.abs(standing[:, :2]).max() < 0.05 and np.abs(standing[:, 2]).max() < 0.05
+    # The lab's A1 (joint damping 1-2, friction loss, servos replaced) walks slower than
+    # the command and than the project's A1 (0.19-0.2 m/s), but it walks.
+    assert 0.1 < walking[:, 0].mean() < 0.2
+    assert np.abs(walking[:, 1]).max() < 0.05
+
+
+def test_wall_slots_collide_with_the_external_robots_body():
+    model = external.load(A1, "a1").spec.copy().compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetData(model, data)
+    data.qpos[2] = 0.3
+    wall = robot_model.wall_geom_ids(model)[0]
+    model.geom_pos[wall] = [0.2, 0.0, 0.3]  # through the trunk's front
+    mujoco.mj_forward(model, data)
+    touching = {
+        int(g)
+        for c in data.contact[: data.ncon]
+        for g in (c.geom1, c.geom2)
+        if wall in (c.geom1, c.geom2)
+    }
+    assert touching - {int(wall)}, "the wall slot touched none of the robot's geoms"
+
+
+def test_measured_model_flags_reach_the_configs(tmp_path):
+    args = discrepancy_cli.parser().parse_args(
+        ["collect", "--robot", "a1", "--out", "x.csv", "--measured-model", str(A1)]
+    )
+    assert args.measured_model == str(A1) and args.model_mapping is None
+    train_args = train._parser().parse_args(
+        ["--robot", "a1", "--sim", "dynamic", "--measured-model", str(A1), "--preset", "none"]
+    )
+    config = train.config_from_args(train_args)
+    assert config.measured_model == str(A1)
+    assert train.config_from_dict(config.to_dict()) == config
+
+
+def test_the_kinematic_backend_refuses_a_measured_model():
+    options = dataclasses.replace(PointNavConfig(), measured_model=str(A1))
+    with pytest.raises(ValueError, match="use --sim dynamic"):
+        kinematic.make_backend(robots.load("a1"), options)
