@@ -22,7 +22,8 @@ from legnav_jax.discrepancy.diagnose import (
 )
 from legnav_jax.discrepancy.gain import heldout
 from legnav_jax.discrepancy.model import AXES, ExtendedModel
-from legnav_jax.velocity_log import Log
+from legnav_jax.discrepancy.poses import Derivation, actuation_only
+from legnav_jax.velocity_log import Log, write_log
 
 HELDOUT_FRACTION = 0.3
 """Share of episodes held out for the gain (the rest fit and select the model)."""
@@ -228,6 +229,25 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
                 f"| {t['name']} | {t['axis']} | {_fmt(t['statistic'])} | {t['df']} | "
                 f"{t['p_value']:.2g} | {t['p_holm']:.2g} |"
             )
+    if "measurement" in report:
+        m = report["measurement"]
+        sigma, vstd = m["pose_sigma"], m["velocity_std"]
+        lines += [
+            "",
+            "## Measurement noise (pose log)",
+            "",
+            f"Velocities derived from poses at {m['dt']} s steps (boundary regressions of "
+            f"+-{m['half_window_s']:.3g} s): {m['steps_kept']} of {m['steps_commanded']} "
+            f"commanded steps kept in {m['segments']} segments ({m['steps_dropped']} dropped "
+            "at pose dropouts).",
+            "",
+            f"Pose noise: x {_fmt(sigma['x_m'])} m, y {_fmt(sigma['y_m'])} m, yaw "
+            f"{_fmt(sigma['yaw_rad'])} rad ({m['windows']} local fits). It adds a velocity "
+            f"noise of vx {_fmt(vstd['vx'])}, vy {_fmt(vstd['vy'])} m/s, wz "
+            f"{_fmt(vstd['wz'])} rad/s to every step, which model.json leaves out: its noise "
+            "scales are the robot's own (the fit to the measured steps is "
+            "`extended_model_as_measured` in report.json).",
+        ]
     lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]
     lines += [
         "",
@@ -243,8 +263,20 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
     return "\n".join(lines)
 
 
-def write_report(a: Analysis, log: Log, out: str | Path, source: str, base_spec: str) -> Path:
+def write_report(
+    a: Analysis,
+    log: Log,
+    out: str | Path,
+    source: str,
+    base_spec: str,
+    derivation: Derivation | None = None,
+) -> Path:
     """Writes report.json, report.md, model.json and residual PNGs into ``out``.
+
+    With the ``derivation`` of a pose log, the report gains its measurement section and
+    the derived velocity log (``derived_log.csv``), and model.json is the fitted model
+    with the measurement noise taken out (:func:`~legnav_jax.discrepancy.poses.
+    actuation_only`); the model as fitted to the measured steps stays in report.json.
 
     Files are written into a temporary folder first and moved into ``out`` only when all
     exist, report.json last, so a failure never leaves a half-written report.
@@ -256,12 +288,21 @@ def write_report(a: Analysis, log: Log, out: str | Path, source: str, base_spec:
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp"))
     try:
         report = report_dict(a, source, base_spec)
+        names = []
+        if derivation is not None:
+            velocity_std = derivation.noise.velocity_std
+            report["measurement"] = _clean(derivation.to_dict())
+            report["extended_model_as_measured"] = report["extended_model"]
+            report["extended_model"] = actuation_only(a.diagnosis.model, velocity_std).to_dict()
+            d = derivation.log
+            write_log(tmp / "derived_log.csv", d.cmd, d.vel, d.dt, d.mask, list(d.episodes))
+            names.append("derived_log.csv")
         plots = residual_plots(log, a.base, a.diagnosis.model, tmp)
         (tmp / "report.md").write_text(report_markdown(report, plots))
         (tmp / "model.json").write_text(json.dumps(report["extended_model"], indent=2))
         (tmp / "report.json").write_text(json.dumps(report, indent=2))
         out.mkdir(exist_ok=True)
-        for name in [*plots, "report.md", "model.json", "report.json"]:
+        for name in [*names, *plots, "report.md", "model.json", "report.json"]:
             os.replace(tmp / name, out / name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax import robots
+from legnav_jax.discrepancy.gain import twist_from_poses
 from legnav_jax.velocity_log import MIN_STEPS, write_log
 
 
@@ -105,7 +106,11 @@ def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
         cfg.seed,
     )
     dt = float(backend.config.nav_dt)
-    return cmd, command_rollout.body_velocity(run.poses, dt), valid_mask(run.fell, run.invalid), dt
+    # The body twist of each step (an arc, as the kinematic backend moves), not the chord
+    # in the start heading: at a turn the chord has a lateral part that no command asked
+    # for (vx a / 2 at a turn of a rad), which the analysis would report as a coupling.
+    vel = twist_from_poses(run.poses, dt)
+    return cmd, vel, valid_mask(run.fell, run.invalid), dt
 
 
 def collect_to_csv(cfg: CollectConfig, out: str | Path) -> tuple[Path, dict[str, float]]:
