@@ -17,19 +17,24 @@ from legnav_jax.envs import command_rollout, dynamic, kinematic
 from legnav_jax.robot_model import external
 from legnav_jax.tasks.pointnav import PointNavConfig
 
-A1 = Path(__file__).resolve().parents[3] / "shared" / "external_robots" / "unitree_a1" / "scene.xml"
+EXTERNAL = Path(__file__).resolve().parents[3] / "shared" / "external_robots"
+A1 = EXTERNAL / "unitree_a1" / "scene.xml"
+MODELS = {"a1": A1, "spot": EXTERNAL / "boston_dynamics_spot" / "scene.xml"}
 pytestmark = pytest.mark.skipif(not A1.exists(), reason="../shared/external_robots is absent")
 
 
 @pytest.mark.slow
-def test_raibert_stands_and_walks_the_external_a1():
+@pytest.mark.parametrize("robot", ["a1", "spot"])
+def test_raibert_stands_and_walks_the_external_robots(robot):
     # Without the parts' self-collisions (half the CPU time; none happen in a trot).
-    config = dynamic.DynamicConfig(walls=False, model_file=str(A1), self_collisions=False)
-    backend = dynamic.make("a1", "raibert", config)
+    config = dynamic.DynamicConfig(
+        walls=False, model_file=str(MODELS[robot]), self_collisions=False
+    )
+    backend = dynamic.make(robot, "raibert", config)
     parts = backend.robot.robot_ids
     assert not backend.robot.mj_model.geom_conaffinity[parts].any()
     assert backend.physics_dt == pytest.approx(0.002)  # the file's step, not the project's
-    assert backend.robot.mj_model.opt.iterations == 100  # and its solver
+    assert backend.robot.mj_model.opt.iterations == 100  # and its solver (Menagerie's default)
     steps = 3
     commands = jnp.zeros((2, steps, 3)).at[1, :, 0].set(0.2)
     _, run = command_rollout.rollout_in_chunks(backend, lambda key: commands, 2, 2, 0)
@@ -37,8 +42,9 @@ def test_raibert_stands_and_walks_the_external_a1():
     vel = command_rollout.body_velocity(run.poses, backend.config.nav_dt)
     standing, walking = vel[0, 1:], vel[1, 1:]
     assert np.abs(standing[:, :2]).max() < 0.05 and np.abs(standing[:, 2]).max() < 0.05
-    # The lab's A1 (joint damping 1-2, friction loss, servos replaced) walks slower than
-    # the command and than the project's A1 (0.19-0.2 m/s), but it walks.
+    # The lab's robots (A1: joint damping 1-2, friction loss; Spot: 50.3 kg where the
+    # project's model, which the trot was tuned on, has 32.5) walk slower than the
+    # command and than the project's models (0.19-0.2 m/s), but they walk.
     assert 0.1 < walking[:, 0].mean() < 0.2
     assert np.abs(walking[:, 1]).max() < 0.05
 
