@@ -5,6 +5,9 @@
 - :mod:`~legnav_jax.actuation.gaussian`: Table 2's diagonal Gaussians (``PRESETS``);
 - :mod:`~legnav_jax.actuation.extended`: the fitted extended model (latency, lag,
   deadband, saturation, gain, coupling, bias, heteroscedastic and heavy-tailed noise);
+- :mod:`~legnav_jax.actuation.residual`: an extended model plus a learned (flax MLP)
+  mean correction from the command history and the previous velocity, which the
+  analysis offers when the named effects leave structure in the residuals;
 - :mod:`~legnav_jax.actuation.registry`: ``load(name or model.json)``, every kind
   registered statically.
 

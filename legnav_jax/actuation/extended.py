@@ -206,6 +206,28 @@ class ExtendedModel:
         Returns:
           (mstate, v): the next state and the achieved velocity [3].
         """
+        mstate, response = self.mean_step(mstate, v_cmd)
+        return mstate, response + self.noise(v_cmd, key)
+
+    def noise(self, v_cmd: jax.Array, key: jax.Array) -> jax.Array:
+        """[3] one step's noise: each axis's law (Gaussian or Student-t) times its scale
+        std0 + slope |v_cmd|."""
+        axes = self.axes
+        keys = jax.random.split(key, 3)
+        eps = jnp.stack(
+            [
+                jax.random.normal(k, (), jnp.float32)
+                if math.isinf(p.dof)
+                else jax.random.t(k, p.dof, (), jnp.float32)
+                for k, p in zip(keys, axes, strict=True)
+            ]
+        )
+        std0 = jnp.array([p.std0 for p in axes], jnp.float32)
+        slope = jnp.array([p.slope for p in axes], jnp.float32)
+        return (std0 + slope * jnp.abs(jnp.asarray(v_cmd, jnp.float32))) * eps
+
+    def mean_step(self, mstate: ExtendedState, v_cmd: jax.Array) -> tuple[ExtendedState, jax.Array]:
+        """One control step without noise: (next state, noise-free response [3])."""
         v_cmd = jnp.asarray(v_cmd, jnp.float32)
         history = jnp.concatenate([v_cmd[None], mstate.history[:-1]], 0)
         axes = self.axes
@@ -222,17 +244,7 @@ class ExtendedModel:
         cross = jnp.sum(coupling * delayed + coupling_abs * jnp.abs(delayed), 1)
         target = f32("gain") * clipped + cross + f32("bias")
         response = mstate.response + f32("alpha") * (target - mstate.response)
-        keys = jax.random.split(key, 3)
-        eps = jnp.stack(
-            [
-                jax.random.normal(k, (), jnp.float32)
-                if math.isinf(p.dof)
-                else jax.random.t(k, p.dof, (), jnp.float32)
-                for k, p in zip(keys, axes, strict=True)
-            ]
-        )
-        scale = f32("std0") + f32("slope") * jnp.abs(v_cmd)
-        return ExtendedState(history=history, response=response), response + scale * eps
+        return ExtendedState(history=history, response=response), response
 
     def to_dict(self) -> dict[str, Any]:
         return {

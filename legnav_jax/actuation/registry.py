@@ -13,12 +13,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from legnav_jax.actuation import extended, gaussian
+from legnav_jax.actuation import extended, gaussian, residual
 from legnav_jax.actuation.base import ActuationModel
 
 KINDS: dict[str, Callable[[dict[str, Any]], ActuationModel]] = {
     gaussian.KIND: gaussian.GaussianNoise.from_dict,
     extended.KIND: extended.ExtendedModel.from_dict,
+    residual.KIND: residual.ResidualModel.from_dict,
 }
 """Serialised kinds: JSON ``kind`` -> ``from_dict``. A new kind is one line here."""
 

@@ -92,6 +92,7 @@ def _collect(args: argparse.Namespace) -> None:
         seed=args.seed,
         measured_model=args.measured_model or "",
         model_mapping=args.model_mapping or "",
+        self_collisions=not args.no_self_collisions,
     )
     path, summary = collect_to_csv(cfg, args.out)
     print(
@@ -176,6 +177,11 @@ def parser() -> argparse.ArgumentParser:
         "the project's layout: legnav_jax.robot_model.external)",
     )
     c.add_argument("--model-mapping", help="--measured-model: its mapping file (TOML)")
+    c.add_argument(
+        "--no-self-collisions",
+        action="store_true",
+        help="the robot's parts never collide with each other (faster in MJX)",
+    )
     c.set_defaults(run=_collect)
     return p
 

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from legnav_jax import actuation
+from legnav_jax.actuation.residual import ResidualModel
+from legnav_jax.discrepancy import residual as residual_lib
 from legnav_jax.discrepancy.diagnose import (
     Diagnosis,
     DiagnosisConfig,
@@ -68,6 +70,11 @@ class Analysis:
       base: the base as scored (zero noise scales fitted on the training episodes).
       heldout: base versus extended scores on the held-out episodes.
       train_episodes, heldout_episodes: the episode ids of each part.
+      structure: what the extended model leaves in the training residuals
+        (:func:`~legnav_jax.discrepancy.residual.structure`: whiteness, predictability
+        and drift tests), with the residual model's held-out scores under ``heldout``
+        when structure was left.
+      residual: the learned residual model (None when the residuals are white).
     """
 
     diagnosis: Diagnosis
@@ -76,6 +83,8 @@ class Analysis:
     heldout: dict[str, Any]
     train_episodes: tuple[str, ...]
     heldout_episodes: tuple[str, ...]
+    structure: dict[str, Any] = dataclasses.field(default_factory=dict)
+    residual: ResidualModel | None = None
 
 
 def analyze(
@@ -101,6 +110,10 @@ def analyze(
     train, test = log.subset(train_idx), log.subset(test_idx)
     diagnosis = diagnose(train, base, config)
     scored_base = effective_base(base, train)
+    found = residual_lib.structure(diagnosis.model, train, config.alpha)
+    learned = found.pop("residual_model")
+    if learned is not None:
+        found["heldout"] = residual_lib.residual_scores(diagnosis.model, learned, test)
     return Analysis(
         diagnosis,
         base,
@@ -108,6 +121,8 @@ def analyze(
         heldout(scored_base, diagnosis.model, test),
         train.episodes,
         test.episodes,
+        found,
+        learned,
     )
 
 
@@ -142,6 +157,7 @@ def report_dict(a: Analysis, source: str, base_spec: str) -> dict[str, Any]:
                 )
             },
             "tests": [t.to_dict() for t in a.diagnosis.tests],
+            "structure": a.structure,
             "base_model": a.base.to_dict(),
             "extended_model": a.diagnosis.model.to_dict(),
         }
@@ -229,6 +245,39 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
                 f"| {t['name']} | {t['axis']} | {_fmt(t['statistic'])} | {t['df']} | "
                 f"{t['p_value']:.2g} | {t['p_holm']:.2g} |"
             )
+    s = report.get("structure") or {}
+    if s:
+        lines += ["", "## What the named effects leave", ""]
+        lines += [
+            "| test | axis | statistic | df | p (Holm) |",
+            "|---|---|---|---|---|",
+            *(
+                f"| {t['test']} | {t['axis']} | {_fmt(t['statistic'])} | {t['df']} | "
+                f"{t['p_holm']:.2g} |"
+                for t in s["tests"]
+            ),
+            "",
+        ]
+        for t in s["drift"]:
+            lines.append(
+                f"Drift: the {t['axis']} gain changes over the log, from "
+                f"{_fmt(t['gain_start'])} in its first episode to {_fmt(t['gain_end'])} in its "
+                "last (file order): non-stationary, e.g. a battery draining; the fitted model "
+                "holds its mean."
+            )
+        if s["structure_left"]:
+            h = s["heldout"]
+            lines.append(
+                "\nThe residuals keep structure that no named effect explains: a learned "
+                "residual model (`residual_model.json`, usable as `NOISE=`) scores on the "
+                f"held-out episodes NLL/step {_fmt(h['extended_nll'])} -> "
+                f"{_fmt(h['residual_nll'])}, RMSE {_fmt(h['extended_rmse'])} -> "
+                f"{_fmt(h['residual_rmse'])} (one-step, measured previous velocity)."
+            )
+        else:
+            lines.append(
+                "\nNo structure left beyond drift: the residuals are white and unpredictable."
+            )
     if "measurement" in report:
         m = report["measurement"]
         sigma, vstd = m["pose_sigma"], m["velocity_std"]
@@ -297,6 +346,14 @@ def write_report(
             d = derivation.log
             write_log(tmp / "derived_log.csv", d.cmd, d.vel, d.dt, d.mask, list(d.episodes))
             names.append("derived_log.csv")
+        if a.residual is not None:
+            residual = a.residual
+            if derivation is not None:
+                residual = dataclasses.replace(
+                    residual, base=actuation_only(residual.base, derivation.noise.velocity_std)
+                )
+            (tmp / "residual_model.json").write_text(json.dumps(_clean(residual.to_dict())))
+            names.append("residual_model.json")
         plots = residual_plots(log, a.base, a.diagnosis.model, tmp)
         (tmp / "report.md").write_text(report_markdown(report, plots))
         (tmp / "model.json").write_text(json.dumps(report["extended_model"], indent=2))

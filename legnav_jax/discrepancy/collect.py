@@ -42,6 +42,8 @@ class CollectConfig:
       measured_model: a user's MJCF of the robot to log instead of the project's model
         (``legnav_jax.robot_model.external``; "": the project's).
       model_mapping: its mapping file (TOML; "": inferred).
+      self_collisions: False keeps the robot's parts from colliding with each other
+        (faster for a measured model that has them; the project's models have none).
     """
 
     robot: str = "spot"
@@ -54,6 +56,7 @@ class CollectConfig:
     seed: int = 0
     measured_model: str = ""
     model_mapping: str = ""
+    self_collisions: bool = True
 
     def __post_init__(self):
         if self.steps < MIN_STEPS:
@@ -96,6 +99,7 @@ def collect(cfg: CollectConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
         walls=False,
         model_file=cfg.measured_model or None,
         model_mapping=cfg.model_mapping or None,
+        self_collisions=cfg.self_collisions,
     )
     backend = dynamic.make(cfg.robot, cfg.controller, config)
     cmd, run = command_rollout.rollout_in_chunks(

@@ -26,9 +26,18 @@ PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "deadband": {"threshold": (0.1, 0.2)},
     "saturation": {"limit": (0.25, 0.35)},
     "heavy_tail": {"dof": (2.0, 4.0)},
+    "drift": {"end": (0.6, 0.8)},
+    "speed_history": {"k": (0.8, 1.5)},
 }
 """Ranges the tests draw hidden parameters from (and whose midpoints are the CLI defaults);
 sizes a 1 Hz log of a few thousand steps detects against the Table 2 noise."""
+
+OUTSIDE_VOCABULARY = ("drift", "speed_history")
+"""Effects that no extended model expresses, hidden to test what the residual tests and
+the learned residual model catch: ``drift`` (the axis's gain falls linearly over the
+log's episodes, from 1 to ``end`` times its value: a battery draining over a day) and
+``speed_history`` (the axis achieves its command times 1 - k |v_{t-1}| of its own
+previous velocity: slower after fast steps)."""
 
 COUPLING_RANGE = (0.15, 0.3)
 """|coefficient| of a synthetic coupling: velocity per unit command (key ``vy``) or per unit
@@ -68,10 +77,10 @@ class EffectSpec:
         midpoints of PARAM_RANGES."""
         parts = text.split(":")
         name = parts[0]
-        if name not in EFFECTS or len(parts) > 3:
+        if name not in (*EFFECTS, *OUTSIDE_VOCABULARY) or len(parts) > 3:
             raise ValueError(
                 f"bad effect {text!r}: use NAME[:AXIS[:key=value,...]] with NAME one of "
-                f"{', '.join(EFFECTS)} and AXIS one of {', '.join(AXES)}"
+                f"{', '.join((*EFFECTS, *OUTSIDE_VOCABULARY))} and AXIS one of {', '.join(AXES)}"
             )
         axis_name = parts[1] if len(parts) > 1 and parts[1] else AXES[0]
         if axis_name not in AXES:
@@ -114,9 +123,12 @@ class EffectSpec:
         return cls(name, axis, params)
 
     def apply(self, p: AxisParams) -> AxisParams:
-        """``p`` with this effect set."""
+        """``p`` with this effect set (unchanged for :data:`OUTSIDE_VOCABULARY` effects,
+        which :func:`synth` applies to the sampled velocities)."""
         v = self.params
         r = dataclasses.replace
+        if self.name in OUTSIDE_VOCABULARY:
+            return p
         if self.name == "bias":
             return r(p, bias=p.bias + v["offset"])
         if self.name == "scale":
@@ -178,11 +190,21 @@ def synth(
 
     Returns:
       (cmd, vel, model): [episodes, steps, 3] commands and achieved velocities, and the
-      hidden model that produced them.
+      hidden model that produced them (without the :data:`OUTSIDE_VOCABULARY` effects,
+      which it cannot express).
     """
     if episodes < 1 or steps < 2 or not math.isfinite(base.dt):
         raise ValueError(f"need episodes >= 1 and steps >= 2, got {episodes}, {steps}")
     rng = np.random.default_rng(seed)
     model = hidden_model(base, effects)
     cmd = commands(rng, episodes, steps, config)
-    return cmd, sample(model, cmd, rng), model
+    vel = sample(model, cmd, rng)
+    for e in effects:
+        a = e.axis
+        if e.name == "drift":
+            factor = np.linspace(1.0, e.params["end"], episodes)[:, None]
+            vel[..., a] += (factor - 1.0) * model.axes[a].gain * cmd[..., a]
+        elif e.name == "speed_history":
+            for t in range(1, steps):
+                vel[:, t, a] -= e.params["k"] * cmd[:, t, a] * np.abs(vel[:, t - 1, a])
+    return cmd, vel, model
