@@ -191,10 +191,24 @@ def fit_residual(
     tx = optax.adamw(config.learning_rate, weight_decay=config.weight_decay)
     check_mask = val_mask if val.any() else fit_mask
 
+    dofs = [p.dof for p in model.axes]
+
     def axis_loss(p, mask):
+        """[3] mean negative log-likelihood (up to constants) of each axis under its own
+        law: squared error for a Gaussian axis, Student-t's log1p for a heavy-tailed
+        one (whose outliers would rule a squared error)."""
         z = (y - net.apply({"params": p}, x)) / s_j
+        nll = jnp.stack(
+            [
+                0.5 * z[..., a] ** 2
+                if math.isinf(dof)
+                else 0.5 * (dof + 1.0) * jnp.log1p(z[..., a] ** 2 / dof)
+                for a, dof in enumerate(dofs)
+            ],
+            -1,
+        )
         m = jnp.asarray(mask, jnp.float32)[..., None]
-        return jnp.sum(z * z * m, axis=(0, 1)) / jnp.maximum(jnp.sum(m), 1.0)
+        return jnp.sum(nll * m, axis=(0, 1)) / jnp.maximum(jnp.sum(m), 1.0)
 
     def loss(p, mask):
         return jnp.sum(axis_loss(p, mask))
@@ -227,9 +241,22 @@ def fit_residual(
 
     best_params, best_loss, curve = train(params)
     # The noise left, measured where the MLP was not fitted (its fit part would be too
-    # small by what it overfits).
-    z = (np.asarray(y - net.apply({"params": best_params}, x)) / s)[check_mask]
-    factor = np.sqrt(np.maximum(np.mean(z * z, axis=0), 1e-6)).astype(np.float32)
+    # small by what it overfits): each axis's scale factor by maximum likelihood under
+    # the axis's own law (an RMS would be ruled by the outliers of a heavy tail).
+    left = np.asarray(y - net.apply({"params": best_params}, x))[check_mask]
+    scales = s[check_mask]
+    grid = np.exp(np.linspace(np.log(0.2), np.log(5.0), 161))
+    factor = np.array(
+        [
+            grid[
+                np.argmax(
+                    [residual_logpdf(left[:, a], f * scales[:, a], p.dof).sum() for f in grid]
+                )
+            ]
+            for a, p in enumerate(model.axes)
+        ],
+        np.float32,
+    )
     return ResidualModel(
         base=model,
         params=jax.device_get(best_params),
