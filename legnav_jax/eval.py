@@ -192,6 +192,7 @@ def _parser() -> argparse.ArgumentParser:
         "own rate, 0.1 s for visual)",
     )
     train.add_measured_model_flags(p)
+    train.add_scenes_flag(p)
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     p.add_argument(
@@ -213,7 +214,15 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-_SIM_FLAGS = ("sim", "noise", "controller", "randomization", "measured_model", "model_mapping")
+_SIM_FLAGS = (
+    "sim",
+    "noise",
+    "controller",
+    "randomization",
+    "measured_model",
+    "model_mapping",
+    "scenes",
+)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

@@ -76,6 +76,8 @@ class TrainConfig:
         project's model (the "measured" robot; ``legnav_jax.robot_model.external``);
         "" for the project's.
       model_mapping: the mapping file (TOML) of ``measured_model``; "" to infer it.
+      scenes: PointNav: a user's scenes instead of the shipped splits (a scene ``.npz``,
+        a ROS map ``.yaml``, a ``.json`` of boxes, or a folder of them); "": the shipped.
       control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
         time limit stays the robot's, in seconds).
       total_steps: environment steps to train for (rounded up to whole iterations).
@@ -99,6 +101,7 @@ class TrainConfig:
     randomization: str = "none"
     measured_model: str = ""
     model_mapping: str = ""
+    scenes: str = ""
     control_dt: float = 1.0
     total_steps: int = 100_000_000
     seed: int = 0
@@ -509,6 +512,7 @@ def _parser() -> argparse.ArgumentParser:
         "advisor's friction, payload and terrain ranges)",
     )
     add_measured_model_flags(p)
+    add_scenes_flag(p)
     p.add_argument("--seed", type=int, default=TrainConfig.seed)
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--print-every", type=int)
@@ -548,6 +552,15 @@ def add_measured_model_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_scenes_flag(p: argparse.ArgumentParser) -> None:
+    """``--scenes PATH``: a user's scenes instead of the shipped splits."""
+    p.add_argument(
+        "--scenes",
+        help="PointNav: your own scenes: a scene .npz, a ROS map_server .yaml (with its "
+        "image), a .json of boxes, or a folder of them (legnav_jax.scenes.user_maps)",
+    )
+
+
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The run config: defaults, then the device preset, then the flags given."""
     backend = jax.default_backend() if args.preset == "auto" else args.preset
@@ -580,6 +593,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "randomization": args.randomization,
         "measured_model": args.measured_model,
         "model_mapping": args.model_mapping,
+        "scenes": args.scenes,
         "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,
     }

@@ -179,6 +179,40 @@ def load_split(
     return build_bank(layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps))
 
 
+def load_user_scenes(
+    path: str | Path,
+    robot: Robot,
+    *,
+    split: str = "val",
+    num_scenes: int | None = None,
+    episodes_per_scene: int | None = None,
+    seed: int = 0,
+) -> tuple[SceneBank, EpisodeSet]:
+    """A user's scenes (:func:`legnav_jax.scenes.user_maps.load`) with episodes for
+    ``robot``, as many per scene (and per goal) as the shipped ``split`` has.
+
+    Raises:
+      ValueError: unusable scenes (named by :mod:`~legnav_jax.scenes.user_maps`), or a
+        scene where no episode can be sampled for the robot.
+    """
+    from legnav_jax.scenes import user_maps
+
+    spec = _spec(split)
+    layouts = user_maps.load(path)
+    if num_scenes is not None:
+        layouts = layouts[:num_scenes]
+    eps = spec.episodes_per_scene if episodes_per_scene is None else episodes_per_scene
+    per_goal = min(spec.episodes_per_goal, eps)
+    try:
+        return build_bank(layouts, robot, eps, seed, episodes_per_goal=per_goal)
+    except (ValueError, RuntimeError) as err:
+        raise ValueError(
+            f"scenes {path}: no reachable episodes for {robot.name} in some scene ({err}); "
+            "give it free space the robot fits through (doorways wider than the robot), or "
+            "remove the scene"
+        ) from err
+
+
 def generate_split(split: str, num_scenes: int | None = None) -> list[Layout]:
     """The layouts of ``split`` generated from its seeds (what ``build`` ships)."""
     spec = _spec(split)

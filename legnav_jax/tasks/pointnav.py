@@ -76,6 +76,10 @@ class PointNavConfig:
       measured_model: dynamic backend only: a user's MJCF of the robot to simulate
         instead of the project's model ("": the project's).
       model_mapping: its mapping file (TOML; "": inferred).
+      scenes: a user's scenes instead of the shipped split's (a scene ``.npz``, a ROS
+        map ``.yaml``, a ``.json`` of boxes or a folder of them:
+        :mod:`legnav_jax.scenes.user_maps`); ``split`` then only sets how many episodes
+        each scene gets ("": the shipped split).
       rewards: reward term scales.
     """
 
@@ -95,6 +99,7 @@ class PointNavConfig:
     randomization: str = "none"
     measured_model: str = ""
     model_mapping: str = ""
+    scenes: str = ""
     rewards: RewardScales = RewardScales()
 
 
@@ -426,6 +431,15 @@ def make_env(
         )
     if (scenes is None) != (episodes is None):
         raise ValueError("pass both scenes and episodes, or neither")
+    if scenes is None and config.scenes:
+        scenes, episodes = dataset.load_user_scenes(
+            config.scenes,
+            robot,
+            split=config.split,
+            num_scenes=config.num_scenes,
+            episodes_per_scene=config.episodes_per_scene,
+            seed=config.scene_seed,
+        )
     if scenes is None:
         scenes, episodes = dataset.load_split(
             config.split,
@@ -461,6 +475,7 @@ def make_for_run(
         randomization=run.randomization,
         measured_model=run.measured_model,
         model_mapping=run.model_mapping,
+        scenes=run.scenes,
         control_dt=run.control_dt,
     )
     return make_env(config)

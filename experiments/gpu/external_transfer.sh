@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Issue "measured data from a robot we did not build", part 4, in resumable one-GPU cells:
+# the lab's robots (MuJoCo Menagerie's A1 and Spot, ../shared/external_robots) logged with
+# Raibert and MPC, analysed blind against the kinematic model, kinematic policies trained
+# with the base (no noise) and with the fitted model, and evaluated in MJX on the lab's
+# robot and on the project's own model.
+#
+#   OUT=$OUT CELLS="logs" bash experiments/gpu/external_transfer.sh
+#   OUT=$OUT CELLS="train:spot:base:0 train:spot:fitted:0" bash experiments/gpu/external_transfer.sh
+#
+# Cells (each fits in one ten-minute device call; commit $OUT/external_transfer/ into
+# experiments/results/external_transfer/ after each, and later cells read the models from
+# there):
+#   logs                     collect ROBOTS x CONTROLLERS on the external models (EPISODES
+#                            x 30 s of piecewise-random commands) and analyse each log
+#                            against the kinematic model with no noise (--base none)
+#   train:ROBOT:NOISE:SEED   train kinematic PointNav for MINUTES with NOISE base (none)
+#                            or fitted (the logs cell's <robot>_raibert/model.json), then
+#                            evaluate on the val split: kinematic, MJX on the project's
+#                            model and MJX on the lab's model (Raibert)
+# A cell whose result JSON already exists under RESULTS is skipped.
+set -uo pipefail
+OUT=${OUT:?set OUT}; CELLS=${CELLS:-logs}
+ROBOTS=${ROBOTS:-a1 spot}; CONTROLLERS=${CONTROLLERS:-raibert mpc}
+EPISODES=${EPISODES:-256}; MINUTES=${MINUTES:-2.5}; EVAL_EPISODES=${EVAL_EPISODES:-220}
+RESULTS=${RESULTS:-experiments/results/external_transfer}
+EXTERNAL=${EXTERNAL:-../shared/external_robots}
+if ls .whl/*.whl > /dev/null 2>&1; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
+  export PYTHONPATH=/tmp/site:$PWD
+fi
+export PYTHONUNBUFFERED=1
+py=${PYTHON:-python3}
+dest=$OUT/external_transfer; mkdir -p "$dest"
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
+model_of() { case $1 in a1) echo "$EXTERNAL/unitree_a1/scene.xml" ;; spot) echo "$EXTERNAL/boston_dynamics_spot/scene.xml" ;; esac; }
+summary=()
+
+for cell in $CELLS; do
+  IFS=: read -r kind robot noise seed <<< "$cell"
+  if [ "$kind" = logs ]; then
+    for r in $ROBOTS; do
+      for c in $CONTROLLERS; do
+        name=${r}_${c}
+        if [ -f "$RESULTS/$name/report.json" ]; then summary+=("$name: done before"); continue; fi
+        start=$(date +%s)
+        $py -m legnav_jax.discrepancy collect --robot "$r" --controller "$c" \
+          --measured-model "$(model_of "$r")" --no-self-collisions --episodes "$EPISODES" \
+          --steps 30 --batch "$EPISODES" --out "$dest/$name.csv" > "$dest/$name.collect.log" 2>&1
+        $py -m legnav_jax.discrepancy analyze "$dest/$name.csv" --base none --out "$dest/$name" \
+          > "$dest/$name.analyze.log" 2>&1
+        summary+=("$name: rc=$? $(( $(date +%s) - start )) s; $(grep -h 'effects\|held-out' "$dest/$name.analyze.log" | tr '\n' ' ')")
+      done
+    done
+  elif [ "$kind" = train ]; then
+    name=${robot}_${noise}_s${seed}
+    if [ -f "$RESULTS/$name/eval_external.json" ]; then summary+=("$name: done before"); continue; fi
+    case $noise in
+      base) noise_arg=none ;;
+      fitted) noise_arg=$RESULTS/${robot}_raibert/model.json
+        [ -f "$noise_arg" ] || { summary+=("$name: no $noise_arg (run the logs cell first)"); continue; } ;;
+      *) summary+=("$name: noise must be base or fitted"); continue ;;
+    esac
+    run=$OUT/runs/$name; mkdir -p "$dest/$name"
+    start=$(date +%s)
+    $py -m legnav_jax.train --robot "$robot" --noise "$noise_arg" --seed "$seed" \
+      --max-minutes "$MINUTES" --run-dir "$run" > "$dest/$name/train.log" 2>&1
+    trained=$(( $(date +%s) - start ))
+    cp "$run/metrics.jsonl" "$dest/$name/" 2>/dev/null
+    $py -m legnav_jax.eval --checkpoint "$run" --sim kinematic --noise none --split val \
+      --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_kinematic.json" \
+      > "$dest/$name/eval.log" 2>&1
+    $py -m legnav_jax.eval --checkpoint "$run" --sim dynamic --controller raibert --split val \
+      --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_ours.json" \
+      >> "$dest/$name/eval.log" 2>&1
+    $py -m legnav_jax.eval --checkpoint "$run" --sim dynamic --controller raibert --split val \
+      --measured-model "$(model_of "$robot")" --num-episodes "$EVAL_EPISODES" --seeds 1 \
+      --out "$dest/$name/eval_external.json" >> "$dest/$name/eval.log" 2>&1
+    summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
+  else
+    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED)")
+  fi
+done
+printf '%s\n' "${summary[@]}" | tee "$dest/summary.txt"
