@@ -71,7 +71,11 @@ def test_mapping_names_orders_and_measures_the_legs(robot):
     trunk = mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY)
     parts = robot_model.robot_collision_geoms(compiled, trunk)
     wall_bit = compiled.geom_conaffinity[walls[0]]
-    assert (compiled.geom_contype[parts] & wall_bit).all()
+    boxable = np.isin(compiled.geom_type[parts], robot_model.MJX_BOX_COLLIDERS)
+    assert (compiled.geom_contype[parts[boxable]] & wall_bit).all()
+    # MJX has no cylinder-box collision: A1's hip cylinders are left out of the walls'.
+    assert not (compiled.geom_contype[parts[~boxable]] & wall_bit).any()
+    assert (~boxable).sum() == {"a1": 7, "spot": 0}[robot]  # trunk 2, hips 5
     floor = robot_model.geom_ids(compiled, (robot_model.FLOOR_GEOM,))
     assert not (compiled.geom_contype[floor] & wall_bit).any()
 

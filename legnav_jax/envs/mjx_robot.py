@@ -300,6 +300,15 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
     feet = robot_model.geom_ids(mj_model, robot_model.FOOT_GEOMS)
     trunk = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, robot_model.TRUNK_BODY)
     parts = robot_model.robot_collision_geoms(mj_model, trunk)
+    if config.terrain_cells:
+        # MJX has no height-field collision for cylinders and ellipsoids (a measured
+        # model's hip cylinders): they stop colliding at all on rough ground; nor
+        # contact margins against a height field (Menagerie's A1 has 1 mm): none there.
+        odd = parts[~np.isin(mj_model.geom_type[parts], robot_model.MJX_BOX_COLLIDERS)]
+        mj_model.geom_contype[odd] = 0
+        mj_model.geom_conaffinity[odd] = 0
+        mj_model.geom_margin[parts] = 0.0
+        mj_model.geom_gap[parts] = 0.0
     if not config.self_collisions:
         mj_model.geom_conaffinity[parts] = 0  # parts then meet only what has conaffinity
     feet_touch = (mj_model.geom_contype[feet] & mj_model.geom_conaffinity[floor]) | (

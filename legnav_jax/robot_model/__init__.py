@@ -77,6 +77,19 @@ def geom_ids(mj_model: mujoco.MjModel, names: tuple[str, ...]) -> np.ndarray:
     return np.asarray(ids, np.int32)
 
 
+MJX_BOX_COLLIDERS = tuple(
+    int(t)
+    for t in (
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        mujoco.mjtGeom.mjGEOM_BOX,
+        mujoco.mjtGeom.mjGEOM_MESH,
+    )
+)
+"""Geom types that MJX collides with a box (a wall slot) and with a height field; it has
+no cylinder-box, ellipsoid-box or cylinder-hfield collision."""
+
+
 def robot_collision_geoms(mj_model: mujoco.MjModel, trunk: int) -> np.ndarray:
     """[n] int32 ids of the colliding geoms (contype or conaffinity set) of the trunk's
     subtree: the robot's parts that walls can touch."""

@@ -28,7 +28,10 @@ MJX backend, the controllers and the task code run on it unchanged:
 * **Scene parts are added**: the floor plane is renamed ``floor`` (or one is added), the
   wall slots are copied from the project's model of the same robot (so scenes load into
   either alike) and collide with the robot's geoms through a contype bit that the model
-  does not use; keyframes and the model's own sensors go (their layout no longer holds).
+  does not use (its cylinders and ellipsoids excepted: MJX has no box collision for
+  them, so walls cannot touch them; and with elliptic cones, where MJX has no frictionless
+  contact, the walls get a friction of :data:`WALL_FRICTION`); keyframes and the model's
+  own sensors go (their layout no longer holds).
 
 The standing pose is the model's keyframe (``home`` or the only one), per joint kind,
 unless the mapping gives ``standing_joints``.
@@ -53,6 +56,9 @@ AXIS_TOLERANCE = 0.05
 """Largest off-axis component of a unit joint axis that still counts as along the axis."""
 BODY_OF_JOINT = {"abduction": "hip", "hip": "thigh", "knee": "calf"}
 """The project's name (after the leg's) of the body each joint kind moves."""
+WALL_FRICTION = 0.01
+"""Sliding friction of the walls of a model with elliptic friction cones, where MJX has no
+frictionless contact (the project's walls are condim 1, frictionless)."""
 MAPPING_KEYS = ("trunk", "legs", "feet", "standing_joints", "torque_limit", "floor")
 
 
@@ -597,12 +603,17 @@ def load(path: str | Path, robot: str, mapping: str | Path | None = None) -> Ext
     renamed_bodies = {body_names.get(b, b) for b in robot_bodies}
     for geom in spec.geoms:
         if geom.parent.name in renamed_bodies and (geom.contype or geom.conaffinity):
-            geom.contype = geom.contype | wall_bit
+            if int(geom.type) in robot_model.MJX_BOX_COLLIDERS:
+                geom.contype = geom.contype | wall_bit
     if not found.floor:
         spec.worldbody.add_geom(
             name=robot_model.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05]
         )
+    elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     for k, wall in enumerate(_project_walls(robot)):
+        if elliptic and wall["condim"] == 1:
+            # MJX has no frictionless (condim 1) contact with elliptic cones: nearly so.
+            wall["condim"], wall["friction"] = 3, np.array([WALL_FRICTION, 0.0, 0.0])
         spec.worldbody.add_geom(
             name=f"{robot_model.WALL_GEOM_PREFIX}{k}",
             type=mujoco.mjtGeom.mjGEOM_BOX,

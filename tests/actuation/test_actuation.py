@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from legnav_jax import actuation
+from legnav_jax.actuation import residual
 
 DEG = math.pi / 180
 
@@ -69,12 +70,33 @@ def test_every_registered_kind_loads_back_from_its_json(tmp_path):
         wz=actuation.AxisParams(alpha=0.5, dof=4.0, coupling=(0.1, 0.0, 0.0)),
         dt=0.5,
     )
-    models = {"gaussian": actuation.PRESETS["decoupled"], "extended_actuation": extended}
+    mlp = residual.ResidualMLP((4,))
+    params = mlp.init(jax.random.key(1), jnp.ones(residual.NUM_FEATURES))["params"]
+    params = jax.tree.map(lambda a: a + 0.01, params)  # nonzero output layers
+    learned = residual.ResidualModel(
+        base=extended,
+        params=params,
+        feature_scale=np.linspace(0.5, 2.0, residual.NUM_FEATURES).astype(np.float32),
+        noise_factor=np.array([0.9, 1.0, 1.1], np.float32),
+        hidden=(4,),
+    )
+    models = {
+        "gaussian": actuation.PRESETS["decoupled"],
+        "extended_actuation": extended,
+        "residual_mlp": learned,
+    }
     assert set(models) == set(actuation.KINDS)
     for kind, model in models.items():
         path = tmp_path / f"{kind}.json"
         path.write_text(json.dumps(model.to_dict()))
-        assert actuation.load(path) == model
+        loaded = actuation.load(path)
+        if kind == "residual_mlp":  # arrays inside: compared by what they hold
+            assert loaded.to_dict() == model.to_dict()
+            state, v = loaded.apply(loaded.init(), jnp.array([0.3, 0.0, 0.1]), jax.random.key(0))
+            _, v_model = model.apply(model.init(), jnp.array([0.3, 0.0, 0.1]), jax.random.key(0))
+            np.testing.assert_allclose(v, v_model, rtol=1e-6)
+        else:
+            assert loaded == model
     # A discrepancy report holds its model under "extended_model".
     report = tmp_path / "report.json"
     report.write_text(json.dumps({"effects": [], "extended_model": extended.to_dict()}))

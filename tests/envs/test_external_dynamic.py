@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from legnav_jax import robot_model, robots, train
 from legnav_jax.discrepancy import __main__ as discrepancy_cli
@@ -49,13 +50,28 @@ def test_raibert_stands_and_walks_the_external_robots(robot):
     assert np.abs(walking[:, 1]).max() < 0.05
 
 
+@pytest.mark.parametrize("robot", ["a1", "spot"])
+@pytest.mark.parametrize("terrain_cells", [0, 8])
+def test_mjx_takes_the_external_models_among_walls_and_on_rough_ground(robot, terrain_cells):
+    """Every robot-wall and robot-floor pair has an MJX collision function and every
+    contact a supported cone (Menagerie's A1 has hip cylinders and elliptic cones)."""
+    config = dynamic.DynamicConfig(
+        walls=True, model_file=str(MODELS[robot]), terrain_cells=terrain_cells
+    )
+    backend = dynamic.make(robot, "raibert", config)
+    params = backend.default_params()
+    data = mjx.make_data(params.physics.model)  # raises on an unsupported pair or cone
+    assert data.qpos.shape == (19,)
+
+
 def test_wall_slots_collide_with_the_external_robots_body():
-    model = external.load(A1, "a1").spec.copy().compile()
+    spec = external.load(A1, "a1").spec
+    spec.geom("wall0").pos = [0.2, 0.0, 0.8]  # through the trunk's front (placed before
+    model = spec.compile()  # compiling: C MuJoCo's broadphase keeps static geoms' boxes)
     data = mujoco.MjData(model)
     mujoco.mj_resetData(model, data)
-    data.qpos[2] = 0.3
+    data.qpos[2] = 0.8
     wall = robot_model.wall_geom_ids(model)[0]
-    model.geom_pos[wall] = [0.2, 0.0, 0.3]  # through the trunk's front
     mujoco.mj_forward(model, data)
     touching = {
         int(g)
