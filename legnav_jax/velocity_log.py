@@ -2,8 +2,10 @@
 
 One row per control step: ``episode, t, cmd_vx, cmd_vy, cmd_wz, vx, vy, wz`` (body-frame
 command over [t, t + dt) and the measured mean body velocity over the same interval; m/s
-and rad/s). Extra columns are ignored. Rows of one episode are consecutive and in time
-order. Error messages name CSV lines (the header is line 1).
+and rad/s). Extra numeric columns (conditions such as ``payload_kg`` or ``terrain``) are
+kept in :attr:`Log.extras`, for the analysis to test the robot's response against;
+non-numeric ones are ignored. Rows of one episode are consecutive and in time order.
+Error messages name CSV lines (the header is line 1).
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ class Log:
       vel: [E, T, 3] measured (vx, vy, wz); zero past an episode's end.
       mask: [E, T] bool, True on real steps.
       lines: [E, T] CSV line of each step (0 on padding).
+      extras: the log's extra numeric columns, name -> [E, T] (0 on padding).
     """
 
     episodes: tuple[str, ...]
@@ -70,6 +73,7 @@ class Log:
     vel: np.ndarray
     mask: np.ndarray
     lines: np.ndarray
+    extras: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -85,6 +89,7 @@ class Log:
             self.vel[index],
             self.mask[index],
             self.lines[index],
+            {k: v[index] for k, v in self.extras.items()},
         )
 
 
@@ -135,7 +140,8 @@ def read_log(path: str | Path) -> Log:
                 f"(found {', '.join(header) or 'no header'})"
             )
         reader.fieldnames = header
-        ids, values, bad = [], [], []
+        others = [h for h in header if h not in COLUMNS]
+        ids, values, bad, extra_values = [], [], [], {h: [] for h in others}
         for n, row in enumerate(reader, start=2):
             ids.append((row["episode"] or "").strip())
             try:
@@ -144,6 +150,11 @@ def read_log(path: str | Path) -> Log:
                 values.append([math.nan] * (len(COLUMNS) - 1))
             if not ids[-1] or not all(math.isfinite(v) for v in values[-1]):
                 bad.append(n)
+            for h in others:
+                try:
+                    extra_values[h].append(float(row[h]))
+                except (TypeError, ValueError):
+                    extra_values[h].append(math.nan)
     if bad:
         raise ValueError(
             f"log {path}: empty, non-numeric or NaN/inf values at {_lines(np.array(bad))}; "
@@ -199,10 +210,15 @@ def read_log(path: str | Path) -> Log:
     shape = (len(order), horizon)
     cmd, vel = np.zeros(shape + (3,)), np.zeros(shape + (3,))
     mask, lines = np.zeros(shape, bool), np.zeros(shape, np.int64)
+    # Extra columns that are numbers on every row; others (names, notes) are ignored.
+    numeric = {h: np.asarray(v) for h, v in extra_values.items() if np.isfinite(v).all()}
+    extras = {h: np.zeros(shape) for h in numeric}
     for i, (a, b) in enumerate(bounds):
         cmd[i, : b - a], vel[i, : b - a] = data[a:b, 1:4], data[a:b, 4:7]
         mask[i, : b - a], lines[i, : b - a] = True, all_lines[a:b]
-    return Log(tuple(order), dt, cmd, vel, mask, lines)
+        for h, column in numeric.items():
+            extras[h][i, : b - a] = column[a:b]
+    return Log(tuple(order), dt, cmd, vel, mask, lines, extras)
 
 
 def log_from_arrays(
@@ -211,6 +227,7 @@ def log_from_arrays(
     dt: float,
     mask: np.ndarray | None = None,
     episodes: list[str] | None = None,
+    extras: dict[str, np.ndarray] | None = None,
 ) -> Log:
     """A checked :class:`Log` from (command, achieved velocity) sequences, without a file.
 
@@ -223,6 +240,7 @@ def log_from_arrays(
       mask: optional [B, T] bool, True on real steps; each episode's steps must come first
         (episodes may end early, not pause).
       episodes: optional [B] episode ids (default "0".."B-1").
+      extras: optional condition columns, name -> [B, T] (see :attr:`Log.extras`).
 
     Raises:
       ValueError: wrong shapes, dt <= 0, a gap in a mask, an episode shorter than
@@ -258,8 +276,18 @@ def log_from_arrays(
     lines = np.zeros(mask.shape, np.int64)
     lines[mask] = flat + 1  # the CSV line write_log gives the step
     zero = ~mask[..., None]
+    extras = {k: np.where(mask, np.asarray(v, np.float64), 0.0) for k, v in (extras or {}).items()}
+    bad_extra = [k for k, v in extras.items() if v.shape != mask.shape or not np.isfinite(v).all()]
+    if bad_extra:
+        raise ValueError(f"extra columns {bad_extra} must be finite and [B, T] like the mask")
     return Log(
-        tuple(episodes), float(dt), np.where(zero, 0.0, cmd), np.where(zero, 0.0, vel), mask, lines
+        tuple(episodes),
+        float(dt),
+        np.where(zero, 0.0, cmd),
+        np.where(zero, 0.0, vel),
+        mask,
+        lines,
+        extras,
     )
 
 
@@ -270,18 +298,21 @@ def write_log(
     dt: float,
     mask: np.ndarray | None = None,
     episodes: list[str] | None = None,
+    extras: dict[str, np.ndarray] | None = None,
 ) -> Path:
     """Writes (command, achieved velocity) sequences as a measured-log CSV, atomically.
 
-    Arguments and checks as :func:`log_from_arrays`; returns the path written.
+    Arguments and checks as :func:`log_from_arrays` (extra columns after the standard
+    ones, by name); returns the path written.
     """
-    log = log_from_arrays(cmd, vel, dt, mask, episodes)
+    log = log_from_arrays(cmd, vel, dt, mask, episodes, extras)
+    names = sorted(log.extras)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     with os.fdopen(fd, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(COLUMNS)
+        w.writerow([*COLUMNS, *names])
         for e, name in enumerate(log.episodes):
             for t in np.flatnonzero(log.mask[e]):
                 w.writerow(
@@ -290,6 +321,7 @@ def write_log(
                         f"{t * log.dt:.6g}",
                         *(f"{x:.6g}" for x in log.cmd[e, t]),
                         *(f"{x:.6g}" for x in log.vel[e, t]),
+                        *(f"{log.extras[k][e, t]:.6g}" for k in names),
                     ]
                 )
     os.replace(tmp, path)

@@ -258,6 +258,13 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
             ),
             "",
         ]
+        for t in s.get("conditions", []):
+            lo, hi = t["range"]
+            lines.append(
+                f"Condition: the {t['axis']} gain depends on column `{t['test'][8:]}`: "
+                f"{_fmt(t['gain_start'])} at {_fmt(lo)}, {_fmt(t['gain_end'])} at {_fmt(hi)} "
+                "(the fitted model holds the log's mean condition)."
+            )
         for t in s["drift"]:
             lines.append(
                 f"Drift: the {t['axis']} gain changes over the log, from "
@@ -276,7 +283,8 @@ def report_markdown(report: dict[str, Any], plots: list[str]) -> str:
             )
         else:
             lines.append(
-                "\nNo structure left beyond drift: the residuals are white and unpredictable."
+                "\nNo structure left beyond drift and conditions: the residuals are white "
+                "and unpredictable."
             )
     if "measurement" in report:
         m = report["measurement"]

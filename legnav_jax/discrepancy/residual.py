@@ -12,6 +12,9 @@ a learned residual model fitted with optax when structure is left.
   day of logging): the residual regressed on command x the episode's position in the
   log (file order, 0 first, 1 last), t-tested; reported as the gain at the start and at
   the end.
+* **Conditions** (:func:`conditions`): the same against every extra numeric column the
+  log has (payload, terrain roughness, battery voltage): a gain that depends on it,
+  reported as the gain at its lowest and highest value.
 
 When a test is significant (Holm over all of them), :func:`fit_residual` fits
 :class:`~legnav_jax.actuation.residual.ResidualModel` on the training episodes (adamw,
@@ -139,34 +142,57 @@ def predictability(model: ExtendedModel, log: Log) -> list[dict[str, Any]]:
     return out
 
 
-def drift(model: ExtendedModel, log: Log) -> list[dict[str, Any]]:
-    """Per axis: the gain's change over the log (residual on command x log position)."""
+def _gain_trend(
+    model: ExtendedModel, log: Log, covariate: np.ndarray, test: str
+) -> list[dict[str, Any]]:
+    """Per axis: does the axis's gain change with ``covariate`` [E, T]? The residual
+    regressed on command x (covariate - its mean), weighted by the noise scale, t-tested;
+    the gain at the covariate's lowest and highest values."""
     r, s = standardised(model, log)
-    position = np.linspace(0.0, 1.0, len(log.episodes))[:, None] * np.ones(log.mask.shape)
+    cov = covariate[log.mask]
+    centre, low, high = float(cov.mean()), float(cov.min()), float(cov.max())
     out = []
     for a, (axis, p) in enumerate(zip(AXES, model.axes, strict=True)):
         w = 1.0 / s[..., a][log.mask]
         c = log.cmd[..., a][log.mask]
-        tau = position[log.mask] - 0.5
         y = r[..., a][log.mask]
-        design = np.column_stack([np.ones_like(c), c, c * tau]) * w[:, None]
-        coef, res, *_ = np.linalg.lstsq(design, y * w, rcond=None)
+        design = np.column_stack([np.ones_like(c), c, c * (cov - centre)]) * w[:, None]
+        coef, *_ = np.linalg.lstsq(design, y * w, rcond=None)
         dof = len(y) - 3
         sigma2 = float(np.sum((y * w - design @ coef) ** 2)) / max(dof, 1)
-        cov = sigma2 * np.linalg.pinv(design.T @ design)
-        t = float(coef[2] / math.sqrt(max(cov[2, 2], 1e-300)))
+        var = float((sigma2 * np.linalg.pinv(design.T @ design))[2, 2])
+        t = float(coef[2] / math.sqrt(var)) if var > 0 else 0.0
         gain = p.gain + coef[1]
         out.append(
             {
-                "test": "drift",
+                "test": test,
                 "axis": axis,
                 "statistic": t,
                 "df": dof,
-                "p_value": float(2 * stats.t.sf(abs(t), dof)),
-                "gain_start": float(gain - 0.5 * coef[2]),
-                "gain_end": float(gain + 0.5 * coef[2]),
+                "p_value": float(2 * stats.t.sf(abs(t), dof)) if var > 0 else 1.0,
+                "gain_per_unit": float(coef[2]),
+                "gain_start": float(gain + coef[2] * (low - centre)),
+                "gain_end": float(gain + coef[2] * (high - centre)),
+                "range": [low, high],
             }
         )
+    return out
+
+
+def drift(model: ExtendedModel, log: Log) -> list[dict[str, Any]]:
+    """Per axis: the gain's change over the log (each episode's position in the file,
+    0 first, 1 last): ``gain_start`` / ``gain_end`` at its first and last episode."""
+    position = np.linspace(0.0, 1.0, len(log.episodes))[:, None] * np.ones(log.mask.shape)
+    return _gain_trend(model, log, position, "drift")
+
+
+def conditions(model: ExtendedModel, log: Log) -> list[dict[str, Any]]:
+    """Per extra column of the log that varies (payload, terrain, battery...) and axis:
+    the gain's change with it, ``gain_start`` / ``gain_end`` at its lowest and highest."""
+    out = []
+    for name, column in sorted(log.extras.items()):
+        if np.ptp(column[log.mask]) > 0:
+            out += _gain_trend(model, log, column, f"gain vs {name}")
     return out
 
 
@@ -307,15 +333,22 @@ def structure(
     """
     from legnav_jax.discrepancy.diagnose import holm
 
-    tests = whiteness(model, log) + predictability(model, log) + drift(model, log)
+    tests = (
+        whiteness(model, log)
+        + predictability(model, log)
+        + drift(model, log)
+        + conditions(model, log)
+    )
     adjusted = holm(np.array([t["p_value"] for t in tests]))
     for t, p in zip(tests, adjusted, strict=True):
         t["p_holm"] = float(p)
         t["significant"] = bool(p < alpha)
-    left = any(t["significant"] for t in tests if t["test"] != "drift")
+    trends = ("drift",) + tuple(t["test"] for t in tests if t["test"].startswith("gain vs "))
+    left = any(t["significant"] for t in tests if t["test"] not in trends)
     return {
         "tests": tests,
         "structure_left": left,
         "drift": [t for t in tests if t["test"] == "drift" and t["significant"]],
+        "conditions": [t for t in tests if t["test"].startswith("gain vs ") and t["significant"]],
         "residual_model": fit_residual(model, log, config) if left else None,
     }

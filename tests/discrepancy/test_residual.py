@@ -120,3 +120,23 @@ def test_a_malformed_residual_model_is_refused(history, tmp_path):
     bad.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="shapes"):
         actuation.load(bad)
+
+
+def test_a_gain_that_depends_on_a_logged_condition_is_found_through_the_csv(tmp_path):
+    """A payload column (0-6 kg per episode, as the seed's range) and a forward gain that
+    falls 4% per kg: found as a condition, with its gain at the lightest and heaviest."""
+    from legnav_jax.velocity_log import read_log, write_log
+
+    cmd, vel, _ = synth(BASE, [], EPISODES, STEPS, seed=4)
+    payload = np.random.default_rng(4).uniform(0.0, 6.0, EPISODES)[:, None] * np.ones((1, STEPS))
+    vel[..., 0] -= 0.04 * payload * cmd[..., 0]
+    path = write_log(tmp_path / "log.csv", cmd, vel, 1.0, extras={"payload_kg": payload})
+    log = read_log(path)
+    np.testing.assert_allclose(log.extras["payload_kg"], payload, atol=1e-5)
+    a = analyze(log, BASE)
+    (found,) = a.structure["conditions"]
+    assert found["test"] == "gain vs payload_kg" and found["axis"] == "vx"
+    assert found["gain_per_unit"] == pytest.approx(-0.04, abs=0.01)
+    lo, hi = found["range"]
+    assert found["gain_start"] - found["gain_end"] == pytest.approx(0.04 * (hi - lo), abs=0.05)
+    assert not a.structure["drift"]
