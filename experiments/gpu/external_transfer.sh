@@ -25,12 +25,13 @@ ROBOTS=${ROBOTS:-a1 spot}; CONTROLLERS=${CONTROLLERS:-raibert mpc}
 EPISODES=${EPISODES:-256}; MINUTES=${MINUTES:-2.5}; EVAL_EPISODES=${EVAL_EPISODES:-220}
 RESULTS=${RESULTS:-experiments/results/external_transfer}
 EXTERNAL=${EXTERNAL:-../shared/external_robots}
-if ls .whl/*.whl > /dev/null 2>&1; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
+py=${PYTHON:-python3}
+# The device image has no MuJoCo: install the carried wheels (carry: [".whl"]).
+if ! $py -c "import mujoco.mjx" 2> /dev/null && ls .whl/*.whl > /dev/null 2>&1; then
+  $py -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
   export PYTHONPATH=/tmp/site:$PWD
 fi
 export PYTHONUNBUFFERED=1
-py=${PYTHON:-python3}
 dest=$OUT/external_transfer; mkdir -p "$dest"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 model_of() { case $1 in a1) echo "$EXTERNAL/unitree_a1/scene.xml" ;; spot) echo "$EXTERNAL/boston_dynamics_spot/scene.xml" ;; esac; }
