@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from legnav_jax import train
+from legnav_jax import episode_plot, train
 from legnav_jax.agents import acting, checkpoint, policy, ppo
 from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.planners import registry as planner_registry
@@ -207,6 +207,13 @@ def _parser() -> argparse.ArgumentParser:
         help="take the policy's mean action instead of sampling",
     )
     p.add_argument(
+        "--gallery",
+        type=int,
+        default=0,
+        help="draw the N worst episodes of seed 0 (top-down: map, geodesic path, "
+        "trajectory, collisions) into <report stem>_gallery/",
+    )
+    p.add_argument(
         "--out",
         help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json; --planner: "
         "runs/eval_<planner>_<robot>_<split>_<sim>_<noise>.json)",
@@ -225,10 +232,20 @@ _SIM_FLAGS = (
 )
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Evaluates the checkpoint or planner the arguments name; returns the JSON report."""
-    if args.seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """What the arguments name: the config, the env and its params, the agent."""
+
+    config: train.TrainConfig
+    trained: train.TrainConfig | None
+    env: Any
+    env_params: Any
+    agent: policy.Agent
+    iteration: int | None
+
+
+def setup(args: argparse.Namespace) -> Setup:
+    """The env and agent of ``--checkpoint`` or ``--planner`` with the sim overrides."""
     overrides = {k: getattr(args, k) for k in _SIM_FLAGS if getattr(args, k)}
     if args.control_dt is not None:
         overrides["control_dt"] = args.control_dt
@@ -248,7 +265,24 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     else:
         agent, meta = restore_policy(args.checkpoint, args.iteration, config, env, env_params)
         iteration = meta["iteration"]
+    return Setup(config, trained, env, env_params, agent, iteration)
 
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Evaluates the checkpoint or planner the arguments name; returns the JSON report.
+    With ``--gallery N``, the N worst episodes of seed 0 are drawn into
+    ``<report stem>_gallery/`` beside the report."""
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    s = setup(args)
+    config, trained, env, env_params, agent, iteration = (
+        s.config,
+        s.trained,
+        s.env,
+        s.env_params,
+        s.agent,
+        s.iteration,
+    )
     evaluate = make_evaluator(env, agent, args.deterministic)
     episodes = episode_subset(env.num_episodes(env_params), args.num_episodes)
     per_seed = []
@@ -273,6 +307,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "deterministic": args.deterministic,
         "metrics": summary,
     }
+    if args.gallery:
+        out = Path(args.out) if args.out else default_out(args, report)
+        folder = out.with_name(out.stem + "_gallery")
+        paths = episode_plot.write_gallery(
+            env,
+            env_params,
+            agent,
+            per_seed[0],
+            np.asarray(episodes),
+            args.gallery,
+            folder,
+            deterministic=args.deterministic,
+        )
+        report["gallery"] = [str(p) for p in paths]
     return report
 
 

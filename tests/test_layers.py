@@ -39,8 +39,10 @@ FLOORS = {
     # Command lines.
     "train": 6,
     "tracking": 6,
+    "episode_plot": 6,
     "eval": 7,
     "rma": 8,
+    "render": 8,
     "bench": 9,
 }
 """Floor of every top-level module or package of ``legnav_jax`` (higher imports lower)."""

@@ -185,3 +185,36 @@ def evaluate(
         return jnp.where(mask, last, recorded)
 
     return jax.tree_util.tree_map(fill, carry.actor.env_state.metrics, carry.result)
+
+
+def trace(
+    env: EvalEnv,
+    env_params: Any,
+    act: Act,
+    policy: PolicyCarry,
+    episodes: jax.Array,
+    key: jax.Array,
+    record: Any,
+    deterministic: bool = False,
+) -> tuple[Any, jax.Array]:
+    """Runs ``episodes`` as :func:`evaluate` does (same resets and keys) for the env's
+    whole step limit and records ``record(state)`` (a pytree of [E, ...] leaves) at the
+    start and after every step.
+
+    Returns:
+      (records with [T + 1, E, ...] leaves, running [T + 1, E] bool: the episode had not
+      ended before that record; T = ``env.max_steps``).
+    """
+    carry, step_key = start_episodes(env, env_params, policy, episodes, key)
+    keys = jax.random.split(step_key, env.max_steps)
+    first = record(carry.actor.env_state)
+
+    def body(carry: EvalCarry, k: jax.Array):
+        running = ~carry.finished
+        carry = episode_step(env, env_params, act, deterministic, carry, k)
+        return carry, (record(carry.actor.env_state), running)
+
+    _, (records, running) = jax.lax.scan(body, carry, keys)
+    stack = lambda a, b: jnp.concatenate([a[None], b], 0)  # noqa: E731
+    start = jnp.ones((1,) + running.shape[1:], bool)
+    return jax.tree_util.tree_map(stack, first, records), jnp.concatenate([start, running], 0)
