@@ -228,6 +228,7 @@ _SIM_FLAGS = (
     "randomization",
     "measured_model",
     "model_mapping",
+    "self_collisions",
     "scenes",
 )
 
@@ -246,7 +247,7 @@ class Setup:
 
 def setup(args: argparse.Namespace) -> Setup:
     """The env and agent of ``--checkpoint`` or ``--planner`` with the sim overrides."""
-    overrides = {k: getattr(args, k) for k in _SIM_FLAGS if getattr(args, k)}
+    overrides = {k: getattr(args, k) for k in _SIM_FLAGS if getattr(args, k) is not None}
     if args.control_dt is not None:
         overrides["control_dt"] = args.control_dt
     elif args.planner:

@@ -76,6 +76,8 @@ class TrainConfig:
         project's model (the "measured" robot; ``legnav_jax.robot_model.external``);
         "" for the project's.
       model_mapping: the mapping file (TOML) of ``measured_model``; "" to infer it.
+      self_collisions: dynamic backend: False keeps a measured model's parts from
+        colliding with each other (the project's models have none).
       scenes: PointNav: a user's scenes instead of the shipped splits (a scene ``.npz``,
         a ROS map ``.yaml``, a ``.json`` of boxes, or a folder of them); "": the shipped.
       control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
@@ -101,6 +103,7 @@ class TrainConfig:
     randomization: str = "none"
     measured_model: str = ""
     model_mapping: str = ""
+    self_collisions: bool = True
     scenes: str = ""
     control_dt: float = 1.0
     total_steps: int = 100_000_000
@@ -550,6 +553,13 @@ def add_measured_model_flags(p: argparse.ArgumentParser) -> None:
         help="--measured-model: a TOML naming the trunk, legs' joints, feet, standing "
         "pose or torque limits where inference cannot",
     )
+    p.add_argument(
+        "--no-self-collisions",
+        dest="self_collisions",
+        action="store_false",
+        default=None,
+        help="--measured-model: its parts never collide with each other (faster in MJX)",
+    )
 
 
 def add_scenes_flag(p: argparse.ArgumentParser) -> None:
@@ -593,6 +603,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "randomization": args.randomization,
         "measured_model": args.measured_model,
         "model_mapping": args.model_mapping,
+        "self_collisions": args.self_collisions,
         "scenes": args.scenes,
         "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,

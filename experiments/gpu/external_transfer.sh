@@ -75,7 +75,8 @@ for cell in $CELLS; do
       --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_ours.json" \
       >> "$dest/$name/eval.log" 2>&1
     $py -m legnav_jax.eval --checkpoint "$run" --sim dynamic --controller raibert --split val \
-      --measured-model "$(model_of "$robot")" --num-episodes "$EVAL_EPISODES" --seeds 1 \
+      --measured-model "$(model_of "$robot")" --no-self-collisions \
+      --num-episodes "$EVAL_EPISODES" --seeds 1 \
       --out "$dest/$name/eval_external.json" >> "$dest/$name/eval.log" 2>&1
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
   else

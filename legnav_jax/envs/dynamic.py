@@ -430,6 +430,7 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, 
         nav_dt=options.control_dt,
         model_file=options.measured_model or None,
         model_mapping=options.model_mapping or None,
+        self_collisions=options.self_collisions,
     )
     if randomization.rough:
         config = dataclasses.replace(

@@ -136,3 +136,5 @@ class MotionOptions(Protocol):
     """Dynamic backend: a user's MJCF of the robot instead of the project's ("": none)."""
     model_mapping: str
     """Dynamic backend: the mapping file of ``measured_model`` ("": inferred)."""
+    self_collisions: bool
+    """Dynamic backend: False keeps the robot's parts from colliding with each other."""

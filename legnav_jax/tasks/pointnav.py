@@ -76,6 +76,8 @@ class PointNavConfig:
       measured_model: dynamic backend only: a user's MJCF of the robot to simulate
         instead of the project's model ("": the project's).
       model_mapping: its mapping file (TOML; "": inferred).
+      self_collisions: dynamic backend only: False keeps the robot's parts from
+        colliding with each other.
       scenes: a user's scenes instead of the shipped split's (a scene ``.npz``, a ROS
         map ``.yaml``, a ``.json`` of boxes or a folder of them:
         :mod:`legnav_jax.scenes.user_maps`); ``split`` then only sets how many episodes
@@ -99,6 +101,7 @@ class PointNavConfig:
     randomization: str = "none"
     measured_model: str = ""
     model_mapping: str = ""
+    self_collisions: bool = True
     scenes: str = ""
     rewards: RewardScales = RewardScales()
 
@@ -475,6 +478,7 @@ def make_for_run(
         randomization=run.randomization,
         measured_model=run.measured_model,
         model_mapping=run.model_mapping,
+        self_collisions=run.self_collisions,
         scenes=run.scenes,
         control_dt=run.control_dt,
     )

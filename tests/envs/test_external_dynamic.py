@@ -91,7 +91,19 @@ def test_measured_model_flags_reach_the_configs(tmp_path):
         ["--robot", "a1", "--sim", "dynamic", "--measured-model", str(A1), "--preset", "none"]
     )
     config = train.config_from_args(train_args)
-    assert config.measured_model == str(A1)
+    assert config.measured_model == str(A1) and config.self_collisions
+    quick = train._parser().parse_args(
+        [
+            "--sim",
+            "dynamic",
+            "--measured-model",
+            str(A1),
+            "--no-self-collisions",
+            "--preset",
+            "none",
+        ]
+    )
+    assert train.config_from_args(quick).self_collisions is False
     assert train.config_from_dict(config.to_dict()) == config
 
 
