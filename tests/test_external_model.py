@@ -3,6 +3,7 @@ the project's layout: the same robot afterwards, in the project's order and name
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import mujoco
@@ -12,13 +13,21 @@ import pytest
 from legnav_jax import robot_model
 from legnav_jax.robot_model import external
 
-EXTERNAL = Path(__file__).resolve().parents[2] / "shared" / "external_robots"
+# The lab's models live outside the project (../shared/external_robots beside the repo, or
+# wherever LEGNAV_EXTERNAL_ROBOTS points); the tests skip, saying so, where they are absent.
+EXTERNAL = Path(
+    os.environ.get(
+        "LEGNAV_EXTERNAL_ROBOTS", Path(__file__).resolve().parents[2] / "shared" / "external_robots"
+    )
+)
 A1 = EXTERNAL / "unitree_a1" / "scene.xml"
 SPOT = EXTERNAL / "boston_dynamics_spot" / "scene.xml"
 # Leg k of the converted model is leg ORDER[k] of the file (A1: FR FL RR RL; Spot: fl fr hl hr).
 CASES = {"a1": (A1, (0, 1, 2, 3)), "spot": (SPOT, (1, 0, 3, 2))}
 
-pytestmark = pytest.mark.skipif(not A1.exists(), reason="../shared/external_robots is absent")
+pytestmark = pytest.mark.skipif(
+    not A1.exists(), reason=f"{EXTERNAL} is absent (set LEGNAV_EXTERNAL_ROBOTS)"
+)
 
 
 def _joint_index(order):

@@ -4,6 +4,7 @@ the project's A1, stands and walks the lab's A1; the flags that ask for it reach
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -18,10 +19,16 @@ from legnav_jax.envs import command_rollout, dynamic, kinematic
 from legnav_jax.robot_model import external
 from legnav_jax.tasks.pointnav import PointNavConfig
 
-EXTERNAL = Path(__file__).resolve().parents[3] / "shared" / "external_robots"
+EXTERNAL = Path(
+    os.environ.get(
+        "LEGNAV_EXTERNAL_ROBOTS", Path(__file__).resolve().parents[3] / "shared" / "external_robots"
+    )
+)
 A1 = EXTERNAL / "unitree_a1" / "scene.xml"
 MODELS = {"a1": A1, "spot": EXTERNAL / "boston_dynamics_spot" / "scene.xml"}
-pytestmark = pytest.mark.skipif(not A1.exists(), reason="../shared/external_robots is absent")
+pytestmark = pytest.mark.skipif(
+    not A1.exists(), reason=f"{EXTERNAL} is absent (set LEGNAV_EXTERNAL_ROBOTS)"
+)
 
 
 @pytest.mark.slow
