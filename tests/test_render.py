@@ -23,7 +23,7 @@ def _args(tmp_path, **extra):
 @pytest.fixture(scope="module")
 def oracle(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("render")
-    args = _args(tmp, gallery=2)
+    args = _args(tmp, gallery=4)  # 4 traced, as below: one compiled trace for the file
     return args, eval_lib.run(args), eval_lib.setup(args)
 
 
@@ -44,8 +44,9 @@ def test_traces_replay_the_evaluation_and_the_gallery_is_its_worst(oracle):
         path = np.sum(np.linalg.norm(np.diff(trace.poses[:, :2], axis=0), axis=1))
         assert path == pytest.approx(trace.metrics["path_length"], rel=1e-4)
     worst = episode_plot.worst_episodes(
-        {k: np.asarray(getattr(metrics, k)) for k in ("success", "spl", "collisions")}, episodes, 2
+        {k: np.asarray(getattr(metrics, k)) for k in ("success", "spl", "collisions")}, episodes, 4
     )
+    assert len(worst) == 4
     names = sorted(p.split("/")[-1] for p in report["gallery"])
     assert names == sorted(f"episode_{k}.png" for k in worst)
     for p in report["gallery"]:
@@ -77,12 +78,13 @@ def test_render_draws_the_episodes_asked_for(tmp_path, capsys):
             "--num-scenes",
             "1",
             "--episodes",
-            "0,3",
+            "0,3,5,9",
             "--out",
             str(out),
         ]
     )
-    assert sorted(p.name for p in out.iterdir()) == ["episode_0.png", "episode_3.png"]
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["episode_0.png", "episode_3.png", "episode_5.png", "episode_9.png"]
     assert "episode 3: success" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="not in"):
         render.main(
