@@ -119,13 +119,20 @@ def _check_units(cmd: np.ndarray, vel: np.ndarray, lines: np.ndarray) -> None:
             )
 
 
-def read_log(path: str | Path) -> Log:
-    """Reads and checks a measured log.
+def read_rows(
+    path: str | Path, columns: tuple[str, ...]
+) -> tuple[list[str], np.ndarray, dict[str, np.ndarray]]:
+    """The rows of a CSV whose first column of ``columns`` is ``episode`` and the others
+    numbers (this log's, and the pose and command logs of
+    :mod:`legnav_jax.discrepancy.poses`).
+
+    Returns:
+      (episode ids [N], values [N, len(columns) - 1] float64, every other column as
+      [N] float64, NaN where a row's entry is not a number).
 
     Raises:
-      ValueError: missing file or columns, non-numeric or NaN values, an episode with
-        fewer than MIN_STEPS rows or split over non-consecutive rows, non-increasing or
-        non-uniform t, dt differing between episodes, angular velocities in deg/s.
+      ValueError: missing file or columns, an empty episode id, non-numeric or NaN
+        values in ``columns`` (naming CSV lines), no data rows.
     """
     path = Path(path)
     if not path.is_file():
@@ -133,21 +140,21 @@ def read_log(path: str | Path) -> Log:
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
         header = [h.strip() for h in reader.fieldnames or []]
-        missing = [c for c in COLUMNS if c not in header]
+        missing = [c for c in columns if c not in header]
         if missing:
             raise ValueError(
-                f"log {path} lacks columns {missing}; need {', '.join(COLUMNS)} "
+                f"log {path} lacks columns {missing}; need {', '.join(columns)} "
                 f"(found {', '.join(header) or 'no header'})"
             )
         reader.fieldnames = header
-        others = [h for h in header if h not in COLUMNS]
+        others = [h for h in header if h not in columns]
         ids, values, bad, extra_values = [], [], [], {h: [] for h in others}
         for n, row in enumerate(reader, start=2):
             ids.append((row["episode"] or "").strip())
             try:
-                values.append([float(row[c]) for c in COLUMNS[1:]])
+                values.append([float(row[c]) for c in columns[1:]])
             except (TypeError, ValueError):
-                values.append([math.nan] * (len(COLUMNS) - 1))
+                values.append([math.nan] * (len(columns) - 1))
             if not ids[-1] or not all(math.isfinite(v) for v in values[-1]):
                 bad.append(n)
             for h in others:
@@ -158,12 +165,25 @@ def read_log(path: str | Path) -> Log:
     if bad:
         raise ValueError(
             f"log {path}: empty, non-numeric or NaN/inf values at {_lines(np.array(bad))}; "
-            "every row needs a finite number in each of " + ", ".join(COLUMNS)
+            "every row needs a finite number in each of " + ", ".join(columns)
         )
     if not values:
         raise ValueError(f"log {path} has no data rows")
-    data = np.asarray(values, np.float64)
-    all_lines = np.arange(2, len(values) + 2)
+    extras = {h: np.asarray(v, np.float64) for h, v in extra_values.items()}
+    return ids, np.asarray(values, np.float64), extras
+
+
+def read_log(path: str | Path) -> Log:
+    """Reads and checks a measured log.
+
+    Raises:
+      ValueError: missing file or columns, non-numeric or NaN values, an episode with
+        fewer than MIN_STEPS rows or split over non-consecutive rows, non-increasing or
+        non-uniform t, dt differing between episodes, angular velocities in deg/s.
+    """
+    path = Path(path)
+    ids, data, extra_values = read_rows(path, COLUMNS)
+    all_lines = np.arange(2, len(data) + 2)
     _check_units(data[:, 1:4], data[:, 4:7], all_lines)
 
     order: list[str] = []
@@ -211,7 +231,7 @@ def read_log(path: str | Path) -> Log:
     cmd, vel = np.zeros(shape + (3,)), np.zeros(shape + (3,))
     mask, lines = np.zeros(shape, bool), np.zeros(shape, np.int64)
     # Extra columns that are numbers on every row; others (names, notes) are ignored.
-    numeric = {h: np.asarray(v) for h, v in extra_values.items() if np.isfinite(v).all()}
+    numeric = {h: v for h, v in extra_values.items() if np.isfinite(v).all()}
     extras = {h: np.zeros(shape) for h in numeric}
     for i, (a, b) in enumerate(bounds):
         cmd[i, : b - a], vel[i, : b - a] = data[a:b, 1:4], data[a:b, 4:7]

@@ -41,7 +41,14 @@ from pathlib import Path
 import numpy as np
 
 from legnav_jax.discrepancy.gain import twist_from_poses
-from legnav_jax.velocity_log import DT_RTOL, MAX_YAW_RATE, MIN_STEPS, Log, log_from_arrays
+from legnav_jax.velocity_log import (
+    DT_RTOL,
+    MAX_YAW_RATE,
+    MIN_STEPS,
+    Log,
+    log_from_arrays,
+    read_rows,
+)
 
 POSE_COLUMNS = ("episode", "t", "x", "y", "yaw")
 COMMAND_COLUMNS = ("episode", "t", "cmd_vx", "cmd_vy", "cmd_wz")
@@ -123,36 +130,6 @@ class Derivation:
         }
 
 
-def _read(path: Path, columns: tuple[str, ...]) -> tuple[list[str], np.ndarray]:
-    if not path.is_file():
-        raise ValueError(f"log {path} does not exist")
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        header = [h.strip() for h in reader.fieldnames or []]
-        missing = [c for c in columns if c not in header]
-        if missing:
-            raise ValueError(
-                f"log {path} lacks columns {missing}; need {', '.join(columns)} "
-                f"(found {', '.join(header) or 'no header'})"
-            )
-        reader.fieldnames = header
-        ids, values, bad = [], [], []
-        for n, row in enumerate(reader, start=2):
-            ids.append((row["episode"] or "").strip())
-            try:
-                values.append([float(row[c]) for c in columns[1:]])
-            except (TypeError, ValueError):
-                values.append([math.nan] * (len(columns) - 1))
-            if not ids[-1] or not all(math.isfinite(v) for v in values[-1]):
-                bad.append(n)
-    if bad:
-        shown = ", ".join(map(str, bad[:5])) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
-        raise ValueError(f"log {path}: empty, non-numeric or NaN/inf values at lines {shown}")
-    if not values:
-        raise ValueError(f"log {path} has no data rows")
-    return ids, np.asarray(values, np.float64)
-
-
 def _by_episode(ids: list[str], data: np.ndarray, path: Path) -> dict[str, np.ndarray]:
     """Episode -> its rows sorted by time; repeated timestamps are an error."""
     out = {}
@@ -188,7 +165,7 @@ def read_poses(path: str | Path) -> list[PoseTrack]:
         episode of one sample, positions in mm or cm, yaw in degrees.
     """
     path = Path(path)
-    ids, data = _read(path, POSE_COLUMNS)
+    ids, data, _ = read_rows(path, POSE_COLUMNS)
     tracks = []
     for episode, rows in _by_episode(ids, data, path).items():
         if len(rows) < 2:
@@ -223,7 +200,7 @@ def read_commands(path: str | Path) -> tuple[dict[str, tuple[np.ndarray, np.ndar
         MIN_STEPS, angular commands in deg/s.
     """
     path = Path(path)
-    ids, data = _read(path, COMMAND_COLUMNS)
+    ids, data, _ = read_rows(path, COMMAND_COLUMNS)
     if np.abs(data[:, 3]).max() > MAX_YAW_RATE:
         raise ValueError(
             f"log {path}: |cmd_wz| above {MAX_YAW_RATE} rad/s: it looks like deg/s; convert "
