@@ -147,15 +147,20 @@ def load_split(
     split: str,
     robot: Robot,
     *,
+    scenes: str | Path | None = None,
     num_scenes: int | None = None,
     episodes_per_scene: int | None = None,
     seed: int = 0,
 ) -> tuple[SceneBank, EpisodeSet]:
-    """Loads a shipped split with episodes for ``robot``.
+    """Loads a shipped split, or a user's scenes, with episodes for ``robot``.
 
     Args:
-      split: ``"train"``, ``"val"`` or ``"test"``.
+      split: ``"train"``, ``"val"`` or ``"test"`` (with ``scenes``: how many episodes
+        each scene gets, and per goal).
       robot: the robot.
+      scenes: a user's scenes instead of the split's
+        (:func:`legnav_jax.scenes.user_maps.load`: a scene ``.npz``, a ROS map, a JSON
+        of boxes or a folder of them); None: the shipped split.
       num_scenes: use only the first scenes (tiny CPU runs); all when None.
       episodes_per_scene: override the split's default (val/test 10, train 100).
       seed: episode seed.
@@ -164,50 +169,35 @@ def load_split(
       (bank, episodes) as :func:`build_bank`.
 
     Raises:
-      ValueError: unknown split (the message lists the known ones), bad counts, or a
-        missing or corrupt split file.
+      ValueError: unknown split (the message lists the known ones), bad counts, a
+        missing or corrupt split file, unusable user scenes (named by
+        :mod:`~legnav_jax.scenes.user_maps`) or one where no episode can be sampled for
+        the robot.
     """
     spec = _spec(split)
-    layouts = io.load_scenes(split_path(split))
-    if num_scenes is not None:
-        if not 1 <= num_scenes <= len(layouts):
-            raise ValueError(
-                f"num_scenes must be in [1, {len(layouts)}] for split {split!r}, got {num_scenes}"
-            )
-        layouts = layouts[:num_scenes]
+    if scenes:
+        from legnav_jax.scenes import user_maps
+
+        layouts = user_maps.load(scenes)[:num_scenes]
+    else:
+        layouts = io.load_scenes(split_path(split))
+        if num_scenes is not None:
+            if not 1 <= num_scenes <= len(layouts):
+                raise ValueError(
+                    f"num_scenes must be in [1, {len(layouts)}] for split {split!r}, "
+                    f"got {num_scenes}"
+                )
+            layouts = layouts[:num_scenes]
     eps = spec.episodes_per_scene if episodes_per_scene is None else episodes_per_scene
-    return build_bank(layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps))
-
-
-def load_user_scenes(
-    path: str | Path,
-    robot: Robot,
-    *,
-    split: str = "val",
-    num_scenes: int | None = None,
-    episodes_per_scene: int | None = None,
-    seed: int = 0,
-) -> tuple[SceneBank, EpisodeSet]:
-    """A user's scenes (:func:`legnav_jax.scenes.user_maps.load`) with episodes for
-    ``robot``, as many per scene (and per goal) as the shipped ``split`` has.
-
-    Raises:
-      ValueError: unusable scenes (named by :mod:`~legnav_jax.scenes.user_maps`), or a
-        scene where no episode can be sampled for the robot.
-    """
-    from legnav_jax.scenes import user_maps
-
-    spec = _spec(split)
-    layouts = user_maps.load(path)
-    if num_scenes is not None:
-        layouts = layouts[:num_scenes]
-    eps = spec.episodes_per_scene if episodes_per_scene is None else episodes_per_scene
-    per_goal = min(spec.episodes_per_goal, eps)
     try:
-        return build_bank(layouts, robot, eps, seed, episodes_per_goal=per_goal)
+        return build_bank(
+            layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps)
+        )
     except (ValueError, RuntimeError) as err:
+        if not scenes:
+            raise
         raise ValueError(
-            f"scenes {path}: no reachable episodes for {robot.name} in some scene ({err}); "
+            f"scenes {scenes}: no reachable episodes for {robot.name} in some scene ({err}); "
             "give it free space the robot fits through (doorways wider than the robot), or "
             "remove the scene"
         ) from err

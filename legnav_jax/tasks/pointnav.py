@@ -434,19 +434,11 @@ def make_env(
         )
     if (scenes is None) != (episodes is None):
         raise ValueError("pass both scenes and episodes, or neither")
-    if scenes is None and config.scenes:
-        scenes, episodes = dataset.load_user_scenes(
-            config.scenes,
-            robot,
-            split=config.split,
-            num_scenes=config.num_scenes,
-            episodes_per_scene=config.episodes_per_scene,
-            seed=config.scene_seed,
-        )
     if scenes is None:
         scenes, episodes = dataset.load_split(
             config.split,
             robot,
+            scenes=config.scenes or None,
             num_scenes=config.num_scenes,
             episodes_per_scene=config.episodes_per_scene,
             seed=config.scene_seed,

@@ -109,7 +109,7 @@ def test_too_large_or_too_cluttered_maps_get_named_errors(tmp_path):
 def test_episodes_are_sampled_in_a_ros_map_and_a_closed_room_is_refused(tmp_path):
     robot = robots.load("a1")
     path = _write_ros(tmp_path, _room())
-    bank, episodes = dataset.load_user_scenes(path, robot, split="val")
+    bank, episodes = dataset.load_split("val", robot, scenes=path)
     assert bank.num_scenes == 1 and episodes.start.shape[0] == 10
     start = np.asarray(episodes.start)
     assert (start[:, :2] > 0.1).all() and (start[:, 0] < 3.9).all() and (start[:, 1] < 2.9).all()
@@ -119,7 +119,7 @@ def test_episodes_are_sampled_in_a_ros_map_and_a_closed_room_is_refused(tmp_path
     closet = np.zeros((20, 20), np.uint8)
     closet[8:12, 8:12] = 254  # a 20 cm closet: A1 (0.3 m wide) fits nowhere
     with pytest.raises(ValueError, match="no reachable episodes for a1"):
-        dataset.load_user_scenes(_write_ros(tiny, closet), robot, split="val")
+        dataset.load_split("val", robot, scenes=_write_ros(tiny, closet))
 
 
 def test_pointnav_and_the_train_flags_take_a_users_scenes(tmp_path):
