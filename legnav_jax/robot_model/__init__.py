@@ -90,15 +90,20 @@ MJX_BOX_COLLIDERS = tuple(
 no cylinder-box, ellipsoid-box or cylinder-hfield collision."""
 
 
+def subtree_bodies(mj_model: mujoco.MjModel, root: int) -> list[int]:
+    """Body ids of the subtree of ``root`` (itself included), in id order."""
+    inside = {root}
+    for b in range(root + 1, mj_model.nbody):  # a parent's id precedes its children's
+        if int(mj_model.body_parentid[b]) in inside:
+            inside.add(b)
+    return sorted(inside)
+
+
 def robot_collision_geoms(mj_model: mujoco.MjModel, trunk: int) -> np.ndarray:
     """[n] int32 ids of the colliding geoms (contype or conaffinity set) of the trunk's
     subtree: the robot's parts that walls can touch."""
-    inside = {trunk}
-    for b in range(trunk + 1, mj_model.nbody):  # a parent's id precedes its children's
-        if int(mj_model.body_parentid[b]) in inside:
-            inside.add(b)
     colliding = (mj_model.geom_contype != 0) | (mj_model.geom_conaffinity != 0)
-    on_robot = np.isin(mj_model.geom_bodyid, sorted(inside))
+    on_robot = np.isin(mj_model.geom_bodyid, subtree_bodies(mj_model, trunk))
     return np.flatnonzero(colliding & on_robot).astype(np.int32)
 
 

@@ -196,19 +196,8 @@ def _name_everything(spec: mujoco.MjSpec) -> None:
                 taken.add(name)
 
 
-def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
-    """Body ids of the subtree of ``root`` (itself included)."""
-    inside = {root}
-    for b in range(root + 1, model.nbody):  # parents precede children
-        if int(model.body_parentid[b]) in inside:
-            inside.add(b)
-    return sorted(inside)
-
-
-def _frame_rotation(model: mujoco.MjModel, body: int, trunk: int) -> np.ndarray:
-    """[3, 3] rotation of ``body``'s frame in the trunk frame at qpos0."""
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
+def _frame_rotation(data: mujoco.MjData, body: int, trunk: int) -> np.ndarray:
+    """[3, 3] rotation of ``body``'s frame in the trunk frame (``data`` at qpos0)."""
     return data.xmat[trunk].reshape(3, 3).T @ data.xmat[body].reshape(3, 3)
 
 
@@ -227,23 +216,24 @@ def _trunk(model: mujoco.MjModel, overrides: dict[str, Any], path: Path) -> int:
     return int(model.jnt_bodyid[free[0]])
 
 
-def _leg_chains(model: mujoco.MjModel, trunk: int, path: Path) -> dict[str, list[int]]:
-    """Leg name -> its 3 hinge joint ids (proximal first), by the quadrant of the leg."""
+def _leg_chains(
+    model: mujoco.MjModel, data: mujoco.MjData, trunk: int, path: Path
+) -> dict[str, list[int]]:
+    """Leg name -> its 3 hinge joint ids (proximal first), by the quadrant of the leg
+    (``data``: the model's kinematics at qpos0)."""
+    robot = set(robot_model.subtree_bodies(model, trunk))
     hinges = [
         j
         for j in range(model.njnt)
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
-        and int(model.jnt_bodyid[j]) in set(_subtree(model, trunk))
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and int(model.jnt_bodyid[j]) in robot
     ]
     children = [
         b for b in range(model.nbody) if int(model.body_parentid[b]) == trunk and b != trunk
     ]
     legs: dict[str, list[int]] = {}
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
     rot = data.xmat[trunk].reshape(3, 3)
     for child in children:
-        inside = set(_subtree(model, child))
+        inside = set(robot_model.subtree_bodies(model, child))
         joints = sorted(j for j in hinges if int(model.jnt_bodyid[j]) in inside)
         if not joints:
             continue
@@ -270,12 +260,9 @@ def _leg_chains(model: mujoco.MjModel, trunk: int, path: Path) -> dict[str, list
     return legs
 
 
-def _foot(model: mujoco.MjModel, knee: int, leg: str, path: Path) -> int:
-    """The sphere geom of the knee's subtree farthest from the knee."""
-    body = int(model.jnt_bodyid[knee])
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    bodies = set(_subtree(model, body))
+def _foot(model: mujoco.MjModel, data: mujoco.MjData, knee: int, leg: str, path: Path) -> int:
+    """The sphere geom of the knee's subtree farthest from the knee (``data`` at qpos0)."""
+    bodies = set(robot_model.subtree_bodies(model, int(model.jnt_bodyid[knee])))
     spheres = [
         g
         for g in range(model.ngeom)
@@ -376,6 +363,8 @@ def infer_mapping(
     overrides = overrides or {}
     path = Path(path)
     trunk = _trunk(model, overrides, path)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # the frames at qpos0, read by every inference below
     jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
     if len(overrides.get("legs", {})) == robot_model.NUM_LEGS:
         chains = {}
@@ -386,7 +375,7 @@ def infer_mapping(
                 raise ValueError(f"{path} has no joints named {missing} (mapping: [legs] {leg})")
             chains[leg] = ids
     else:
-        chains = _leg_chains(model, trunk, path)
+        chains = _leg_chains(model, data, trunk, path)
         for leg, names in overrides.get("legs", {}).items():
             chains[leg] = [jid(n) for n in names]
     joints: list[int] = []
@@ -397,7 +386,7 @@ def infer_mapping(
             if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
                 raise ValueError(f"{path}: joint {name!r} ({leg} {kind}) is not a hinge")
             body = int(model.jnt_bodyid[j])
-            axis = _frame_rotation(model, body, trunk) @ model.jnt_axis[j]
+            axis = _frame_rotation(data, body, trunk) @ model.jnt_axis[j]
             along = AXES[kind]
             off = np.delete(axis, along)
             if np.max(np.abs(off)) > AXIS_TOLERANCE:
@@ -417,7 +406,7 @@ def infer_mapping(
                     f"{path} has no geom named {overrides['feet'][leg]!r} (mapping: [feet])"
                 )
         else:
-            g = _foot(model, joints[3 * k + 2], leg, path)
+            g = _foot(model, data, joints[3 * k + 2], leg, path)
         feet.append(_name(model, mujoco.mjtObj.mjOBJ_GEOM, g))
     floor = overrides.get("floor", "")
     if not floor:
@@ -599,7 +588,9 @@ def load(path: str | Path, robot: str, mapping: str | Path | None = None) -> Ext
 
     # Scene parts: floor, wall slots on a free collision bit, MJX numerics.
     wall_bit = _unused_bit(model)
-    robot_bodies = {_name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in _subtree(model, trunk)}
+    robot_bodies = {
+        _name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in robot_model.subtree_bodies(model, trunk)
+    }
     renamed_bodies = {body_names.get(b, b) for b in robot_bodies}
     for geom in spec.geoms:
         if geom.parent.name in renamed_bodies and (geom.contype or geom.conaffinity):
