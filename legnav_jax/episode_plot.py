@@ -12,7 +12,6 @@ episodes asked for.
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
@@ -241,7 +240,7 @@ def write_gallery(
 ) -> list[Path]:
     """The ``count`` worst episodes of an evaluation (``metrics`` of its seed ``seed``
     over ``episodes``) traced again and drawn into ``out``."""
-    if count < 1 or math.isnan(count):
+    if count < 1:
         return []
     worst = worst_episodes(metrics, episodes, count)
     traces = trace_episodes(env, env_params, agent, worst, seed, deterministic)

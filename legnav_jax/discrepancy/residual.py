@@ -36,6 +36,7 @@ import optax
 from scipy import stats
 
 from legnav_jax.actuation.residual import AXIS_NAMES, ResidualMLP, ResidualModel, features
+from legnav_jax.discrepancy.diagnose import holm
 from legnav_jax.discrepancy.fit import residual_logpdf
 from legnav_jax.discrepancy.model import AXES, ExtendedModel, predict_mean, predict_scale
 from legnav_jax.velocity_log import Log
@@ -108,16 +109,10 @@ def whiteness(model: ExtendedModel, log: Log, lags: int = 10) -> list[dict[str, 
     return out
 
 
-def _design(log: Log) -> np.ndarray:
-    """[S, 24] regressors: the features and their products with the own-axis command
-    are added per axis in :func:`predictability`."""
-    return step_features(log)[log.mask]
-
-
 def predictability(model: ExtendedModel, log: Log) -> list[dict[str, Any]]:
     """Per axis: F-test of the standardised residual on features and feature x command."""
     r, s = standardised(model, log)
-    x = _design(log)
+    x = step_features(log)[log.mask]
     x = x / np.maximum(x.std(0), 1e-9)
     out = []
     for a, axis in enumerate(AXES):
@@ -331,8 +326,6 @@ def structure(
       {"tests": [...], "structure_left": bool, "drift": [significant drift tests],
       "residual_model": ResidualModel or None}.
     """
-    from legnav_jax.discrepancy.diagnose import holm
-
     tests = (
         whiteness(model, log)
         + predictability(model, log)
