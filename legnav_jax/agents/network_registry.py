@@ -34,9 +34,16 @@ def config_class(kind: str) -> type:
 
 def config_from_dict(data: dict[str, Any]) -> Any:
     """A network config from its stored dict (lists back to tuples); a dict without
-    ``kind`` is the navigation network's, as stored before kinds existed."""
+    ``kind`` is the navigation network's, as stored before kinds existed, and one of the
+    navigation network without ``precision`` was trained at JAX's default precision
+    (``networks.STORED_WITHOUT_PRECISION``), whatever the default is now."""
     data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    return config_class(data.get("kind", "actor_critic"))(**data)
+    kind = data.get("kind", "actor_critic")
+    if kind == "actor_critic" and "precision" not in data:
+        from legnav_jax.agents import networks
+
+        data["precision"] = networks.STORED_WITHOUT_PRECISION
+    return config_class(kind)(**data)
 
 
 def make(config: Any, action_size: int) -> Network:

@@ -23,22 +23,47 @@ The recurrent core is reset to zeros on the first step of every episode: each ca
 ``start`` [B] (True where the observation is the first of an episode) and applies the
 reset before the LSTM step, so a rollout step by step and a sequence forward over the
 same data give the same outputs.
+
+Precision (``NetworkConfig.precision``) concerns the network's convolutions and matrix
+products only. ``float32`` computes them in full float32; ``tf32`` keeps float32 arrays
+but lets the GPU's tensor cores multiply in TensorFloat32 (10-bit mantissa, float32
+accumulation), which is what JAX's default precision does on an A100 or H100, so every
+run before this setting existed trained as ``tf32``; ``bf16`` computes the encoder, the
+core's matmuls and the MLP layers in bfloat16 (flax ``dtype``) from float32 parameters
+(``param_dtype``). In every case the parameters, the recurrent state, the heads' outputs
+(mean, log std, value), and so the Gaussian, the log-probabilities, the losses, GAE and
+the gradients' optimiser are float32. On a CPU ``float32`` and ``tf32`` are the same.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 from flax import struct
+from jax import lax
 
 from legnav_jax.agents.policy import PolicyOutput
 
 ENCODERS = ("cnn", "flat")
 CORES = ("lstm", "mlp")
+PRECISIONS = ("float32", "tf32", "bf16")
+"""Choices of ``NetworkConfig.precision``."""
+
+STORED_WITHOUT_PRECISION = "tf32"
+"""The precision of a network stored before ``precision`` existed: JAX's default, which on
+an A100 or H100 multiplies float32 in TensorFloat32 (on a CPU in float32, as ``tf32``
+does there)."""
+
+_MATMUL_PRECISION = {
+    "float32": lax.Precision.HIGHEST,
+    "tf32": lax.Precision.HIGH,
+    "bf16": lax.Precision.HIGH,
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +90,11 @@ class NetworkConfig:
       separate_value: ``core="mlp"`` only: the value head gets a dense stack of its own,
         the same size as the policy's, instead of sharing it (brax's and rsl_rl's layout;
         twice the core's FLOPs).
+      precision: arithmetic of the convolutions and matrix products (:data:`PRECISIONS`):
+        ``float32`` (full float32 products), ``tf32`` (float32 arrays, TensorFloat32
+        products on tensor-core GPUs: JAX's default there) or ``bf16`` (bfloat16
+        activations and products, float32 parameters, recurrent state and heads'
+        outputs); see the module docstring.
     """
 
     kind: str = "actor_critic"
@@ -79,6 +109,7 @@ class NetworkConfig:
     encoder: str = "cnn"
     core: str = "lstm"
     separate_value: bool = False
+    precision: str = "tf32"
 
     def __post_init__(self):
         if self.kind != "actor_critic":
@@ -91,6 +122,11 @@ class NetworkConfig:
         if self.core not in CORES:
             raise ValueError(
                 f"NetworkConfig core {self.core!r} is unknown; use one of {', '.join(CORES)}"
+            )
+        if self.precision not in PRECISIONS:
+            raise ValueError(
+                f"NetworkConfig precision {self.precision!r} is unknown; use one of "
+                f"{', '.join(PRECISIONS)}"
             )
         if self.encoder == "flat" and self.core != "mlp":
             raise ValueError(
@@ -114,6 +150,16 @@ class NetworkConfig:
                 f"NetworkConfig needs core_size >= 1 and core_layers >= 1, got "
                 f"{self.core_size} and {self.core_layers}"
             )
+
+    @property
+    def dtype(self) -> Any:
+        """Dtype of the activations and products (``jnp.bfloat16`` for ``bf16``)."""
+        return jnp.bfloat16 if self.precision == "bf16" else jnp.float32
+
+    @property
+    def matmul_precision(self) -> lax.Precision:
+        """``lax.Precision`` of products of float32 arrays (``bf16``: of the heads)."""
+        return _MATMUL_PRECISION[self.precision]
 
 
 @struct.dataclass
@@ -139,8 +185,19 @@ def initial_core(config: NetworkConfig, batch_size: int) -> CoreState:
     return CoreState(cell=jnp.zeros(shape, jnp.float32), hidden=jnp.zeros(shape, jnp.float32))
 
 
+def _dense(config: NetworkConfig, features: int, **kwargs: Any) -> nn.Dense:
+    """A dense layer in ``config``'s precision, with float32 parameters."""
+    return nn.Dense(
+        features,
+        dtype=config.dtype,
+        param_dtype=jnp.float32,
+        precision=config.matmul_precision,
+        **kwargs,
+    )
+
+
 class DepthEncoder(nn.Module):
-    """[B, H, W] depth in [0, 1] -> [B, visual_size] features."""
+    """[B, H, W] depth in [0, 1] -> [B, visual_size] features (in ``config.dtype``)."""
 
     config: NetworkConfig
 
@@ -151,9 +208,17 @@ class DepthEncoder(nn.Module):
         for features, kernel, stride in zip(
             cfg.cnn_features, cfg.cnn_kernels, cfg.cnn_strides, strict=True
         ):
-            x = nn.relu(nn.Conv(features, (kernel, kernel), strides=(stride, stride))(x))
+            conv = nn.Conv(
+                features,
+                (kernel, kernel),
+                strides=(stride, stride),
+                dtype=cfg.dtype,
+                param_dtype=jnp.float32,
+                precision=cfg.matmul_precision,
+            )
+            x = nn.relu(conv(x))
         x = x.reshape(x.shape[0], -1)
-        return nn.relu(nn.Dense(cfg.visual_size)(x))
+        return nn.relu(_dense(cfg, cfg.visual_size)(x))
 
 
 def flatten_observation(obs: Any) -> jax.Array:
@@ -165,8 +230,8 @@ def flatten_observation(obs: Any) -> jax.Array:
 
 
 class ObsEncoder(nn.Module):
-    """Observation -> [B, visual_size + 2 embed_size] features (no recurrence);
-    ``encoder="flat"``: [B, H W + 6], the observation's values, unchanged."""
+    """Observation -> [B, visual_size + 2 embed_size] features in ``config.dtype`` (no
+    recurrence); ``encoder="flat"``: [B, H W + 6], the observation's values, unchanged."""
 
     config: NetworkConfig
 
@@ -176,8 +241,8 @@ class ObsEncoder(nn.Module):
         if cfg.encoder == "flat":
             return flatten_observation(obs)
         visual = DepthEncoder(cfg)(obs.depth)
-        goal = nn.relu(nn.Dense(cfg.embed_size)(obs.goal))
-        prev = nn.relu(nn.Dense(cfg.embed_size)(obs.prev_action))
+        goal = nn.relu(_dense(cfg, cfg.embed_size)(obs.goal))
+        prev = nn.relu(_dense(cfg, cfg.embed_size)(obs.prev_action))
         return jnp.concatenate([visual, goal, prev], axis=-1)
 
 
@@ -199,13 +264,26 @@ class LSTMLayer(nn.Module):
     so a sequence forward computes it for all T x n inputs in one matmul and scans only
     :meth:`recur` (one [n, H] x [H, 4H] matmul per step), as cuDNN's LSTM does.
 
+    In bfloat16 (``dtype``) both matmuls take bfloat16 operands, and the input gates are
+    kept in bfloat16 (the [T, n, 4H] array the update stores); the recurrent matmul
+    accumulates into float32, and the gate nonlinearities, the cell and the hidden state
+    are float32. The cell state is a running sum over up to a whole rollout (128 steps):
+    with bfloat16's 8-bit mantissa an increment under 1/256 of the cell's magnitude would
+    be lost at every step, so it is carried in float32; the hidden state, in [-1, 1], is
+    rounded to bfloat16 only where it enters a matmul. The carry therefore has the same
+    float32 shape in every precision, and so do checkpoints.
+
     Attributes:
       input_size: width of the layer's input x.
       features: H, the hidden size.
+      dtype: dtype of the matmuls' operands (and of the input gates).
+      precision: ``lax.Precision`` of the matmuls of float32 operands.
     """
 
     input_size: int
     features: int
+    dtype: Any = jnp.float32
+    precision: Any = None
 
     def setup(self):
         gates = 4 * self.features
@@ -218,13 +296,21 @@ class LSTMLayer(nn.Module):
         self.bias = self.param("bias", nn.initializers.zeros_init(), (gates,))
 
     def input_gates(self, x: jax.Array) -> jax.Array:
-        """[..., input_size] -> [..., 4H] input part of the gate pre-activations."""
-        return x @ self.input_kernel + self.bias
+        """[..., input_size] -> [..., 4H] input part of the gate pre-activations (``dtype``)."""
+        kernel = self.input_kernel.astype(self.dtype)
+        gates = jnp.matmul(x.astype(self.dtype), kernel, precision=self.precision)
+        return gates + self.bias.astype(self.dtype)
 
     def recur(self, carry: tuple[jax.Array, jax.Array], gates_x: jax.Array):
-        """One step: ((c, h) [B, H] each, gates_x [B, 4H]) -> (c', h')."""
+        """One step: ((c, h) [B, H] float32 each, gates_x [B, 4H]) -> (c', h') float32."""
         cell, hidden = carry
-        i, f, g, o = jnp.split(gates_x + hidden @ self.recurrent_kernel, 4, axis=-1)
+        recurrent = jnp.matmul(
+            hidden.astype(self.dtype),
+            self.recurrent_kernel.astype(self.dtype),
+            precision=self.precision,
+            preferred_element_type=jnp.float32,
+        )
+        i, f, g, o = jnp.split(gates_x.astype(jnp.float32) + recurrent, 4, axis=-1)
         cell = nn.sigmoid(f) * cell + nn.sigmoid(i) * jnp.tanh(g)
         return cell, nn.sigmoid(o) * jnp.tanh(cell)
 
@@ -254,21 +340,29 @@ class ActorCritic(nn.Module):
                 LSTMLayer(
                     feature_size if layer == 0 else cfg.core_size,
                     cfg.core_size,
+                    dtype=cfg.dtype,
+                    precision=cfg.matmul_precision,
                     name=f"lstm_{layer}",
                 )
                 for layer in range(cfg.core_layers)
             ]
         else:
             self.dense = [
-                nn.Dense(cfg.core_size, name=f"mlp_{layer}") for layer in range(cfg.core_layers)
+                _dense(cfg, cfg.core_size, name=f"mlp_{layer}") for layer in range(cfg.core_layers)
             ]
             if cfg.separate_value:
                 self.value_dense = [
-                    nn.Dense(cfg.core_size, name=f"value_mlp_{layer}")
+                    _dense(cfg, cfg.core_size, name=f"value_mlp_{layer}")
                     for layer in range(cfg.core_layers)
                 ]
-        self.policy_head = nn.Dense(self.action_size, kernel_init=nn.initializers.orthogonal(0.01))
-        self.value_head = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0))
+        # The heads run in float32 whatever the precision: they are [core_size, A] and
+        # [core_size, 1] products, and a bfloat16 value (3 significant digits) would be
+        # coarser than the value loss it is trained on.
+        head = functools.partial(
+            nn.Dense, dtype=jnp.float32, param_dtype=jnp.float32, precision=cfg.matmul_precision
+        )
+        self.policy_head = head(self.action_size, kernel_init=nn.initializers.orthogonal(0.01))
+        self.value_head = head(1, kernel_init=nn.initializers.orthogonal(1.0))
         self.log_std = self.param(
             "log_std", nn.initializers.constant(cfg.init_log_std), (self.action_size,)
         )
@@ -290,7 +384,8 @@ class ActorCritic(nn.Module):
 
     def feedforward(self, x: jax.Array) -> jax.Array:
         """``core="mlp"``: features [..., F] -> [..., core_size] through the dense layers
-        (``separate_value``: [..., 2 core_size], the policy's then the value's stack)."""
+        (``separate_value``: [..., 2 core_size], the policy's then the value's stack), in
+        ``config.dtype``."""
         stacks = [self.dense] + ([self.value_dense] if self.config.separate_value else [])
         outputs = []
         for stack in stacks:
@@ -301,8 +396,9 @@ class ActorCritic(nn.Module):
         return jnp.concatenate(outputs, axis=-1) if len(outputs) > 1 else outputs[0]
 
     def heads(self, x: jax.Array) -> PolicyOutput:
-        """Top-layer hidden state [..., core_size] -> policy mean [..., A] and value [...]
-        (``separate_value``: [..., 2 core_size], the policy's and the value's halves)."""
+        """Top-layer hidden state [..., core_size] -> policy mean [..., A] and value [...],
+        float32 whatever the input's dtype (``separate_value``: [..., 2 core_size], the
+        policy's and the value's halves)."""
         policy_x, value_x = jnp.split(x, 2, axis=-1) if self.config.separate_value else (x, x)
         mean = jnp.tanh(self.policy_head(policy_x))
         value = self.value_head(value_x)[..., 0]
