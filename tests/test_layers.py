@@ -36,6 +36,8 @@ FLOORS = {
     # What uses learners and tasks together: planners; the analysis of measured data.
     "planners": 5,
     "discrepancy": 5,
+    # The safety advisor: trained on MJX rollouts, wraps PointNav policies and planners.
+    "safety": 6,
     # Command lines.
     "train": 6,
     "tracking": 6,
