@@ -82,6 +82,8 @@ class TrainConfig:
         a ROS map ``.yaml``, a ``.json`` of boxes, or a folder of them); "": the shipped.
       control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
         time limit stays the robot's, in seconds).
+      depth_width: PointNav: depth image width, pixels.
+      depth_height: PointNav: depth image height, pixels.
       total_steps: environment steps to train for (rounded up to whole iterations).
       seed: seed of parameters, environments and actions.
       checkpoint_every: iterations between periodic checkpoints (a final one is always
@@ -106,6 +108,8 @@ class TrainConfig:
     self_collisions: bool = True
     scenes: str = ""
     control_dt: float = 1.0
+    depth_width: int = 32
+    depth_height: int = 24
     total_steps: int = 100_000_000
     seed: int = 0
     checkpoint_every: int = 50
@@ -441,8 +445,28 @@ def add_network_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
+PRECISION_HELP = (
+    "arithmetic of the network's convolutions and matmuls: float32, tf32 (float32 arrays, "
+    "TensorFloat32 products on tensor-core GPUs, JAX's default there) or bf16 (bfloat16 "
+    "activations; parameters, recurrent state, heads, losses and statistics stay float32)"
+)
+
+
+def parse_depth(text: str) -> tuple[int, int]:
+    """``"64x48"`` -> (64, 48): a depth resolution, width x height in pixels."""
+    try:
+        width, height = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"depth resolution is WIDTHxHEIGHT in pixels, e.g. 64x48, got {text!r}"
+        ) from None
+    return width, height
+
+
 def network_from_args(network: Any, args: argparse.Namespace) -> Any:
-    """``network`` with the fields that :func:`add_network_flags`' flags gave.
+    """``network`` with the fields that :func:`add_network_flags`' flags gave, and
+    ``--precision`` where ``args`` has it (train's one value; ``bench ppo`` takes a list
+    and sets each row's itself).
 
     Raises:
       ValueError: a flag of another kind of network than ``network``'s.
@@ -454,6 +478,7 @@ def network_from_args(network: Any, args: argparse.Namespace) -> Any:
             "core": args.core,
             "encoder": args.encoder,
             "separate_value": args.separate_value,
+            "precision": getattr(args, "precision", None),
         },
         "rma": {"extrinsics": getattr(args, "extrinsics", None)},
     }
@@ -501,6 +526,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--desired-kl", type=float, help="enable the adaptive-KL learning rate")
     add_network_flags(p)
+    p.add_argument("--precision", choices=networks.PRECISIONS, help=PRECISION_HELP)
+    p.add_argument(
+        "--depth",
+        type=parse_depth,
+        help="PointNav: depth image resolution WIDTHxHEIGHT (default 32x24)",
+    )
     p.add_argument("--num-scenes", type=int)
     p.add_argument(
         "--collision-fall-prob",
@@ -608,6 +639,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "checkpoint_every": args.checkpoint_every,
         "print_every": args.print_every,
     }
+    if args.depth is not None:
+        fields["depth_width"], fields["depth_height"] = args.depth
     base.update({k: v for k, v in fields.items() if v is not None})
     return TrainConfig(**base, network=network, ppo=ppo_config)
 

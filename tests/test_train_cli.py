@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -13,6 +14,8 @@ import pytest
 
 from legnav_jax import eval as eval_cli
 from legnav_jax import train
+from legnav_jax.agents import networks
+from legnav_jax.bench import ppo as bench_ppo
 from legnav_jax.logging import read_jsonl
 
 # The same PPO config as tests/agents' MICRO, so the compiled step is shared in-process.
@@ -186,6 +189,21 @@ def test_network_flags_choose_the_architecture():
     assert train.config_from_dict(brax_like.to_dict()) == brax_like
     with pytest.raises(SystemExit, match="needs core='mlp'"):
         train.main(["--env", "toy", "--encoder", "flat", "--run-dir", "/nonexistent/x"])
+
+
+def test_precision_and_depth_flags_reach_the_network_and_the_env(capsys):
+    config = parse_config(["--preset", "gpu", "--precision", "bf16", "--depth", "64x48"])
+    assert config.network.precision == "bf16" and config.network.core_size == 256
+    assert (config.depth_width, config.depth_height) == (64, 48)
+    assert train.config_from_dict(config.to_dict()) == config
+    env, env_params = train.make_env(dataclasses.replace(config, num_scenes=1), num_scenes=1)
+    assert bench_ppo.depth_size(env, env_params) == "64x48"
+    assert parse_config([]).network.precision == networks.NetworkConfig().precision
+    with pytest.raises(SystemExit):
+        parse_config(["--depth", "64-48"])
+    assert "WIDTHxHEIGHT" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="--precision is a flag of the actor_critic network"):
+        parse_config(["--env", "locomotion", "--precision", "bf16"])
 
 
 def test_bad_flags_give_clear_errors():

@@ -454,7 +454,8 @@ def make_for_run(
     """PointNav for a training run (registry factory).
 
     Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
-    ``randomization``, ``measured_model``, ``model_mapping``, ``control_dt`` and ``seed``;
+    ``randomization``, ``measured_model``, ``model_mapping``, ``control_dt``,
+    ``depth_width``, ``depth_height`` and ``seed``;
     training episodes are sampled with the run's seed, evaluation splits with seed 0, so
     that every run is evaluated on the same episodes.
     """
@@ -473,5 +474,7 @@ def make_for_run(
         self_collisions=run.self_collisions,
         scenes=run.scenes,
         control_dt=run.control_dt,
+        depth_width=run.depth_width,
+        depth_height=run.depth_height,
     )
     return make_env(config)
