@@ -1,7 +1,8 @@
 """End-to-end PPO training throughput: env steps/s of rollout + update, and compile time.
 
 ``python -m legnav_jax.bench ppo [--env pointnav --robot spot] [--num-envs 1024,4096]
-[--rollout-length 128] [--iterations 5] [--core-size 256] [--core mlp --encoder flat ...]``
+[--rollout-length 128] [--iterations 5] [--core-size 256] [--core mlp --encoder flat ...]
+[--precision float32,tf32,bf16] [--depth 32x24,64x48] [--profile DIR]``
 
 Each row times whole training iterations (one jitted call: the rollout scan, GAE and
 all epoch/minibatch updates), data parallel over every local device, after a first call
@@ -13,8 +14,20 @@ device): the whole step (loss, gradient, Adam), the depth CNN's forward + backwa
 the LSTM recurrence + heads' forward + backward, so the update's cost can be placed.
 
 ``--flops`` adds XLA's FLOP count of the update and of the rollout's policy, and the
-TFLOP/s the update achieved; ``--count-only`` only counts, so a CPU can count a GPU
-preset (``--preset gpu --count-only``).
+TFLOP/s the update achieved, and its share of the card's peak for the network's
+precision (:data:`legnav_jax.bench.common.PEAK_TFLOPS`; null on a card not listed);
+``--count-only`` only counts, so a CPU can count a GPU preset (``--preset gpu
+--count-only``).
+
+``--precision`` and ``--depth`` take lists: one row per (num_envs, depth, precision).
+Every row reports the device bytes of the compiled training iteration (XLA's buffer
+assignment) and the allocator's high-water mark so far (``peak_bytes_in_use``, GPU only;
+it covers the rows before too, so it only grows down the table).
+
+``--profile DIR`` records one more timed iteration per row with ``jax.profiler.trace``
+(``DIR/<envs>envs_<depth>_<precision>/``, a Perfetto and a Chrome trace) and puts the ten
+kernels (on a CPU: XLA ops) that took the most device time, and the ten kinds of them,
+into the row and the printout.
 """
 
 from __future__ import annotations
@@ -24,6 +37,7 @@ import dataclasses
 import functools
 import json
 import time
+from pathlib import Path
 
 import jax
 from jax.sharding import NamedSharding
@@ -31,6 +45,7 @@ from jax.sharding import PartitionSpec as P
 
 from legnav_jax import parallel, train
 from legnav_jax.agents import minibatch, networks, normalize, policy, ppo, rollout
+from legnav_jax.bench import common
 from legnav_jax.bench.common import block, device_info, time_compiled, write_result, xla_flops
 from legnav_jax.parallel import AXIS
 from legnav_jax.tasks import registry as env_registry
@@ -196,10 +211,28 @@ def describe(config: train.TrainConfig) -> dict:
         "core_layers": config.network.core_layers,
         "encoder": config.network.encoder,
         "separate_value": config.network.separate_value,
+        "precision": config.network.precision,
         "sequence_unroll": cfg.sequence_unroll,
         "update_unroll": cfg.update_unroll,
         "sequence_length": cfg.chunk_length,
     }
+
+
+def depth_size(env, env_params) -> str:
+    """``"WxH"``, the resolution of the depth image that ``env`` observes."""
+    obs = jax.eval_shape(env.reset, env_params, jax.random.PRNGKey(0)).obs
+    height, width = obs.depth.shape[-2:]
+    return f"{width}x{height}"
+
+
+def profile_iteration(step, env_params, state, key, directory: Path) -> tuple[object, dict]:
+    """One training iteration under ``jax.profiler.trace`` into ``directory`` (a Perfetto
+    and a Chrome trace); returns the next state and the trace's
+    :func:`~legnav_jax.bench.common.summarize_trace`."""
+    with jax.profiler.trace(str(directory), create_perfetto_trace=True):
+        state, _ = block(step(env_params, state, key))
+    summary = common.summarize_trace(common.load_trace(common.find_trace(directory)))
+    return state, {"dir": str(directory), **summary}
 
 
 def measure(
@@ -208,14 +241,22 @@ def measure(
     with_breakdown: bool = False,
     with_flops: bool = False,
     timed: bool = True,
+    profile_dir: Path | None = None,
 ) -> dict:
     """Compile time and steps/s of training iterations and of rollouts alone.
 
     ``with_flops`` adds :func:`count_flops` and, when timed, the TFLOP/s that the update
-    (and, with the breakdown, one gradient step) achieved; ``timed=False`` only counts.
+    (and, with the breakdown, one gradient step) achieved and its share of the card's
+    peak for the network's precision (``update_peak_share``; None for a card without a
+    known peak); ``timed=False`` only counts. Timed rows also hold
+    ``step_memory_bytes``, the device bytes of the compiled iteration's buffers, and
+    ``device_peak_bytes``, the allocator's high-water mark so far (None on a CPU).
+    ``profile_dir`` traces one more iteration into a folder of it named after the row
+    (:func:`profile_iteration`), summarised into ``row["profile"]``.
     """
     row = describe(config)
     env, env_params = train.make_env(config, num_scenes=config.num_scenes)
+    row["depth"] = depth_size(env, env_params)
     if with_flops:
         row.update(count_flops(config, env, env_params))
     if not timed:
@@ -223,15 +264,16 @@ def measure(
     mesh = parallel.make_mesh()
     env_params = jax.device_put(env_params, NamedSharding(mesh, P()))
     network = train.make_network(config, env)
-    init, step = train.compiled(config.ppo, env, network, mesh)
-    keys = [jax.random.PRNGKey(i) for i in range(iterations + 1)]
+    init, jitted_step = train.compiled(config.ppo, env, network, mesh)
+    keys = [jax.random.PRNGKey(i) for i in range(iterations + 2)]
 
     t0 = time.perf_counter()
     state = block(init(env_params, keys[0]))
+    step = jitted_step.lower(env_params, state, keys[0]).compile()
     state, _ = block(step(env_params, state, keys[0]))
     compile_s = time.perf_counter() - t0
     times = []
-    for key in keys[1:]:
+    for key in keys[1:-1]:
         t0 = time.perf_counter()
         state, metrics = block(step(env_params, state, key))
         times.append(time.perf_counter() - t0)
@@ -261,12 +303,20 @@ def measure(
             "rollout_steps_per_s": steps / rollout_s,
             "update_share": max(0.0, 1.0 - rollout_s / iteration_s),
             "last_success": float(metrics["episode/success"]),
+            "step_memory_bytes": common.compiled_bytes(step),
         }
     )
+    if profile_dir is not None:
+        where = profile_dir / f"{config.ppo.num_envs}envs_{row['depth']}_{row['precision']}"
+        state, row["profile"] = profile_iteration(step, env_params, state, keys[-1], where)
     if with_breakdown:
         row.update(breakdown(config, env, env_params, state))
+    row["device_peak_bytes"] = common.device_peak_bytes()
     if with_flops and iteration_s > rollout_s:
         row["update_tflops_achieved"] = row["update_tflop"] / (iteration_s - rollout_s)
+        peak = common.peak_tflops(device_info()["device_kind"], config.network.precision)
+        row["peak_tflops"] = peak
+        row["update_peak_share"] = row["update_tflops_achieved"] / peak if peak else None
     if with_flops and with_breakdown:  # the gradient step is timed on its own
         row["grad_step_tflops_achieved"] = row["grad_step_gflop"] / row["grad_step_ms"]
     return row
@@ -274,6 +324,21 @@ def measure(
 
 def _ints(text: str) -> list[int]:
     return [int(x) for x in text.split(",") if x]
+
+
+def _precisions(text: str) -> list[str]:
+    chosen = [x for x in text.split(",") if x]
+    unknown = [x for x in chosen if x not in networks.PRECISIONS]
+    if unknown or not chosen:
+        raise argparse.ArgumentTypeError(
+            f"precisions are a comma-separated list of {', '.join(networks.PRECISIONS)}, "
+            f"got {text!r}"
+        )
+    return chosen
+
+
+def _depths(text: str) -> list[tuple[int, int]]:
+    return [train.parse_depth(x) for x in text.split(",") if x]
 
 
 def main(argv: list[str]) -> None:
@@ -297,6 +362,20 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--num-minibatches", type=int, default=base_ppo.num_minibatches)
     parser.add_argument("--num-epochs", type=int, default=base_ppo.num_epochs)
     train.add_network_flags(parser)
+    parser.add_argument(
+        "--precision",
+        dest="precisions",
+        type=_precisions,
+        default=[base_network.precision],
+        help="comma-separated network precisions, one row each: " + train.PRECISION_HELP,
+    )
+    parser.add_argument(
+        "--depth",
+        dest="depths",
+        type=_depths,
+        default=[(train.TrainConfig.depth_width, train.TrainConfig.depth_height)],
+        help="PointNav: comma-separated depth resolutions WIDTHxHEIGHT, one row each",
+    )
     parser.add_argument(
         "--sequence-unroll",
         type=int,
@@ -333,11 +412,25 @@ def main(argv: list[str]) -> None:
         action="store_true",
         help="only count FLOPs, run nothing (e.g. a GPU preset on a CPU)",
     )
+    parser.add_argument(
+        "--profile",
+        type=Path,
+        default=None,
+        help="trace one more iteration per row into DIR/<row>/ and list its top-10 kernels",
+    )
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
+    if args.profile and args.count_only:
+        parser.error("--profile times an iteration; it cannot go with --count-only")
 
     rows = []
-    for num_envs in args.num_envs:
+    variants = [
+        (num_envs, depth, precision)
+        for num_envs in args.num_envs
+        for depth in args.depths
+        for precision in args.precisions
+    ]
+    for num_envs, (width, height), precision in variants:
         ppo_config = dataclasses.replace(
             base_ppo,
             num_envs=num_envs,
@@ -348,12 +441,15 @@ def main(argv: list[str]) -> None:
             update_unroll=args.update_unroll,
             sequence_length=args.sequence_length,
         )
+        network = train.network_from_args(base_network, args)
         config = train.TrainConfig(
             robot=args.robot,
             env=args.env,
             sim=args.sim,
             num_scenes=args.num_scenes,
-            network=train.network_from_args(base_network, args),
+            depth_width=width,
+            depth_height=height,
+            network=dataclasses.replace(network, precision=precision),
             ppo=ppo_config,
         )
         row = measure(
@@ -362,6 +458,7 @@ def main(argv: list[str]) -> None:
             args.breakdown,
             with_flops=args.flops or args.count_only,
             timed=not args.count_only,
+            profile_dir=args.profile,
         )
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -372,14 +469,24 @@ def main(argv: list[str]) -> None:
     print(f"\n{device_info()['device_kind']}: PPO training ({args.env}, {args.robot}, {args.sim})")
     if not args.count_only:
         print(
-            f"{'envs':>7} {'T':>5} {'compile s':>10} {'train steps/s':>15} {'rollout steps/s':>16}"
+            f"{'envs':>7} {'T':>5} {'depth':>7} {'precision':>9} {'compile s':>10} "
+            f"{'train steps/s':>15} {'rollout steps/s':>16} {'update TFLOP/s':>15} "
+            f"{'of peak':>8} {'step GiB':>9} {'peak GiB':>9}"
         )
     for r in rows:
         if not args.count_only:
             print(
-                f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['compile_s']:>10.2f} "
-                f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f}"
+                f"{r['num_envs']:>7} {r['rollout_length']:>5} {r['depth']:>7} "
+                f"{r['precision']:>9} {r['compile_s']:>10.2f} "
+                f"{r['train_steps_per_s']:>15,.0f} {r['rollout_steps_per_s']:>16,.0f} "
+                f"{_maybe(r.get('update_tflops_achieved'), '.1f'):>15} "
+                f"{_maybe(r.get('update_peak_share'), '.1%'):>8} "
+                f"{_maybe(_gib(r['step_memory_bytes']), '.2f'):>9} "
+                f"{_maybe(_gib(r['device_peak_bytes']), '.2f'):>9}"
             )
+        if "profile" in r:
+            print(common.trace_table(r["profile"]))
+            print(common.trace_table(r["profile"], "kinds"))
         if "grad_step_ms" in r:
             print(
                 f"        gradient step {r['grad_step_ms']:.1f} ms x "
@@ -401,3 +508,12 @@ def main(argv: list[str]) -> None:
                 + (f"; update ran at {achieved:.1f} TFLOP/s" if achieved else "")
             )
     print(f"written to {path}")
+
+
+def _gib(size: int | None) -> float | None:
+    return None if size is None else size / 2**30
+
+
+def _maybe(value: float | None, spec: str) -> str:
+    """``value`` formatted, or ``-`` where it is not known."""
+    return "-" if value is None else format(value, spec)

@@ -104,3 +104,35 @@ def test_network_flags_reach_the_benchmark_and_its_flop_count(tmp_path):
     stack = inputs * width + width * width  # multiply-adds of one MLP of 2 x 16
     matmuls = 2 * (2 * stack + width * actions + width * 1)  # 2 FLOPs a multiply-add
     assert row["policy_mflop_per_env_step"] == pytest.approx(matmuls / 1e6, rel=0.05)
+
+
+@pytest.mark.slow
+def test_one_row_per_precision_with_peak_share_memory_and_a_profile(tmp_path, capsys):
+    out, traces = tmp_path / "ppo.json", tmp_path / "traces"
+    bench_ppo.main(
+        [*FLAGS, "--precision", "tf32,bf16", "--flops", "--profile", str(traces), "--out", str(out)]
+    )
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["precision"] for r in rows] == ["tf32", "bf16"]
+    for row in rows:
+        assert row["depth"] == "8x4"  # the toy env's own image
+        assert row["step_memory_bytes"] > 0
+        assert row["device_peak_bytes"] is None  # a CPU keeps no allocator statistics
+        if "update_tflops_achieved" in row:  # a CPU has no peak in the table
+            assert row["peak_tflops"] is None and row["update_peak_share"] is None
+        profile = row["profile"]
+        assert profile["source"] == "host XLA ops" and profile["total_ms"] > 0
+        assert 1 <= len(profile["ops"]) <= 10 and len(profile["kinds"]) >= 1
+        folder = traces / f"8envs_8x4_{row['precision']}"
+        assert profile["dir"] == str(folder) and list(folder.rglob("*.trace.json.gz"))
+    printed = capsys.readouterr().out
+    assert "host XLA ops" in printed and "bf16" in printed
+
+
+def test_precision_and_depth_lists_are_checked():
+    assert bench_ppo._precisions("float32,bf16") == ["float32", "bf16"]
+    assert bench_ppo._depths("32x24,64x48") == [(32, 24), (64, 48)]
+    with pytest.raises(SystemExit):
+        bench_ppo.main([*FLAGS, "--precision", "float32,fp8", "--count-only"])
+    with pytest.raises(SystemExit):
+        bench_ppo.main([*FLAGS, "--profile", "x", "--count-only"])
