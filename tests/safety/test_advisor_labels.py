@@ -63,7 +63,9 @@ def test_labels_jit_batch_and_leave_their_inputs_alone():
     before = np.asarray(f).copy()
     eager = labels.label_episode(c, f, i)
     jitted = jax.jit(labels.label_episode, static_argnums=3)(c, f, i, labels.FALL_HORIZON)
-    for a, b in zip(jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted)):
+    for a, b in zip(
+        jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted), strict=True
+    ):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(f, before)
     c2, f2, i2 = _flags(300, fell_from=200)
