@@ -89,7 +89,7 @@ class ObstacleConfig:
     """
 
     probability: float = 0.75
-    distance: tuple[float, float] = (0.6, 3.0)
+    distance: tuple[float, float] = (0.4, 2.0)
     lateral: tuple[float, float] = (-0.35, 0.35)
     half_size: tuple[float, float] = (0.05, 0.4)
     low_share: float = 0.5
