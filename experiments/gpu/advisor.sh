@@ -8,7 +8,7 @@ set -uo pipefail
 OUT=${OUT:-out}; ROBOT=${ROBOT:-a1}; CONTROLLER=${CONTROLLER:-rma}
 RMA=${RMA:-experiments/results/rma_a1_h100/rma_policy.msgpack}
 EPISODES=${EPISODES:-4096}; BATCH=${BATCH:-2048}; STEPS=${STEPS:-1000}
-ITERS=${ITERS:-6000}; HEAD_BATCH=${HEAD_BATCH:-1000}; LIMIT=${LIMIT:-500}
+ITERS=${ITERS:-6000}; HEAD_BATCH=${HEAD_BATCH:-1000}; LIMIT=${LIMIT:-450}
 mkdir -p $OUT
 if ! python3 -c "import mujoco" 2>/dev/null; then
   python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
