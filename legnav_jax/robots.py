@@ -27,6 +27,9 @@ class NavParams:
       max_linear_velocity: limit on |vx| and |vy|, m/s.
       max_angular_velocity: limit on |wz|, rad/s.
       leg_length: the leg scale that Table 1 derives the limits from, m.
+      max_lateral_velocity: limit on |vy|, m/s, where it differs from
+        ``max_linear_velocity`` (None: the same; 0 for a differential drive, which cannot
+        move sideways).
     """
 
     success_radius: float
@@ -34,6 +37,7 @@ class NavParams:
     max_linear_velocity: float
     max_angular_velocity: float
     leg_length: float
+    max_lateral_velocity: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +95,8 @@ class Robot:
     def velocity_limits(self) -> tuple[float, float, float]:
         """(vx, vy, wz) limits that scale an action in [-1, 1]^3; m/s, m/s, rad/s."""
         v = self.nav.max_linear_velocity
-        return (v, v, self.nav.max_angular_velocity)
+        lateral = self.nav.max_lateral_velocity
+        return (v, v if lateral is None else lateral, self.nav.max_angular_velocity)
 
 
 def names() -> tuple[str, ...]:
@@ -130,12 +135,17 @@ def load_section(name: str, section: str) -> dict[str, Any]:
 
 def _typed(cls, name: str, section: str, table: dict[str, Any]):
     fields = {f.name for f in dataclasses.fields(cls)}
-    missing = fields - table.keys()
+    required = {
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    }
+    missing = required - table.keys()
     if missing:
         raise ValueError(
             f"robots/{name}/params.toml [{section}] is missing {', '.join(sorted(missing))}"
         )
-    return cls(**{k: table[k] for k in fields})
+    return cls(**{k: table[k] for k in fields if k in table})
 
 
 def load(name: str) -> Robot:

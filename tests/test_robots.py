@@ -5,8 +5,8 @@ import pytest
 from legnav_jax import robots
 
 
-def test_registry_holds_the_three_robots():
-    assert robots.names() == ("a1", "aliengo", "spot")
+def test_registry_holds_the_robots():
+    assert robots.names() == ("a1", "aliengo", "locobot", "spot")
 
 
 @pytest.mark.parametrize(
@@ -26,10 +26,16 @@ def test_table_1(name, radius, steps, v, w, leg):
 
 
 def test_unknown_robot_lists_known_ones():
-    with pytest.raises(ValueError, match="known robots: a1, aliengo, spot"):
+    with pytest.raises(ValueError, match="known robots: a1, aliengo, locobot, spot"):
         robots.load("go1")
 
 
 def test_missing_section():
     with pytest.raises(ValueError, match=r"no \[nope\] table"):
         robots.load_section("spot", "nope")
+
+
+def test_locobot_is_a_differential_drive():
+    r = robots.load("locobot")
+    assert r.velocity_limits == (0.7, 0.0, 3.14)  # the Kobuki base's limits, no sideways
+    assert robots.load("a1").nav.max_lateral_velocity is None  # Table 1 robots: vy = vx

@@ -221,7 +221,7 @@ class MjxRobot:
         )
 
 
-def _set_numeric(spec: mujoco.MjSpec, name: str, value: int) -> None:
+def set_numeric(spec: mujoco.MjSpec, name: str, value: int) -> None:
     for numeric in spec.numerics:
         if numeric.name == name:
             numeric.data = [float(value)]
@@ -229,7 +229,7 @@ def _set_numeric(spec: mujoco.MjSpec, name: str, value: int) -> None:
     raise ValueError(f"the MJCF model has no <numeric name={name!r}>; add it under <custom>")
 
 
-def _add_terrain(spec: mujoco.MjSpec, config: PhysicsConfig) -> None:
+def add_terrain(spec: mujoco.MjSpec, config: PhysicsConfig) -> None:
     """Turns the floor plane into a (flat until written) height field."""
     if config.terrain_cells < 2 or config.terrain_size <= 0 or config.terrain_max_height <= 0:
         raise ValueError(
@@ -270,9 +270,9 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         spec = mujoco.MjSpec.from_file(str(robot_model.model_path(name)))
         standing_joints = robot_model.standing_pose(name).joints
     if config.terrain_cells:
-        _add_terrain(spec, config)
-    _set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
-    _set_numeric(spec, "max_contact_points", config.max_wall_contacts)
+        add_terrain(spec, config)
+    set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
+    set_numeric(spec, "max_contact_points", config.max_wall_contacts)
     robot_model.add_contact_sensors(spec)
     mj_model = spec.compile()
     wall_ids = robot_model.wall_geom_ids(mj_model)

@@ -16,6 +16,7 @@ from legnav_jax.robots import Robot
 FACTORIES: dict[str, str] = {
     "dynamic": "legnav_jax.envs.dynamic:make_backend",
     "kinematic": "legnav_jax.envs.kinematic:make_backend",
+    "wheeled": "legnav_jax.envs.wheeled:make_backend",
 }
 """Registered motion backends: name -> ``"module:factory"``."""
 

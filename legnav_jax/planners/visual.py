@@ -197,14 +197,52 @@ def initial_carry(env: PointNav, config: VisualPlannerConfig, batch_size: int) -
     return PolicyCarry(core=memory, start=jnp.ones(batch_size, bool))
 
 
-def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams) -> Act:
+def pd_law(
+    env: PointNav,
+    config: VisualPlannerConfig,
+    error: jax.Array,
+    target_heading: jax.Array,
+    pose: jax.Array,
+    yaw_rate: jax.Array,
+    speed_limit: jax.Array,
+) -> tuple[jax.Array, jax.Array]:
+    """The seed's velocity law (:mod:`.heading`): forward speed from the heading error,
+    the PD yaw rate with its clips. All arguments [B]; returns (forward m/s, turn rad/s),
+    [B] each.
+
+    Args:
+      env: the task (its robot's limits).
+      config: the heading gains and clips.
+      error: heading error to the target, rad.
+      target_heading: where the path points, rad.
+      pose: [B, 3] the robot's pose.
+      yaw_rate: measured yaw rate, rad/s.
+      speed_limit: forward speed limit, m/s.
+    """
+    forward = heading_law.forward_speed(error, speed_limit)
+    turn = heading_law.turn_rate(
+        target_heading,
+        pose[:, 2],
+        yaw_rate,
+        forward,
+        float(env.robot.velocity_limits[2]),
+        config.heading,
+    )
+    return forward, turn
+
+
+def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams, law=pd_law) -> Act:
     """The planner as a policy function ``act(obs, carry, keys, deterministic)``.
 
     Deterministic (keys are ignored); log-probability and value are 0. A robot whose
-    ``carry.start`` is set starts from an empty map at the robot's speed limit.
+    ``carry.start`` is set starts from an empty map at the robot's speed limit. ``law``
+    turns the heading to the path into (forward, turn) commands (signature of
+    :func:`pd_law`; :mod:`.discrete` has the LoCoBot baseline's turn-then-go law).
     """
     del params  # it senses; it reads nothing of the scene
     limits = env.limits
+    # A robot with no sideways motion (a differential drive) has a zero vy limit.
+    scale = jnp.where(limits > 0, limits, 1.0)
     dt = env.config.control_dt
     fresh = initial_carry(env, config, 1).core
 
@@ -233,22 +271,22 @@ def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams) -
         delta = target - pose[:, :2]
         target_heading = jnp.arctan2(delta[:, 1], delta[:, 0])
         error = heading_law.wrap_angle(target_heading - pose[:, 2])
-        forward = heading_law.forward_speed(error, jnp.minimum(speed_limit, limits[0]))
         yaw_rate = heading_law.wrap_angle(pose[:, 2] - prev_pose[:, 2]) / dt
-        turn = heading_law.turn_rate(
+        forward, turn = law(
+            env,
+            config,
+            error,
             target_heading,
-            pose[:, 2],
+            pose,
             yaw_rate,
-            forward,
-            float(env.robot.velocity_limits[2]),
-            config.heading,
+            jnp.minimum(speed_limit, limits[0]),
         )
         twist = jnp.stack([forward, jnp.zeros_like(forward), turn], -1)
         if config.footprint_check:
             twist, turn_sign = jax.vmap(functools.partial(safe_twist, env, config))(
                 log_odds, pose, forward, turn, stuck, turn_sign
             )
-        action = jnp.clip(twist / limits, -1.0, 1.0)
+        action = jnp.clip(twist / scale, -1.0, 1.0)
         step = PolicyStep.scripted(action)
         memory = VisualMemory(
             log_odds=log_odds,

@@ -127,14 +127,15 @@ def wall_geom_ids(mj_model: mujoco.MjModel) -> np.ndarray:
     return geom_ids(mj_model, tuple(walls))
 
 
-def add_contact_sensors(spec: mujoco.MjSpec) -> None:
+def add_contact_sensors(spec: mujoco.MjSpec, feet: bool = True) -> None:
     """Adds a contact-count sensor (``data="found"``, one slot) per wall slot, touching
-    any geom, and per foot, touching the floor: how the simulated robot and the walking
-    policy's foot contacts are read from ``mjx.Data.sensordata`` (MJX's public API)."""
+    any geom, and (``feet``) per foot, touching the floor: how the simulated robot and the
+    walking policy's foot contacts are read from ``mjx.Data.sensordata`` (MJX's public
+    API). A robot without feet (a wheeled base) passes ``feet=False``."""
     walls = sorted((g.name for g in spec.geoms if is_wall_slot(g.name)), key=wall_slot_index)
-    pairs = [(WALL_SENSOR_PREFIX + w, w, None) for w in walls] + [
-        (FOOT_SENSOR_PREFIX + f, f, FLOOR_GEOM) for f in FOOT_GEOMS
-    ]
+    pairs = [(WALL_SENSOR_PREFIX + w, w, None) for w in walls]
+    if feet:
+        pairs += [(FOOT_SENSOR_PREFIX + f, f, FLOOR_GEOM) for f in FOOT_GEOMS]
     for name, geom, other in pairs:
         sensor = spec.add_sensor(
             name=name,

@@ -11,7 +11,7 @@ import pytest
 
 from legnav_jax import robots
 from legnav_jax.agents import acting
-from legnav_jax.planners import heading, mapping, registry, visual, wavefront
+from legnav_jax.planners import discrete, heading, mapping, registry, visual, wavefront
 from legnav_jax.scenes import geodesic, grid
 from legnav_jax.scenes.geometry import render_depth
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
@@ -233,9 +233,8 @@ GOAL = np.array([5.0, 1.0], np.float32)
 STARTS = np.array([[1.0, 1.0, 0.0], [1.0, 1.5, np.pi / 2]], np.float32)
 
 
-@pytest.fixture(scope="module")
-def room_env():
-    robot = robots.load("a1")
+def _room_env(name):
+    robot = robots.load(name)
     free = grid.inflated_free(ROOM.boxes, ROOM.extent, robot.footprint.inscribed_radius)
     field = geodesic.distance_fields(free, GOAL[None], grid.RESOLUTION)
     bank = SceneBank(
@@ -253,8 +252,13 @@ def room_env():
         goal=jnp.asarray(np.stack([GOAL, GOAL])),
         start_geodesic=jnp.asarray(field[0][cells[:, 0], cells[:, 1]]),
     )
-    config = PointNavConfig(robot="a1", control_dt=visual.CONTROL_DT)
+    config = PointNavConfig(robot=name, control_dt=visual.CONTROL_DT)
     return make_env(config, bank, episodes)
+
+
+@pytest.fixture(scope="module")
+def room_env():
+    return _room_env("a1")
 
 
 def test_visual_planner_walks_through_the_doorway(room_env):
@@ -278,3 +282,43 @@ def test_visual_planner_walks_through_the_doorway(room_env):
     assert float(metrics.collisions[1]) <= 0.2 * float(metrics.episode_length[1])
     # Near the geodesic: the path is at most 25 % longer than the shortest.
     assert float(metrics.spl.min()) > 0.8
+
+
+def test_discrete_law_turns_in_place_then_goes_straight(room_env):
+    env, _ = room_env
+    law = discrete.DiscreteLaw()
+    error = jnp.array([0.5, -0.5, 0.05, 0.05])
+    limit = jnp.array([1.0, 1.0, 1.0, 0.2])
+    zeros = jnp.zeros(4)
+    forward, turn = law(
+        env, visual.VisualPlannerConfig(), error, zeros, jnp.zeros((4, 3)), zeros, limit
+    )
+    rate = min(law.turn_rate, env.robot.velocity_limits[2])
+    np.testing.assert_allclose(forward, [0.0, 0.0, law.forward_speed, 0.2])
+    np.testing.assert_allclose(turn, [rate, -rate, 0.0, 0.0], rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def locobot_room_env():
+    return _room_env("locobot")
+
+
+@pytest.mark.parametrize("planner", ["visual", "discrete"])
+def test_locobot_planners_drive_through_the_doorway_without_sideways_motion(
+    locobot_room_env, planner
+):
+    env, params = locobot_room_env
+    assert env.robot.velocity_limits[1] == 0.0  # a differential drive
+    agent = registry.make(planner, env, params)
+    episodes = jnp.arange(2, dtype=jnp.int32)
+
+    @jax.jit
+    def run(episodes):
+        act = agent.make_policy(params, agent.params)
+        carry = agent.initial_carry(episodes.shape[0])
+        return acting.evaluate(env, params, act, carry, episodes, jax.random.key(0), True)
+
+    metrics = run(episodes)
+    np.testing.assert_array_equal(np.asarray(metrics.success), [1.0, 1.0])
+    # The zero sideways limit leaves every action finite (no 0 / 0 in the scaling).
+    assert np.isfinite(np.asarray(metrics.spl)).all() and float(metrics.spl.min()) > 0.6
