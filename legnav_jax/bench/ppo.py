@@ -19,10 +19,12 @@ precision (:data:`legnav_jax.bench.common.PEAK_TFLOPS`; null on a card not liste
 ``--count-only`` only counts, so a CPU can count a GPU preset (``--preset gpu
 --count-only``).
 
-``--precision`` and ``--depth`` take lists: one row per (num_envs, depth, precision).
-Every row reports the device bytes of the compiled training iteration (XLA's buffer
-assignment) and the allocator's high-water mark so far (``peak_bytes_in_use``, GPU only;
-it covers the rows before too, so it only grows down the table).
+``--precision`` and ``--depth`` take lists: one row per (num_envs, depth, precision); the
+FLOPs are counted once per (num_envs, depth), on the float32 network (the same arithmetic
+in every precision), and the JSON is rewritten after every row. Every row reports the
+device bytes of the compiled training iteration (XLA's buffer assignment) and the
+allocator's high-water mark so far (``peak_bytes_in_use``, GPU only; it covers the rows
+before too, so it only grows down the table).
 
 ``--profile DIR`` records one more timed iteration per row with ``jax.profiler.trace``
 (``DIR/<envs>envs_<depth>_<precision>/``, a Perfetto and a Chrome trace) and puts the ten
@@ -135,7 +137,9 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
     CPU can count a GPU preset. One gradient step's count (loss, gradient, Adam on one
     minibatch, one device) is exact although its LSTM is a loop: XLA counts a loop body
     once, so with ``u`` steps per scan iteration the count is ``outside + u * step``; two
-    values of ``u`` give ``step``, and the step runs ``sequence_length`` times.
+    values of ``u`` give ``step``, and the step runs ``sequence_length`` times. A network
+    with a precision is counted in float32: the arithmetic is the same in every
+    precision, and the casts that bf16 adds are not the model's work.
 
     Returns:
       ``grad_step_gflop``; ``update_tflop`` per iteration (x epochs x minibatches);
@@ -144,6 +148,10 @@ def count_flops(config: train.TrainConfig, env, env_params) -> dict:
       step, heads) per environment step, without the environment's own work.
     """
     cfg = config.ppo
+    if hasattr(config.network, "precision"):
+        config = dataclasses.replace(
+            config, network=dataclasses.replace(config.network, precision="float32")
+        )
     network = train.make_network(config, env)
     state = jax.eval_shape(
         functools.partial(ppo.init_train_state, cfg, env, network, env_params),
@@ -211,7 +219,7 @@ def describe(config: train.TrainConfig) -> dict:
         "core_layers": config.network.core_layers,
         "encoder": config.network.encoder,
         "separate_value": config.network.separate_value,
-        "precision": config.network.precision,
+        "precision": getattr(config.network, "precision", None),
         "sequence_unroll": cfg.sequence_unroll,
         "update_unroll": cfg.update_unroll,
         "sequence_length": cfg.chunk_length,
@@ -242,6 +250,7 @@ def measure(
     with_flops: bool = False,
     timed: bool = True,
     profile_dir: Path | None = None,
+    flops: dict | None = None,
 ) -> dict:
     """Compile time and steps/s of training iterations and of rollouts alone.
 
@@ -252,13 +261,15 @@ def measure(
     ``step_memory_bytes``, the device bytes of the compiled iteration's buffers, and
     ``device_peak_bytes``, the allocator's high-water mark so far (None on a CPU).
     ``profile_dir`` traces one more iteration into a folder of it named after the row
-    (:func:`profile_iteration`), summarised into ``row["profile"]``.
+    (:func:`profile_iteration`), summarised into ``row["profile"]``. ``flops``: the
+    :func:`count_flops` of this config counted before (e.g. in another precision, which
+    counts the same), used instead of counting again.
     """
     row = describe(config)
     env, env_params = train.make_env(config, num_scenes=config.num_scenes)
     row["depth"] = depth_size(env, env_params)
     if with_flops:
-        row.update(count_flops(config, env, env_params))
+        row.update(flops if flops is not None else count_flops(config, env, env_params))
     if not timed:
         return row
     mesh = parallel.make_mesh()
@@ -314,12 +325,23 @@ def measure(
     row["device_peak_bytes"] = common.device_peak_bytes()
     if with_flops and iteration_s > rollout_s:
         row["update_tflops_achieved"] = row["update_tflop"] / (iteration_s - rollout_s)
-        peak = common.peak_tflops(device_info()["device_kind"], config.network.precision)
+        # A network without a precision multiplies at JAX's default precision.
+        precision = row["precision"] or networks.STORED_WITHOUT_PRECISION
+        peak = common.peak_tflops(device_info()["device_kind"], precision)
         row["peak_tflops"] = peak
         row["update_peak_share"] = row["update_tflops_achieved"] / peak if peak else None
     if with_flops and with_breakdown:  # the gradient step is timed on its own
         row["grad_step_tflops_achieved"] = row["grad_step_gflop"] / row["grad_step_ms"]
     return row
+
+
+FLOP_FIELDS = (
+    "grad_step_gflop",
+    "update_tflop",
+    "update_mflop_per_env_step",
+    "policy_mflop_per_env_step",
+)
+"""The fields of a row that :func:`count_flops` gives."""
 
 
 def _ints(text: str) -> list[int]:
@@ -366,7 +388,7 @@ def main(argv: list[str]) -> None:
         "--precision",
         dest="precisions",
         type=_precisions,
-        default=[base_network.precision],
+        default=[getattr(base_network, "precision", None)],
         help="comma-separated network precisions, one row each: " + train.PRECISION_HELP,
     )
     parser.add_argument(
@@ -423,7 +445,10 @@ def main(argv: list[str]) -> None:
     if args.profile and args.count_only:
         parser.error("--profile times an iteration; it cannot go with --count-only")
 
-    rows = []
+    name = f"ppo_{args.env}"
+    if args.count_only:  # counts of a preset, whatever device counted them
+        name += f"_flops_{args.preset or backend}"
+    rows, counted = [], {}
     variants = [
         (num_envs, depth, precision)
         for num_envs in args.num_envs
@@ -442,6 +467,10 @@ def main(argv: list[str]) -> None:
             sequence_length=args.sequence_length,
         )
         network = train.network_from_args(base_network, args)
+        if precision is not None:
+            if not hasattr(network, "precision"):
+                parser.error(f"--precision: the {network.kind} network has no precision")
+            network = dataclasses.replace(network, precision=precision)
         config = train.TrainConfig(
             robot=args.robot,
             env=args.env,
@@ -449,7 +478,7 @@ def main(argv: list[str]) -> None:
             num_scenes=args.num_scenes,
             depth_width=width,
             depth_height=height,
-            network=dataclasses.replace(network, precision=precision),
+            network=network,
             ppo=ppo_config,
         )
         row = measure(
@@ -459,13 +488,13 @@ def main(argv: list[str]) -> None:
             with_flops=args.flops or args.count_only,
             timed=not args.count_only,
             profile_dir=args.profile,
+            flops=counted.get((num_envs, width, height)),
         )
+        counted[(num_envs, width, height)] = {k: row[k] for k in FLOP_FIELDS if k in row} or None
         rows.append(row)
         print(json.dumps(row), flush=True)
-    name = f"ppo_{args.env}"
-    if args.count_only:  # counts of a preset, whatever device counted them
-        name += f"_flops_{args.preset or backend}"
-    path = write_result(name, {"rows": rows}, args.out)
+        # Written after every row, so the rows done survive a run cut short.
+        path = write_result(name, {"rows": rows}, args.out)
     print(f"\n{device_info()['device_kind']}: PPO training ({args.env}, {args.robot}, {args.sim})")
     if not args.count_only:
         print(

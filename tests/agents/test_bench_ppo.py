@@ -114,6 +114,8 @@ def test_one_row_per_precision_with_peak_share_memory_and_a_profile(tmp_path, ca
     )
     rows = json.loads(out.read_text())["rows"]
     assert [r["precision"] for r in rows] == ["tf32", "bf16"]
+    # Counted once, on the float32 network: the same work in every precision.
+    assert rows[0]["update_tflop"] == rows[1]["update_tflop"] > 0
     for row in rows:
         assert row["depth"] == "8x4"  # the toy env's own image
         assert row["step_memory_bytes"] > 0
