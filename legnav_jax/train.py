@@ -171,6 +171,15 @@ CPU_NETWORK = networks.NetworkConfig(
 """Small network of the CPU preset."""
 
 
+GPU_PRECISION = "bf16"
+"""The accelerator preset's network precision, chosen by measurement on one H100
+(``experiments/results/precision_spot_h100/``): at 4096 envs the CNN + LSTM trains at
+1.53M env steps/s in bf16 against 1.08M in tf32 (JAX's default there) and 0.42M in
+float32, and Spot after 30M steps reaches the same val success and SPL in bf16 as in
+float32 over 3 training seeds (paired differences -0.003 success, -0.009 SPL, both
+inside the seeds' spread). ``--precision`` overrides it."""
+
+
 def _on_accelerator(backend: str) -> bool:
     return backend in ("gpu", "tpu", "cuda", "rocm")
 
@@ -185,7 +194,8 @@ def _navigation_preset(backend: str, env: str) -> dict[str, Any]:
     (DD-PPO's number), not 4: the update is ~90% of an iteration, and on an H100 2 epochs
     train Spot at 1.08M steps/s (4 epochs: 612k) to 98.7% val success, SPL 0.773 in 5 min
     (``experiments/results/spot_kinematic_2epochs_h100/``); PointNav runs 300M steps, about
-    those 5 min (2 epochs need more samples: training SPL passes 0.75 at 149M steps).
+    those 5 min (2 epochs need more samples: training SPL passes 0.75 at 149M steps). The
+    network computes in bf16 (:data:`GPU_PRECISION`).
     CPU: 32 environments, 32-step rollouts, a small network, a higher learning rate and
     (PointNav) 4 scenes, so that learning shows within minutes on two cores; the update's
     loops unrolled (``update_unroll``: XLA:CPU runs convolutions in loops slowly).
@@ -194,7 +204,10 @@ def _navigation_preset(backend: str, env: str) -> dict[str, Any]:
         gpu = ppo_lib.PPOConfig(
             num_envs=4096, rollout_length=128, num_minibatches=4, num_epochs=2, desired_kl=0.01
         )
-        overrides: dict[str, Any] = {"ppo": gpu}
+        overrides: dict[str, Any] = {
+            "ppo": gpu,
+            "network": networks.NetworkConfig(precision=GPU_PRECISION),
+        }
         if env == "pointnav":
             overrides["total_steps"] = 300_000_000
         return overrides

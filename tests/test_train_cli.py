@@ -166,6 +166,12 @@ def test_gpu_preset_layers_under_the_flags():
     flagged = parse_config(["--preset", "gpu", "--num-epochs", "4", "--total-steps", "1000"])
     assert flagged.ppo.num_epochs == 4 and flagged.total_steps == 1000
     assert flagged.ppo.num_envs == 4096
+    # The accelerator's network computes in bf16, the CPU's in JAX's default; a flag wins.
+    assert gpu.network.precision == "bf16" == train.GPU_PRECISION
+    assert parse_config(["--preset", "cpu"]).network.precision == "tf32"
+    assert parse_config(["--preset", "gpu", "--precision", "float32"]).network.precision == (
+        "float32"
+    )
 
 
 def test_network_flags_choose_the_architecture():

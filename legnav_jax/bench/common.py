@@ -36,11 +36,17 @@ def block(tree: Any) -> Any:
 
 
 def xla_flops(fn: Callable[..., Any], *args: Any) -> float:
-    """XLA's FLOP count of ``fn`` compiled for ``args`` (arrays or ShapeDtypeStructs).
+    """XLA's FLOP count of ``fn`` compiled for ``args`` (ShapeDtypeStructs, or arrays
+    that are not committed to a device), by the CPU compiler whatever the default device.
 
-    XLA counts the body of a loop once, whatever its trip count.
+    XLA counts the body of a loop once, whatever its trip count. The GPU compiler's count
+    leaves out the convolutions and matrix products that it hands to cuDNN and cuBLAS as
+    custom calls: on an H100 (jax 0.11) it counted 0.89 of the 8.04 TFLOP of the GPU
+    preset's PPO update, and 0.01 of the policy's 2.60 MFLOP per step. The CPU compiler
+    counts them, so a count is the same on every machine.
     """
-    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    with jax.default_device(jax.devices("cpu")[0]):
+        cost = jax.jit(fn).lower(*args).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost  # a list of one dict in older jax
     return float(cost["flops"])
 
