@@ -4,6 +4,7 @@
         --controller raibert] [--split val] [--seeds 3]
     python -m legnav_jax.eval --planner oracle [--robot spot --sim dynamic]
     python -m legnav_jax.eval --planner visual [--robot a1 --sim dynamic --controller rma]
+        [--advisor runs/advisor_a1/advisor.msgpack] [--randomize slippery]
 
 Every episode of the split is run exactly once per seed, all in parallel, with actions
 sampled from the policy (Habitat's default; ``--deterministic`` takes the mean action).
@@ -15,6 +16,11 @@ simulator's randomness (actuation noise, the MJX backend). The report holds mean
 95% confidence intervals over all (episode, seed) pairs (Wilson score intervals for 0/1
 metrics such as success, the normal approximation otherwise) and per-seed means; it is
 printed as a table and written as JSON.
+
+``--advisor PATH`` puts the safety advisor (``legnav_jax.safety.runtime``) around the
+policy or planner, in the dynamic backend: its heads read the last 0.5 s of
+proprioception at 5 Hz, a predicted fall lowers the forward-speed limit, a detected
+collision marks an obstacle in a planner's map.
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ from legnav_jax import episode_plot, train
 from legnav_jax.agents import acting, checkpoint, policy, ppo
 from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.planners import registry as planner_registry
+from legnav_jax.safety import runtime as advisor_runtime
+from legnav_jax.tasks import pointnav
 from legnav_jax.tasks import registry as env_registry
 
 REPORTED = ("success", "spl", "collisions", "episode_length", "episode_return")
@@ -202,6 +210,17 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument(
+        "--advisor",
+        help="the safety advisor's weights (python -m legnav_jax.safety train) around the "
+        "policy or planner; dynamic sim only",
+    )
+    p.add_argument(
+        "--advisor-variant",
+        choices=("full", "light"),
+        default="full",
+        help="the advisor's heads: full (50 steps) or light (20)",
+    )
+    p.add_argument(
         "--deterministic",
         action="store_true",
         help="take the policy's mean action instead of sampling",
@@ -260,11 +279,49 @@ def setup(args: argparse.Namespace) -> Setup:
             raise ValueError("--robot is for --planner; a checkpoint evaluates its own robot")
         trained = read_trained_config(args.checkpoint, args.iteration)
         config = dataclasses.replace(trained, **overrides)
+    if getattr(args, "advisor", None):
+        return _advised_setup(args, config, trained)
     env, env_params = env_registry.make(config.env, config, args.split, args.num_scenes)
     if args.planner:
         agent, iteration = planner_registry.make(args.planner, env, env_params), None
     else:
         agent, meta = restore_policy(args.checkpoint, args.iteration, config, env, env_params)
+        iteration = meta["iteration"]
+    return Setup(config, trained, env, env_params, agent, iteration)
+
+
+def _advised_setup(
+    args: argparse.Namespace, config: train.TrainConfig, trained: train.TrainConfig | None
+) -> Setup:
+    """:func:`setup` with the safety advisor around the agent: PointNav in the dynamic
+    backend that records the proprioceptive history (``safety.runtime.make_env``)."""
+    if config.env != "pointnav":
+        raise ValueError(f"--advisor advises PointNav agents; this run's env is {config.env!r}")
+    if config.sim != "dynamic":
+        raise ValueError(
+            f"--advisor needs --sim dynamic (its heads read legged proprioception), got "
+            f"{config.sim!r}"
+        )
+    if config.measured_model:
+        raise ValueError("--advisor does not drive a --measured-model yet; leave one out")
+    if args.gallery:
+        raise ValueError("--gallery does not draw advised episodes yet; leave one out")
+    advisor = advisor_runtime.load_advisor(args.advisor, args.advisor_variant, config.robot)
+    nav_config = pointnav.config_for_run(config, args.split, args.num_scenes)
+    env, env_params = advisor_runtime.make_env(nav_config)
+    if args.planner:
+        agent = advisor_runtime.advised_planner(env, env_params, advisor, args.planner)
+        iteration = None
+    else:
+        inner, meta = restore_policy(args.checkpoint, args.iteration, config, env.env, env_params)
+        robot = env.robot
+        agent = advisor_runtime.advised_agent(
+            inner,
+            advisor,
+            body_length=robot.footprint.length,
+            max_speed=float(robot.velocity_limits[0]),
+            control_dt=config.control_dt,
+        )
         iteration = meta["iteration"]
     return Setup(config, trained, env, env_params, agent, iteration)
 
@@ -306,6 +363,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "num_episodes": int(episodes.shape[0]),
         "seeds": args.seeds,
         "deterministic": args.deterministic,
+        "advisor": (
+            {"weights": str(Path(args.advisor).resolve()), "variant": args.advisor_variant}
+            if getattr(args, "advisor", None)
+            else None
+        ),
         "metrics": summary,
     }
     if args.gallery:
@@ -329,6 +391,10 @@ def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
     """Where the report goes when ``--out`` is not given."""
     where = report["evaluated_in"]
     stem = f"{args.split}_{where['sim']}_{Path(where['noise']).stem}"
+    if where["randomization"] != "none":
+        stem += f"_{where['randomization']}"
+    if report.get("advisor"):
+        stem += "_advised"
     if where["measured_model"]:
         model = Path(where["measured_model"])
         stem += f"_on_{model.parent.name}_{model.stem}"

@@ -136,8 +136,18 @@ RANDOMIZATIONS: dict[str, Randomization] = {
         motor_strength=(0.9, 1.1),
         terrain_scale=(0.01, 0.23),
     ),
+    # The hard conditions that navigation is compared over (the advisor's and the whole
+    # system's evaluations), one factor fixed each, the others as written: the rough
+    # floor and the low friction of the RMA tracking benchmark (0.15 m, 0.2) and the top
+    # of the seed's payload range (6 kg at the trunk's centre).
+    "rough": Randomization(terrain_scale=(0.15, 0.15)),
+    "slippery": Randomization(friction=(0.2, 0.2)),
+    "payload": Randomization(payload=(6.0, 6.0)),
 }
-"""Named randomisations (``--randomize NAME``)."""
+"""Named randomisations (``--randomize NAME``); ``none`` is the flat, nominal world."""
+
+HARD_CONDITIONS = ("none", "rough", "slippery", "payload")
+"""The conditions navigation is compared over: flat, then the three hard ones."""
 
 
 def get_randomization(name: str) -> Randomization:

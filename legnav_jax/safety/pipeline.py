@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax.control import rma
-from legnav_jax.safety import data, heads, labels, metrics
+from legnav_jax.safety import data, heads, labels, metrics, runtime
 from legnav_jax.safety import train as train_lib
 
 KINDS = ("collision", "fall")
@@ -283,12 +283,7 @@ def run(
             if not np.all(np.isfinite(prob)):
                 raise FloatingPointError(f"{name} produced non-finite probabilities")
             report["heads"][name] = {**info, **score(config, kind, prob, held)}
-            weights["heads"][name] = {
-                "params": state.params,
-                "history": head.history,
-                "convs": np.asarray(head.convs, np.int32),
-                "embed": head.embed,
-            }
+            weights["heads"][name] = runtime.head_entry(state.params, head)
     rma.export(run_dir / WEIGHTS, weights)
     report["total_seconds"] = time.perf_counter() - started
     return report

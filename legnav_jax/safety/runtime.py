@@ -139,11 +139,42 @@ class Advisor:
         return col, fall
 
 
-def load_advisor(path: str | Path, variant: str = "full") -> Advisor:
+def head_entry(params: Any, head: HeadConfig) -> dict[str, Any]:
+    """One head in an advisor weights file: its params and its shape."""
+    return {
+        "params": params,
+        "history": head.history,
+        "convs": np.asarray(head.convs, np.int32),
+        "embed": head.embed,
+    }
+
+
+def save_advisor(path: str | Path, advisor: Advisor, robot: str, variant: str = "full") -> Path:
+    """Writes ``advisor`` as a weights file of one variant that :func:`load_advisor`
+    reads (``python -m legnav_jax.safety train`` writes every variant)."""
+    weights = {
+        "robot": robot,
+        "sample_dt": data.SAMPLE_DT,
+        "stats": {"mean": np.asarray(advisor.stats.mean), "std": np.asarray(advisor.stats.std)},
+        "heads": {
+            f"collision_{variant}": head_entry(advisor.collision, advisor.collision_head),
+            f"fall_{variant}": head_entry(advisor.fall, advisor.fall_head),
+        },
+    }
+    return rma.export(path, weights)
+
+
+def load_advisor(path: str | Path, variant: str = "full", robot: str | None = None) -> Advisor:
     """The advisor of a weights file ``python -m legnav_jax.safety train`` wrote.
 
+    Args:
+      path: the weights file.
+      variant: which heads (``full`` or ``light``).
+      robot: the robot it is to advise; the file must have been trained on it.
+
     Raises:
-      ValueError: the file is missing, not an advisor file, or lacks the variant.
+      ValueError: the file is missing, not an advisor file, of another robot, or lacks
+        the variant.
     """
     path = Path(path)
     if not path.is_file():
@@ -151,6 +182,11 @@ def load_advisor(path: str | Path, variant: str = "full") -> Advisor:
     w = serialization.msgpack_restore(path.read_bytes())
     if "heads" not in w or "stats" not in w:
         raise ValueError(f"{path} is not an advisor weights file")
+    if robot is not None and w.get("robot") != robot:
+        raise ValueError(
+            f"{path} advises {w.get('robot')!r}, not {robot!r}: its heads read that robot's "
+            f"proprioception; train one with `python -m legnav_jax.safety train --robot {robot}`"
+        )
 
     def one(kind):
         name = f"{kind}_{variant}"

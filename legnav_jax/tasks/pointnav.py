@@ -451,7 +451,13 @@ def make_env(
 def make_for_run(
     run: Any, split: str = "train", num_scenes: int | None = None
 ) -> tuple[PointNav, NavParams]:
-    """PointNav for a training run (registry factory).
+    """PointNav for a training run (registry factory): :func:`make_env` of
+    :func:`config_for_run`."""
+    return make_env(config_for_run(run, split, num_scenes))
+
+
+def config_for_run(run: Any, split: str = "train", num_scenes: int | None = None) -> PointNavConfig:
+    """The PointNav config of a training run's config.
 
     Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
     ``randomization``, ``measured_model``, ``model_mapping``, ``control_dt``,
@@ -459,7 +465,7 @@ def make_for_run(
     training episodes are sampled with the run's seed, evaluation splits with seed 0, so
     that every run is evaluated on the same episodes.
     """
-    config = PointNavConfig(
+    return PointNavConfig(
         robot=run.robot,
         sim=run.sim,
         noise=run.noise,
@@ -477,4 +483,3 @@ def make_for_run(
         depth_width=run.depth_width,
         depth_height=run.depth_height,
     )
-    return make_env(config)

@@ -98,3 +98,25 @@ def test_the_train_command_line_passes_randomization_to_the_environment():
     assert train.config_from_args(args).randomization == "seed"
     with pytest.raises(SystemExit):
         train._parser().parse_args(["--randomize", "ice"])
+
+
+@pytest.mark.slow
+def test_the_hard_conditions_fix_one_factor_each_in_the_dynamic_backend(corridor_env):
+    """rough, slippery and payload: the comparisons' conditions, by name."""
+    bank, episodes = _one_step_episodes(corridor_env)
+    nominal = factors_lib.nominal_factors()
+    expected = {
+        "rough": {"terrain_scale": 0.15},
+        "slippery": {"friction": 0.2},
+        "payload": {"payload": 6.0},
+    }
+    assert set(expected) | {"none"} == set(factors_lib.HARD_CONDITIONS)
+    for name, fixed in expected.items():
+        config = PointNavConfig(robot="spot", sim="dynamic", randomization=name)
+        env, params = make_env(config, bank, episodes)
+        factors = jax.jit(env.reset)(params, jax.random.key(1)).sim.backend.factors
+        for field in ("friction", "payload", "terrain_scale", "motor_strength", "payload_pos"):
+            want = fixed.get(field, getattr(nominal, field))
+            np.testing.assert_allclose(getattr(factors, field), want, rtol=1e-6, err_msg=name)
+        if name == "rough":  # a height-field floor
+            assert env.backend.config.terrain_cells > 0
