@@ -45,6 +45,7 @@ FLOORS = {
     "eval": 7,
     "rma": 8,
     "render": 8,
+    "study": 8,
     "bench": 9,
 }
 """Floor of every top-level module or package of ``legnav_jax`` (higher imports lower)."""
