@@ -201,6 +201,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_measured_model_flags(p)
     train.add_scenes_flag(p)
+    p.add_argument(
+        "--glass-panes",
+        action="store_const",
+        const=True,
+        help="a glass pane (collides, casts no depth) across every episode's path, in a "
+        "scene of its own (legnav_jax.scenes.glass)",
+    )
     p.add_argument("--split", default="val")
     p.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     p.add_argument(
@@ -249,6 +256,7 @@ _SIM_FLAGS = (
     "model_mapping",
     "self_collisions",
     "scenes",
+    "glass_panes",
 )
 
 
@@ -393,6 +401,8 @@ def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
     stem = f"{args.split}_{where['sim']}_{Path(where['noise']).stem}"
     if where["randomization"] != "none":
         stem += f"_{where['randomization']}"
+    if where["glass_panes"]:
+        stem += "_glass"
     if report.get("advisor"):
         stem += "_advised"
     if where["measured_model"]:

@@ -80,6 +80,8 @@ class TrainConfig:
         colliding with each other (the project's models have none).
       scenes: PointNav: a user's scenes instead of the shipped splits (a scene ``.npz``,
         a ROS map ``.yaml``, a ``.json`` of boxes, or a folder of them); "": the shipped.
+      glass_panes: PointNav: a glass pane (collides, casts no depth) across every
+        episode's path (``legnav_jax.scenes.glass``).
       control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
         time limit stays the robot's, in seconds).
       depth_width: PointNav: depth image width, pixels.
@@ -107,6 +109,7 @@ class TrainConfig:
     model_mapping: str = ""
     self_collisions: bool = True
     scenes: str = ""
+    glass_panes: bool = False
     control_dt: float = 1.0
     depth_width: int = 32
     depth_height: int = 24

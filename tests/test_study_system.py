@@ -58,6 +58,8 @@ def test_every_systems_flags_are_evals_flags():
         assert args.randomization == "slippery" and args.seeds == 2
         assert (args.num_episodes, args.num_scenes) == (4, 2)
         assert (args.advisor is not None) == (name == "legged_advised")
+    glass = eval_cli._parser().parse_args(system.eval_flags("legged", "glass", options))
+    assert glass.glass_panes and glass.randomization == "none"
     assert system.eval_flags("learned", "none", system.StudyOptions()) is None
     with pytest.raises(ValueError, match="unknown condition 'ice'"):
         system.eval_flags("legged", "ice", options)

@@ -10,6 +10,7 @@ outside every scene and so never collides and is never seen.
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
@@ -31,6 +32,8 @@ class SceneBank:
         the map inflated by the robot's footprint; ``UNREACHABLE`` where no path exists.
       field_scene: [G] int32, the scene each geodesic field belongs to.
       resolution: cell size of the geodesic grid, m (static).
+      transparent: [S, N] bool, boxes that collide but cast no depth (glass panes,
+        :mod:`legnav_jax.scenes.glass`); None: every box is seen.
     """
 
     boxes: jax.Array
@@ -38,6 +41,15 @@ class SceneBank:
     geodesic: jax.Array
     field_scene: jax.Array
     resolution: float = struct.field(pytree_node=False, default=0.05)
+    transparent: jax.Array | None = None
+
+    def seen_boxes(self, scene: jax.Array) -> jax.Array:
+        """[N, 4] the boxes of scene ``scene`` that the depth camera sees: transparent
+        ones replaced by :data:`PAD_BOX`."""
+        boxes = self.boxes[scene]
+        if self.transparent is None:
+            return boxes
+        return jnp.where(self.transparent[scene][:, None], jnp.asarray(PAD_BOX), boxes)
 
     @property
     def num_scenes(self) -> int:

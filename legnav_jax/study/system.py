@@ -3,7 +3,7 @@ sections 3-4), over flat ground and the hard conditions.
 
     python -m legnav_jax.study system --out experiments/results/system_a1 [--robot a1]
         [--controller rma --rma-weights W] [--advisor A] [--checkpoint RUN]
-        [--systems ...] [--conditions none,rough,slippery,payload] [--seeds 3]
+        [--systems ...] [--conditions none,rough,slippery,payload,glass] [--seeds 3]
         [--num-episodes N] [--num-scenes K] [--summary-only]
 
 Systems (:data:`SYSTEMS`), each an ``eval`` of the val episodes:
@@ -18,7 +18,9 @@ Systems (:data:`SYSTEMS`), each an ``eval`` of the val episodes:
 
 Conditions are named randomisations (``legnav_jax.envs.factors``): ``none`` (flat,
 nominal), ``rough`` (a 0.15 m height field), ``slippery`` (friction 0.2), ``payload``
-(6 kg). Every (system, condition) is a cell (:mod:`legnav_jax.study.cells`): its report
+(6 kg); and ``glass``: flat, with a glass pane across every episode's path that collides
+but casts no depth (``eval --glass-panes``), which only the advisor's collision detector
+can put on the map. Every (system, condition) is a cell (:mod:`legnav_jax.study.cells`): its report
 is ``OUT/<system>__<condition>.json``, written when it finishes, and a cell done is not
 run again. The summary (``OUT/summary.json``, ``OUT/table.txt``, ``OUT/success.png``)
 is rebuilt from the cells on every call, with the seed's claim tested per hard
@@ -46,6 +48,12 @@ DEFAULT_RMA_WEIGHTS = "experiments/results/rma_a1_h100/rma_policy.msgpack"
 
 DEFAULT_ADVISOR = "experiments/results/advisor_a1_h100/advisor.msgpack"
 """A1's safety advisor trained on an H100 (on rollouts of that RMA policy)."""
+
+GLASS = "glass"
+"""The condition of flat episodes with an unseen glass pane across each path."""
+
+CONDITIONS = (*HARD_CONDITIONS, GLASS)
+"""Every condition of the study, in its table's order."""
 
 METRICS = ("success", "spl", "collisions", "fell")
 """What the summary reports of every cell."""
@@ -130,12 +138,17 @@ def eval_flags(system: str, condition: str, options: StudyOptions) -> list[str] 
     """The ``python -m legnav_jax.eval`` flags of one cell (None: not runnable)."""
     if system not in SYSTEMS:
         raise ValueError(f"unknown system {system!r}; use {', '.join(SYSTEMS)}")
-    if condition not in RANDOMIZATIONS:
-        raise ValueError(f"unknown condition {condition!r}; use {', '.join(RANDOMIZATIONS)}")
+    if condition not in RANDOMIZATIONS and condition != GLASS:
+        known = ", ".join([*RANDOMIZATIONS, GLASS])
+        raise ValueError(f"unknown condition {condition!r}; use {known}")
     flags = SYSTEMS[system](options)
     if flags is None:
         return None
-    flags += ["--randomize", condition, "--split", options.split, "--seeds", str(options.seeds)]
+    if condition == GLASS:
+        flags += ["--randomize", "none", "--glass-panes"]
+    else:
+        flags += ["--randomize", condition]
+    flags += ["--split", options.split, "--seeds", str(options.seeds)]
     if options.num_episodes is not None:
         flags += ["--num-episodes", str(options.num_episodes)]
     if options.num_scenes is not None:
@@ -261,7 +274,7 @@ def plot(summary: dict[str, Any], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    conditions = [c for c in HARD_CONDITIONS if any(r["condition"] == c for r in summary["cells"])]
+    conditions = [c for c in CONDITIONS if any(r["condition"] == c for r in summary["cells"])]
     conditions += sorted({r["condition"] for r in summary["cells"]} - set(conditions))
     systems = [s for s in SYSTEMS if any(r["system"] == s for r in summary["cells"])]
     width = 0.8 / max(len(systems), 1)
@@ -321,7 +334,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--advisor", default=d.advisor, help="the safety advisor's weights")
     p.add_argument("--checkpoint", help="a trained PointNav run for the 'learned' system")
     p.add_argument("--systems", default=",".join(SYSTEMS))
-    p.add_argument("--conditions", default=",".join(HARD_CONDITIONS))
+    p.add_argument("--conditions", default=",".join(CONDITIONS))
     p.add_argument("--seeds", type=int, default=d.seeds)
     p.add_argument("--num-episodes", type=int)
     p.add_argument("--num-scenes", type=int)

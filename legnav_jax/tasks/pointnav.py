@@ -82,6 +82,9 @@ class PointNavConfig:
         map ``.yaml``, a ``.json`` of boxes or a folder of them:
         :mod:`legnav_jax.scenes.user_maps`); ``split`` then only sets how many episodes
         each scene gets ("": the shipped split).
+      glass_panes: every episode gets a glass pane across its shortest path, which
+        collides but casts no depth (:mod:`legnav_jax.scenes.glass`), in a scene of its
+        own.
       rewards: reward term scales.
     """
 
@@ -103,6 +106,7 @@ class PointNavConfig:
     model_mapping: str = ""
     self_collisions: bool = True
     scenes: str = ""
+    glass_panes: bool = False
     rewards: RewardScales = RewardScales()
 
 
@@ -293,7 +297,7 @@ class PointNav:
         self, params: NavParams, sim: NavSim, pose: jax.Array, prev_action: jax.Array
     ) -> NavObs:
         """The observation of ``sim``'s robot at ``pose``, having taken ``prev_action``."""
-        boxes = params.scenes.boxes[params.episodes.scene[sim.episode]]
+        boxes = params.scenes.seen_boxes(params.episodes.scene[sim.episode])
         depth = render_depth(
             boxes, pose, self.robot.camera, self.config.depth_width, self.config.depth_height
         )
@@ -443,6 +447,10 @@ def make_env(
             episodes_per_scene=config.episodes_per_scene,
             seed=config.scene_seed,
         )
+    if config.glass_panes:
+        from legnav_jax.scenes import glass
+
+        scenes, episodes, _ = glass.add_glass_panes(scenes, episodes, robot)
     backend, backend_params = backend_registry.make_backend(config.sim, robot, config)
     env = PointNav(robot=robot, backend=backend, config=config)
     return env, NavParams(scenes=scenes, episodes=episodes, backend=backend_params)
@@ -461,7 +469,7 @@ def config_for_run(run: Any, split: str = "train", num_scenes: int | None = None
 
     Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
     ``randomization``, ``measured_model``, ``model_mapping``, ``control_dt``,
-    ``depth_width``, ``depth_height`` and ``seed``;
+    ``depth_width``, ``depth_height``, ``glass_panes`` and ``seed``;
     training episodes are sampled with the run's seed, evaluation splits with seed 0, so
     that every run is evaluated on the same episodes.
     """
@@ -482,4 +490,5 @@ def config_for_run(run: Any, split: str = "train", num_scenes: int | None = None
         control_dt=run.control_dt,
         depth_width=run.depth_width,
         depth_height=run.depth_height,
+        glass_panes=run.glass_panes,
     )
