@@ -127,8 +127,10 @@ def draw_episode(
     success_radius: float,
     trace: EpisodeTrace,
     title: str = "",
+    transparent: np.ndarray | None = None,
 ) -> None:
-    """Draws one episode on a matplotlib axes (see the module docstring)."""
+    """Draws one episode on a matplotlib axes (see the module docstring); ``transparent``
+    ([N] bool) marks the glass panes among ``boxes``, drawn in light blue."""
     from matplotlib.patches import Circle, Rectangle
 
     reachable = np.ma.masked_where(field >= UNREACHABLE, field)
@@ -140,9 +142,11 @@ def draw_episode(
         cmap="Blues_r",
         alpha=0.35,
     )
-    for x0, y0, x1, y1 in boxes:
+    glass = np.zeros(len(boxes), bool) if transparent is None else np.asarray(transparent)
+    for (x0, y0, x1, y1), pane in zip(boxes, glass, strict=True):
         if x0 < 1e3:  # padding boxes lie far away
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.35"))
+            color = "tab:cyan" if pane else "0.35"
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=color, lw=1.5 if pane else 0))
     path = geodesic_path(field, resolution, trace.poses[0, :2])
     ax.plot(path[:, 0], path[:, 1], "--", color="tab:green", lw=1.2, label="geodesic path")
     xy = trace.poses[:, :2]
@@ -205,6 +209,9 @@ def write_pictures(env: Any, env_params: Any, traces: list[EpisodeTrace], out: P
             np.asarray(eps.goal[k]),
             env.robot.nav.success_radius,
             trace,
+            transparent=None
+            if scenes.transparent is None
+            else np.asarray(scenes.transparent[scene]),
         )
         fig.tight_layout()
         path = out / f"episode_{k}.png"

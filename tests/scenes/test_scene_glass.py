@@ -112,3 +112,34 @@ def test_no_pane_where_it_would_block_the_way_or_no_slot_is_left():
     assert not has_pane[0]
     with pytest.raises(ValueError, match="width must be > 0"):
         glass.GlassConfig(width=0.0)
+
+
+def test_the_top_down_picture_draws_the_pane_as_glass():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from legnav_jax.episode_plot import EpisodeTrace, draw_episode
+
+    bank, episodes = _corridor(2.8, STARTS[:1], GOAL)
+    out, _, _ = glass.add_glass_panes(bank, episodes, SPOT)
+    poses = np.array([STARTS[0], STARTS[0] + [0.5, 0.0, 0.0]])
+    metrics = {"success": 0.0, "spl": 0.0, "episode_length": 1.0, "collisions": 0.0}
+    trace = EpisodeTrace(0, poses, np.array([False]), False, metrics)
+    fig, ax = plt.subplots()
+    draw_episode(
+        ax,
+        np.asarray(out.boxes[0]),
+        np.asarray(out.extent[0]),
+        np.asarray(out.geodesic[0]),
+        out.resolution,
+        GOAL,
+        SPOT.nav.success_radius,
+        trace,
+        transparent=np.asarray(out.transparent[0]),
+    )
+    colors = [matplotlib.colors.to_hex(p.get_facecolor()) for p in ax.patches]
+    assert colors.count(matplotlib.colors.to_hex("tab:cyan")) == 1
+    assert colors.count(matplotlib.colors.to_hex("0.35")) == 4  # the corridor's walls
+    plt.close(fig)
