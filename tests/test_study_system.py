@@ -14,7 +14,7 @@ from legnav_jax.study import cells, system
 
 
 def _report(success: float, n: int = 10) -> dict:
-    ci = [max(0.0, success - 0.1), min(1.0, success + 0.1)]
+    ci = list(eval_cli.wilson_interval(success * n, n))  # eval's own, as a cell has
     metric = lambda v: {"mean": v, "ci95": [v - 0.1, v + 0.1]}  # noqa: E731
     return {
         "num_episodes": n,
@@ -32,9 +32,9 @@ SUCCESS = {
     ("legged_advised", "none"): 0.9,
     ("legged", "none"): 0.95,
     ("locobot_discrete", "none"): 0.9,
-    ("legged_advised", "slippery"): 0.8,
-    ("legged", "slippery"): 0.5,
-    ("locobot_discrete", "slippery"): 0.75,
+    ("legged_advised", "slippery"): 1.0,
+    ("legged", "slippery"): 0.2,
+    ("locobot_discrete", "slippery"): 0.9,
 }
 
 
@@ -97,9 +97,9 @@ def test_cells_done_are_not_run_again_and_the_claim_is_tested(tmp_path):
     assert set(claims) == {("slippery", "legged"), ("slippery", "locobot_discrete")}  # not flat
     assert claims[("slippery", "legged")]["higher"] and claims[("slippery", "legged")]["separated"]
     discrete = claims[("slippery", "locobot_discrete")]
-    assert discrete["higher"] and not discrete["separated"]  # 0.8 vs 0.75, intervals overlap
+    assert discrete["higher"] and not discrete["separated"]  # 1.0 vs 0.9 of 10: overlap
     text = (tmp_path / "table.txt").read_text()
-    assert "claim (slippery): advised legged 0.800 vs legged 0.500: higher, intervals apart" in text
+    assert "claim (slippery): advised legged 1.000 vs legged 0.200: higher, intervals apart" in text
     assert (tmp_path / "success.png").stat().st_size > 0
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
 

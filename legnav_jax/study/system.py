@@ -295,8 +295,9 @@ def plot(summary: dict[str, Any], path: Path) -> Path:
             mean, (low, high) = row["success"]["mean"], row["success"]["ci95"]
             xs.append(j + (i - (len(systems) - 1) / 2) * width)
             means.append(mean)
-            errs[0].append(mean - low)
-            errs[1].append(high - mean)
+            # Wilson bounds at 0 or 1 success can miss the mean by a rounding error.
+            errs[0].append(max(0.0, mean - low))
+            errs[1].append(max(0.0, high - mean))
         ax.bar(xs, means, width, yerr=errs, capsize=2, label=system)
     ax.set_xticks(range(len(conditions)), ["flat" if c == "none" else c for c in conditions])
     ax.set_ylabel("success (95% CI)")
