@@ -100,10 +100,11 @@ def test_the_train_command_line_passes_randomization_to_the_environment():
         train._parser().parse_args(["--randomize", "ice"])
 
 
-@pytest.mark.slow
-def test_the_hard_conditions_fix_one_factor_each_in_the_dynamic_backend(corridor_env):
-    """rough, slippery and payload: the comparisons' conditions, by name."""
-    bank, episodes = _one_step_episodes(corridor_env)
+def test_the_hard_conditions_fix_one_factor_each_in_the_dynamic_backend():
+    """rough, slippery and payload: the comparisons' conditions, by name, as the dynamic
+    backend draws them at a reset (the reset's use of the draw is tested above)."""
+    from legnav_jax.envs import dynamic, mjx_robot
+
     nominal = factors_lib.nominal_factors()
     expected = {
         "rough": {"terrain_scale": 0.15},
@@ -112,11 +113,13 @@ def test_the_hard_conditions_fix_one_factor_each_in_the_dynamic_backend(corridor
     }
     assert set(expected) | {"none"} == set(factors_lib.HARD_CONDITIONS)
     for name, fixed in expected.items():
-        config = PointNavConfig(robot="spot", sim="dynamic", randomization=name)
-        env, params = make_env(config, bank, episodes)
-        factors = jax.jit(env.reset)(params, jax.random.key(1)).sim.backend.factors
+        options = PointNavConfig(robot="a1", sim="dynamic", randomization=name)
+        backend, params = dynamic.make_backend(robots.load("a1"), options)
+        factors = mjx_robot.randomize(params.physics, jax.random.key(1))
         for field in ("friction", "payload", "terrain_scale", "motor_strength", "payload_pos"):
             want = fixed.get(field, getattr(nominal, field))
             np.testing.assert_allclose(getattr(factors, field), want, rtol=1e-6, err_msg=name)
-        if name == "rough":  # a height-field floor
-            assert env.backend.config.terrain_cells > 0
+        # Rough ground needs a height-field floor, as high as the condition's scale.
+        assert (backend.config.terrain_cells > 0) == (name == "rough")
+        if name == "rough":
+            assert backend.config.terrain_max_height == pytest.approx(0.15)
