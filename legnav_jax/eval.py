@@ -30,6 +30,7 @@ import dataclasses
 import functools
 import json
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -315,6 +316,13 @@ def _advised_setup(
     if args.gallery:
         raise ValueError("--gallery does not draw advised episodes yet; leave one out")
     advisor = advisor_runtime.load_advisor(args.advisor, args.advisor_variant, config.robot)
+    if advisor.controller is not None and advisor.controller != config.controller:
+        print(
+            f"warning: the advisor {args.advisor} was trained on the {advisor.controller} "
+            f"walker's proprioception and advises a {config.controller} walker here; train "
+            f"one with `python -m legnav_jax.safety train --controller {config.controller}`",
+            file=sys.stderr,
+        )
     nav_config = pointnav.config_for_run(config, args.split, args.num_scenes)
     env, env_params = advisor_runtime.make_env(nav_config)
     if args.planner:

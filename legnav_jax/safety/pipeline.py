@@ -246,6 +246,7 @@ def run(
     }
     weights: dict[str, Any] = {
         "robot": config.collect.robot,
+        "controller": config.collect.controller,
         "sample_dt": data.SAMPLE_DT,
         "horizon": config.horizon,
         "stats": {"mean": np.asarray(stats.mean), "std": np.asarray(stats.std)},

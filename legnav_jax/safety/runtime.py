@@ -124,6 +124,8 @@ class Advisor:
       stats: the training set's feature statistics.
       collision_head: its shape (static).
       fall_head: its shape (static).
+      controller: the walking controller whose rollouts it was trained on (static; None
+        when the file does not say): its heads read that gait's proprioception.
     """
 
     collision: Any
@@ -131,6 +133,7 @@ class Advisor:
     stats: FeatureStats
     collision_head: HeadConfig = struct.field(pytree_node=False, default=heads.FULL)
     fall_head: HeadConfig = struct.field(pytree_node=False, default=heads.FULL)
+    controller: str | None = struct.field(pytree_node=False, default=None)
 
     def probabilities(self, history: jax.Array) -> tuple[jax.Array, jax.Array]:
         """(collision, fall) probabilities [...] of histories [..., 50, 42]."""
@@ -154,6 +157,7 @@ def save_advisor(path: str | Path, advisor: Advisor, robot: str, variant: str = 
     reads (``python -m legnav_jax.safety train`` writes every variant)."""
     weights = {
         "robot": robot,
+        **({} if advisor.controller is None else {"controller": advisor.controller}),
         "sample_dt": data.SAMPLE_DT,
         "stats": {"mean": np.asarray(advisor.stats.mean), "std": np.asarray(advisor.stats.std)},
         "heads": {
@@ -202,7 +206,10 @@ def load_advisor(path: str | Path, variant: str = "full", robot: str | None = No
         mean=jnp.asarray(w["stats"]["mean"], jnp.float32),
         std=jnp.asarray(w["stats"]["std"], jnp.float32),
     )
-    return Advisor(col, fall, stats, col_cfg, fall_cfg)
+    controller = w.get("controller")
+    return Advisor(
+        col, fall, stats, col_cfg, fall_cfg, None if controller is None else str(controller)
+    )
 
 
 @struct.dataclass

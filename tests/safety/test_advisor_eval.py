@@ -20,7 +20,7 @@ FLAGS = ["--planner", "visual", "--robot", "a1", "--sim", "dynamic", "--controll
 FLAGS += ["--num-scenes", "1", "--seeds", "1"]
 
 
-def _constant_advisor(fall_bias: float) -> runtime.Advisor:
+def _constant_advisor(fall_bias: float, controller: str | None = None) -> runtime.Advisor:
     """Heads whose output ignores the history: collision never, fall sigmoid(bias)."""
 
     def constant(bias):
@@ -29,7 +29,8 @@ def _constant_advisor(fall_bias: float) -> runtime.Advisor:
         dense = {"kernel": jnp.zeros_like(dense["kernel"]), "bias": jnp.full((1,), bias)}
         return {"params": {**params["params"], "Dense_1": dense}}
 
-    return runtime.Advisor(constant(-10.0), constant(fall_bias), heads.FeatureStats.identity())
+    stats = heads.FeatureStats.identity()
+    return runtime.Advisor(constant(-10.0), constant(fall_bias), stats, controller=controller)
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +39,10 @@ def advisor_files(tmp_path_factory):
     return {
         name: runtime.save_advisor(folder / f"{name}.msgpack", _constant_advisor(bias), "a1")
         for name, bias in (("always", 10.0), ("never", -10.0))
+    } | {
+        "rma": runtime.save_advisor(
+            folder / "rma.msgpack", _constant_advisor(-10.0, controller="rma"), "a1"
+        )
     }
 
 
@@ -65,9 +70,10 @@ def _walk(setup, agent_params, steps: int):
     return state, moved, np.array(limits), np.array(forwards)
 
 
-def test_the_advisor_flag_slows_the_planner_only_when_it_predicts_falls(advisor_files):
+def test_the_advisor_flag_slows_the_planner_only_when_it_predicts_falls(advisor_files, capsys):
     args = eval_cli._parser().parse_args([*FLAGS, "--advisor", str(advisor_files["always"])])
     setup = eval_cli.setup(args)
+    assert "warning" not in capsys.readouterr().err  # the file names no controller
     vmax = float(robots.load("a1").velocity_limits[0])
 
     state, stopped, limits, forwards = _walk(setup, setup.agent.params, 8)
@@ -84,8 +90,12 @@ def test_the_advisor_flag_slows_the_planner_only_when_it_predicts_falls(advisor_
     assert forwards.max() > 0.25 and walked > 2 * stopped
 
 
-def test_the_advisor_flag_names_what_it_cannot_advise(advisor_files):
+def test_the_advisor_flag_names_what_it_cannot_advise(advisor_files, capsys):
     always = str(advisor_files["always"])
+    # Trained on RMA's gait, asked to advise Raibert's: it runs, and says so.
+    assert runtime.load_advisor(advisor_files["rma"], robot="a1").controller == "rma"
+    eval_cli.setup(eval_cli._parser().parse_args([*FLAGS, "--advisor", str(advisor_files["rma"])]))
+    assert "trained on the rma walker's proprioception" in capsys.readouterr().err
     kinematic = [a if a != "dynamic" else "kinematic" for a in FLAGS]
     with pytest.raises(ValueError, match="needs --sim dynamic"):
         eval_cli.setup(eval_cli._parser().parse_args([*kinematic, "--advisor", always]))
