@@ -291,10 +291,7 @@ class DynamicBackend:
         self, params: DynamicParams, factors: Factors, boxes: jax.Array, pose: jax.Array
     ) -> DynamicState:
         """:meth:`init` with the given environment factors (benchmarks fix them)."""
-        if boxes.ndim != 2 or boxes.shape[-1] != 4:
-            raise ValueError(
-                f"boxes must be [N, 4] (x_min, y_min, x_max, y_max), got {boxes.shape}"
-            )
+        mjx_robot.check_boxes(boxes)
         pose = jnp.asarray(pose, jnp.float32)
         model = self._model(params, factors, boxes, pose[:2])
         data = mjx.make_data(model).replace(qpos=self._standing_qpos(params, factors, pose))
@@ -333,24 +330,16 @@ class DynamicBackend:
             self.config.nav_dt / self.ticks
         )
 
-        def physics_step(carry, _):
-            data, command = carry
-            q = data.qpos[robot_model.JOINT_QPOS]
-            qd = data.qvel[robot_model.JOINT_QVEL]
-            ctrl = mjx_robot.torque(robot, factors, command.torque(q, qd))
-            data = mjx.step(model, data.replace(ctrl=ctrl))
-            return (data, command), mjx_robot.wall_contact(robot, data)
-
         def control_tick(carry, _):
             data, cstate, v_now, collided, fell = carry
             v_now = ramp_command(v_now, v_cmd, max_change)
             cstate, command = self.controller.act(params.controller, cstate, data, v_now)
-            (data, _), touched = jax.lax.scan(
-                physics_step, (data, command), None, length=self.substeps
+            data, touched = mjx_robot.hold_command(
+                robot, model, factors, data, command, self.substeps
             )
             height = mjx_robot.clearance(robot, params.physics, factors, data.qpos)
             fell = fell | mjx_robot.fallen(robot, data, height, bstate.start_clearance)
-            return (data, cstate, v_now, collided | jnp.any(touched), fell), None
+            return (data, cstate, v_now, collided | touched, fell), None
 
         false = jnp.zeros((), bool)
         (data, cstate, v_now, collided, fell), _ = jax.lax.scan(

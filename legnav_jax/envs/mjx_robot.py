@@ -35,6 +35,7 @@ from mujoco import mjx
 
 from legnav_jax import robot_model
 from legnav_jax.control import kinematics
+from legnav_jax.control.base import JointCommand
 from legnav_jax.envs.factors import Factors, Randomization
 from legnav_jax.robot_model import external
 
@@ -413,6 +414,40 @@ def torque(robot: MjxRobot, factors: Factors, desired: jax.Array) -> jax.Array:
     the actuators' limits."""
     lo, hi = jnp.asarray(robot.torque_limit[:, 0]), jnp.asarray(robot.torque_limit[:, 1])
     return jnp.clip(factors.motor_strength * desired, lo, hi)
+
+
+def check_boxes(boxes: jax.Array) -> None:
+    """Raises ValueError unless ``boxes`` is [N, 4] (x_min, y_min, x_max, y_max), the
+    scene walls a backend's ``init`` places."""
+    if boxes.ndim != 2 or boxes.shape[-1] != 4:
+        raise ValueError(f"boxes must be [N, 4] (x_min, y_min, x_max, y_max), got {boxes.shape}")
+
+
+def hold_command(
+    robot: MjxRobot,
+    model: mjx.Model,
+    factors: Factors,
+    data: mjx.Data,
+    command: JointCommand,
+    substeps: int,
+) -> tuple[mjx.Data, jax.Array]:
+    """``substeps`` physics steps under one joint command, its PD torques recomputed from
+    the joints' state at every step (:func:`torque`).
+
+    Returns:
+      (data, touched): the state after them, and [] bool whether any step ended with a
+      wall slot in contact (:func:`wall_contact`).
+    """
+
+    def physics_step(data, _):
+        q = data.qpos[robot_model.JOINT_QPOS]
+        qd = data.qvel[robot_model.JOINT_QVEL]
+        ctrl = torque(robot, factors, command.torque(q, qd))
+        data = mjx.step(model, data.replace(ctrl=ctrl))
+        return data, wall_contact(robot, data)
+
+    data, touched = jax.lax.scan(physics_step, data, None, length=substeps)
+    return data, jnp.any(touched)
 
 
 def standing_qpos(robot: MjxRobot, pose: jax.Array, floor_height: jax.Array = 0.0) -> jax.Array:

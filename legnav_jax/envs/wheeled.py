@@ -332,10 +332,7 @@ class WheeledBackend:
         self, params: PhysicsParams, factors: Factors, boxes: jax.Array, pose: jax.Array
     ) -> WheeledState:
         """:meth:`init` with the given environment factors."""
-        if boxes.ndim != 2 or boxes.shape[-1] != 4:
-            raise ValueError(
-                f"boxes must be [N, 4] (x_min, y_min, x_max, y_max), got {boxes.shape}"
-            )
+        mjx_robot.check_boxes(boxes)
         pose = jnp.asarray(pose, jnp.float32)
         model = self._model(params, factors, boxes, pose[:2])
         data = mjx.make_data(model).replace(qpos=self._rest_qpos(params, factors, pose))

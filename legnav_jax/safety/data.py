@@ -385,22 +385,14 @@ class Collector:
         target = jnp.stack([state.command[0], 0.0, state.command[1]])
         max_change = jnp.asarray(self.config.max_accel, jnp.float32) * self.controller.control_dt
 
-        def physics_step(carry, _):
-            data, command = carry
-            q = data.qpos[robot_model.JOINT_QPOS]
-            qd = data.qvel[robot_model.JOINT_QVEL]
-            ctrl = mjx_robot.torque(robot, factors, command.torque(q, qd))
-            data = mjx.step(model, data.replace(ctrl=ctrl))
-            return (data, command), mjx_robot.wall_contact(robot, data)
-
         def tick(carry, _):
             data, cstate, tracked, _ = carry
             tracked = ramp_command(tracked, target, max_change)
             cstate, command = self.controller.act(params.controller, cstate, data, tracked)
-            (data, _), touched = jax.lax.scan(
-                physics_step, (data, command), None, length=self.substeps
+            data, touched = mjx_robot.hold_command(
+                robot, model, factors, data, command, self.substeps
             )
-            return (data, cstate, tracked, command.q_des), jnp.any(touched)
+            return (data, cstate, tracked, command.q_des), touched
 
         q0 = jnp.asarray(self.standing, jnp.float32)
         (data, cstate, tracked, q_des), touched = jax.lax.scan(
