@@ -288,7 +288,7 @@ def setup(args: argparse.Namespace) -> Setup:
             raise ValueError("--robot is for --planner; a checkpoint evaluates its own robot")
         trained = read_trained_config(args.checkpoint, args.iteration)
         config = dataclasses.replace(trained, **overrides)
-    if getattr(args, "advisor", None):
+    if args.advisor:
         return _advised_setup(args, config, trained)
     env, env_params = env_registry.make(config.env, config, args.split, args.num_scenes)
     if args.planner:
@@ -330,14 +330,7 @@ def _advised_setup(
         iteration = None
     else:
         inner, meta = restore_policy(args.checkpoint, args.iteration, config, env.env, env_params)
-        robot = env.robot
-        agent = advisor_runtime.advised_agent(
-            inner,
-            advisor,
-            body_length=robot.footprint.length,
-            max_speed=float(robot.velocity_limits[0]),
-            control_dt=config.control_dt,
-        )
+        agent = advisor_runtime.advised_for(env, inner, advisor)
         iteration = meta["iteration"]
     return Setup(config, trained, env, env_params, agent, iteration)
 
@@ -381,7 +374,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "deterministic": args.deterministic,
         "advisor": (
             {"weights": str(Path(args.advisor).resolve()), "variant": args.advisor_variant}
-            if getattr(args, "advisor", None)
+            if args.advisor
             else None
         ),
         "metrics": summary,

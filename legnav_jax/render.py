@@ -35,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> None:
     args = _parser().parse_args(argv)
     try:
+        if args.advisor:
+            raise ValueError("render does not draw advised episodes yet; leave out --advisor")
         s = eval_lib.setup(args)
         total = s.env.num_episodes(s.env_params)
         episodes = np.asarray([int(e) for e in args.episodes.split(",")], np.int32)

@@ -69,26 +69,17 @@ def test_every_systems_flags_are_evals_flags():
 
 def test_cells_done_are_not_run_again_and_the_claim_is_tested(tmp_path):
     systems = ["legged_advised", "legged", "learned", "locobot_discrete"]
-    calls = []
-    logged = []
-    system.run_study(
-        tmp_path,
-        systems,
-        ["none", "slippery"],
-        system.StudyOptions(),
-        logged.append,
-        _fake_run(calls),
-    )
+    calls, logged = [], []
+
+    def study():
+        conditions = ["none", "slippery"]
+        options = system.StudyOptions()
+        system.run_study(tmp_path, systems, conditions, options, logged.append, _fake_run(calls))
+
+    study()
     assert len(calls) == 6  # 'learned' left out: no checkpoint
     assert any("learned__none: left out" in line for line in logged)
-    system.run_study(
-        tmp_path,
-        systems,
-        ["none", "slippery"],
-        system.StudyOptions(),
-        logged.append,
-        _fake_run(calls),
-    )
+    study()
     assert len(calls) == 6  # all done before
 
     summary = system.write_summary(tmp_path)

@@ -556,6 +556,20 @@ def advised_planner(
     from legnav_jax.planners.visual import VisualPlannerConfig
 
     inner = planner_registry.make(planner, env.env, params)
+    inject = INJECTS.get(planner, inject_nothing)
+    return advised_for(env, inner, advisor, config, VisualPlannerConfig().map, inject)
+
+
+def advised_for(
+    env: AdvisedPointNav,
+    inner: Agent,
+    advisor: Advisor,
+    config: AdvisorConfig = AdvisorConfig(),
+    map_config: mapping.MapConfig = MAP,
+    inject: Inject = inject_nothing,
+) -> Agent:
+    """:func:`advised_agent` with the robot's footprint, speed limit and rate read from
+    ``env`` (a trained PointNav policy takes the defaults: no map to inject into)."""
     robot = env.robot
     return advised_agent(
         inner,
@@ -564,6 +578,6 @@ def advised_planner(
         max_speed=float(robot.velocity_limits[0]),
         control_dt=env.config.control_dt,
         config=config,
-        map_config=VisualPlannerConfig().map,
-        inject=INJECTS.get(planner, inject_nothing),
+        map_config=map_config,
+        inject=inject,
     )

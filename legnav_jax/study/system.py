@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -193,8 +194,6 @@ def run_study(
 
 def read_cells(out: Path) -> dict[tuple[str, str], dict[str, Any]]:
     """Every finished cell under ``out``: (system, condition) -> report."""
-    import json
-
     found = {}
     for path in sorted(Path(out).glob("*__*.json")):
         system, condition = path.stem.split("__", 1)
