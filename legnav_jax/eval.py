@@ -201,6 +201,7 @@ def _parser() -> argparse.ArgumentParser:
         "own rate, 0.1 s for visual)",
     )
     train.add_measured_model_flags(p)
+    train.add_implementation_flags(p)
     train.add_scenes_flag(p)
     p.add_argument(
         "--glass-panes",
@@ -252,6 +253,9 @@ _SIM_FLAGS = (
     "sim",
     "noise",
     "controller",
+    "collision_response",
+    "footprint_shape",
+    "physics",
     "randomization",
     "measured_model",
     "model_mapping",

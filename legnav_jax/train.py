@@ -68,6 +68,10 @@ class TrainConfig:
         ``decoupled`` or a model .json).
       controller: low-level controller of the dynamic backend (``raibert``, ``mpc``).
       num_scenes: train on only the first scenes of the split (None: all).
+      collision_response: kinematic backend: ``revert`` (the paper's) or ``slide``.
+      footprint_shape: kinematic backend: the body collides as its ``box`` or its
+        inscribed ``disc`` (a navmesh agent).
+      physics: dynamic backend: named MJX numerics (``legnav_jax.envs.physics.PHYSICS``).
       collision_fall_prob: kinematic backend: probability that a step with a collision
         ends in a fall (0: the paper's simulator; see ``experiments/fall_contact.py``).
       randomization: dynamic backend: the named environment-factor randomisation drawn at
@@ -103,6 +107,9 @@ class TrainConfig:
     noise: str = "none"
     controller: str = "raibert"
     num_scenes: int | None = None
+    collision_response: str = "revert"
+    footprint_shape: str = "box"
+    physics: str = "mjx"
     collision_fall_prob: float = 0.0
     randomization: str = "none"
     measured_model: str = ""
@@ -275,6 +282,23 @@ def _locomotion_preset(backend: str, env: str) -> dict[str, Any]:
         "total_steps": 20_480,
         "randomization": "seed",
         "checkpoint_every": 50,
+    }
+
+
+def paper_preset(backend: str) -> dict[str, Any]:
+    """*Rethinking Sim2Real*'s own training setup (appendix 5.1), so that its step budgets
+    (12M, 25M, 50M: Table 3) mean what they meant there: 64 environments x 128-step
+    rollouts, the fixed Adam learning rate 2.5e-4 (no adaptive KL), :class:`PPOConfig`'s
+    other defaults and the default network (in :data:`GPU_PRECISION` on an accelerator,
+    where it learns as float32 does), for 50M steps. On a CPU the update's loops are
+    unrolled (the same result, faster there)."""
+    on_accelerator = _on_accelerator(backend)
+    return {
+        "ppo": ppo_lib.PPOConfig(update_unroll=not on_accelerator),
+        "network": networks.NetworkConfig(
+            **({"precision": GPU_PRECISION} if on_accelerator else {})
+        ),
+        "total_steps": 50_000_000,
     }
 
 
@@ -554,6 +578,7 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         help="kinematic sim: chance that a step with a collision ends in a fall",
     )
+    add_implementation_flags(p)
     p.add_argument(
         "--randomize",
         dest="randomization",
@@ -568,9 +593,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--print-every", type=int)
     p.add_argument(
         "--preset",
-        choices=("auto", "gpu", "cpu", "none"),
+        choices=("auto", "gpu", "cpu", "paper", "none"),
         default="auto",
-        help="size the run to the device (auto), force one, or use plain defaults",
+        help="size the run to the device (auto), force one, train as Rethinking Sim2Real "
+        "did (paper: 64 envs x 128 steps, lr 2.5e-4, 50M steps), or use plain defaults",
     )
     p.add_argument("--run-dir", help="default runs/<env>_<robot>_<sim>_<noise>_s<seed>")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
@@ -609,6 +635,31 @@ def add_measured_model_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_implementation_flags(p: argparse.ArgumentParser) -> None:
+    """``--collision-response``, ``--footprint-shape`` (kinematic) and ``--physics``
+    (dynamic): which implementation of a simulator's fidelity runs."""
+    from legnav_jax.envs import kinematic, physics
+    from legnav_jax.scenes.geometry import FOOTPRINT_SHAPES
+
+    p.add_argument(
+        "--collision-response",
+        choices=tuple(kinematic.COLLISION_RESPONSES),
+        help="kinematic sim: on contact revert the move (the paper's) or slide along the wall",
+    )
+    p.add_argument(
+        "--footprint-shape",
+        choices=tuple(FOOTPRINT_SHAPES),
+        help="kinematic sim: the body collides as its rectangle (box) or its inscribed "
+        "circle (disc, a navmesh agent)",
+    )
+    p.add_argument(
+        "--physics",
+        choices=tuple(physics.PHYSICS),
+        help="dynamic sim: MJX numerics (mjx: the model's; mjx_fine: half the timestep, "
+        "more solver iterations)",
+    )
+
+
 def add_scenes_flag(p: argparse.ArgumentParser) -> None:
     """``--scenes PATH``: a user's scenes instead of the shipped splits."""
     p.add_argument(
@@ -620,8 +671,13 @@ def add_scenes_flag(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The run config: defaults, then the device preset, then the flags given."""
-    backend = jax.default_backend() if args.preset == "auto" else args.preset
-    base = {} if args.preset == "none" else preset(backend, args.env)
+    if args.preset == "paper":
+        if args.env != "pointnav":
+            raise ValueError(f"--preset paper is PointNav's setup; env {args.env!r} has none")
+        base = paper_preset(jax.default_backend())
+    else:
+        backend = jax.default_backend() if args.preset == "auto" else args.preset
+        base = {} if args.preset == "none" else preset(backend, args.env)
     ppo_config = base.pop("ppo", ppo_lib.PPOConfig())
     ppo_overrides = {
         "num_envs": args.num_envs,
@@ -647,6 +703,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "total_steps": args.total_steps,
         "num_scenes": args.num_scenes,
         "collision_fall_prob": args.collision_fall_prob,
+        "collision_response": args.collision_response,
+        "footprint_shape": args.footprint_shape,
+        "physics": args.physics,
         "randomization": args.randomization,
         "measured_model": args.measured_model,
         "model_mapping": args.model_mapping,

@@ -318,3 +318,39 @@ def test_feedforward_run_checkpoints_resumes_and_evaluates(tmp_path, capsys):
     eval_cli.main(["--checkpoint", str(run_dir), "--seeds", "1", "--out", str(out)])
     report = json.loads(out.read_text())
     assert report["iteration"] == 2 and 0.0 <= report["metrics"]["success"]["mean"] <= 1.0
+
+
+def test_implementation_flags_reach_the_backends_and_eval_overrides_them(tmp_path):
+    """--collision-response/--footprint-shape pick the kinematic implementation and
+    --physics the dynamic one; a checkpoint's choice is stored and eval can replace it."""
+    flags = ["--preset", "none", "--num-scenes", "1"]
+    navmesh = parse_config([*flags, "--collision-response", "slide", "--footprint-shape", "disc"])
+    assert (navmesh.collision_response, navmesh.footprint_shape) == ("slide", "disc")
+    env, _ = train.make_env(navmesh, num_scenes=1)
+    assert env.backend.shape == "disc" and env.backend.response.__name__ == "slide"
+    default_env, _ = train.make_env(parse_config(flags), num_scenes=1)
+    assert default_env.backend.shape == "box" and default_env.backend.response.__name__ == "revert"
+    assert parse_config([*flags, "--physics", "mjx_fine"]).physics == "mjx_fine"
+    assert train.config_from_dict(navmesh.to_dict()) == navmesh
+    with pytest.raises(SystemExit):  # argparse names the choices
+        train._parser().parse_args(["--footprint-shape", "hexagon"])
+    args = eval_cli._parser().parse_args(
+        ["--planner", "oracle", "--collision-response", "slide", "--footprint-shape", "disc",
+         "--physics", "mjx_fine", "--num-scenes", "1"]
+    )  # fmt: skip
+    setup = eval_cli.setup(args)
+    assert setup.config.footprint_shape == "disc" and setup.config.physics == "mjx_fine"
+    assert setup.env.backend.shape == "disc"
+
+
+def test_paper_preset_is_the_seeds_ppo_setup():
+    paper = parse_config(["--preset", "paper"])
+    assert (paper.ppo.num_envs, paper.ppo.rollout_length) == (64, 128)
+    assert paper.ppo.learning_rate == 2.5e-4 and paper.ppo.desired_kl is None
+    assert paper.total_steps == 50_000_000
+    assert paper.network == networks.NetworkConfig(
+        **({"precision": train.GPU_PRECISION} if paper.ppo.update_unroll is False else {})
+    )
+    assert parse_config(["--preset", "paper", "--total-steps", "12000000"]).total_steps == 12e6
+    with pytest.raises(ValueError, match="--preset paper is PointNav's"):
+        parse_config(["--preset", "paper", "--env", "toy"])

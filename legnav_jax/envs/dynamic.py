@@ -34,6 +34,7 @@ from mujoco import mjx
 from legnav_jax import robot_model
 from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs import mjx_robot
+from legnav_jax.envs import physics as physics_variants
 from legnav_jax.envs.factors import Factors
 from legnav_jax.envs.mjx_robot import MjxRobot, PhysicsConfig, PhysicsParams
 from legnav_jax.envs.types import Motion, MotionOptions
@@ -84,6 +85,8 @@ class DynamicConfig:
       model_mapping: its mapping file (TOML), or None to infer the mapping.
       self_collisions: False: the robot's parts never collide with each other (see
         :class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`).
+      timestep_scale: the physics step is ``timestep`` (or the model's) times this; a
+        named implementation of :mod:`legnav_jax.envs.physics` sets it.
     """
 
     nav_dt: float = 1.0
@@ -103,6 +106,7 @@ class DynamicConfig:
     model_file: str | None = None
     model_mapping: str | None = None
     self_collisions: bool = True
+    timestep_scale: float = 1.0
 
     @property
     def physics(self) -> PhysicsConfig:
@@ -382,6 +386,11 @@ def make(
     if config.timestep is None and wanted is not None:
         config = dataclasses.replace(config, timestep=wanted)
     sim = mjx_robot.make_robot(robot, config.physics)
+    if config.timestep_scale != 1.0:
+        config = dataclasses.replace(
+            config, timestep=sim.physics_dt * config.timestep_scale, timestep_scale=1.0
+        )
+        sim = mjx_robot.make_robot(robot, config.physics)
     dt = sim.physics_dt
     substeps = round(controller.control_dt / dt)
     ticks = round(config.nav_dt / controller.control_dt)
@@ -409,7 +418,8 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, 
     """The MJX backend of ``robot`` and its params (registry factory).
 
     Reads ``options.controller`` (a registered low-level controller),
-    ``options.control_dt`` (seconds of motion per navigation action),
+    ``options.control_dt`` (seconds of motion per navigation action), ``options.physics``
+    (a named implementation, :data:`legnav_jax.envs.physics.PHYSICS`),
     ``options.measured_model`` / ``model_mapping`` (a user's MJCF instead of the
     project's model) and ``options.randomization`` (a named factor randomisation; one
     with rough ground gives the floor a height field of :data:`TERRAIN_CELLS` cells).
@@ -420,6 +430,13 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, 
         model_file=options.measured_model or None,
         model_mapping=options.model_mapping or None,
         self_collisions=options.self_collisions,
+    )
+    variant = physics_variants.get(options.physics)
+    config = dataclasses.replace(
+        config,
+        timestep_scale=variant.timestep_scale,
+        solver_iterations=variant.solver_iterations or config.solver_iterations,
+        ls_iterations=variant.ls_iterations or config.ls_iterations,
     )
     if randomization.rough:
         config = dataclasses.replace(

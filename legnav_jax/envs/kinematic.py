@@ -5,7 +5,10 @@ One control step (1 s by default) integrates the achieved body twist exactly ove
 ``pose += R(yaw) v dt`` approaches with small steps), checks the robot's footprint at
 ``substeps`` poses along the arc against the scene's boxes, and on contact applies a
 collision response: by default it reverts to the previous pose and counts a collision
-(no sliding), as the paper's Habitat setup does.
+(no sliding), as the paper's Habitat setup does. The body collides as its footprint's
+rectangle or, as a navmesh agent, as the rectangle's inscribed disc; revert-and-box and
+slide-and-disc are the two kinematic implementations of the transfer study
+(:mod:`legnav_jax.study.transfer`), as the paper crosses Habitat and iGibson.
 
 The paper's kinematic simulator never falls. ``fall_on_collision`` adds the one effect of
 contact that a legged robot shows and a navmesh does not: a step with a collision ends in
@@ -27,7 +30,7 @@ from legnav_jax.actuation import PRESETS, ActuationModel
 from legnav_jax.envs.factors import NOMINAL_PRIVILEGED
 from legnav_jax.envs.types import Motion, MotionOptions
 from legnav_jax.robots import Footprint, Robot
-from legnav_jax.scenes.geometry import swept_overlaps
+from legnav_jax.scenes.geometry import FOOTPRINT_SHAPES, swept_overlaps
 
 
 @struct.dataclass
@@ -72,17 +75,20 @@ def integrate_twist(pose: jax.Array, twist: jax.Array, t: jax.Array) -> jax.Arra
     return jnp.stack([pose[0] + cy * dx_b - sy * dy_b, pose[1] + sy * dx_b + cy * dy_b, yaw], -1)
 
 
-CollisionResponse = Callable[[jax.Array, jax.Array, jax.Array, Footprint, jax.Array], jax.Array]
-"""(boxes [N, 4], pose [3], twist [3], footprint, fractions [K]) -> pose after a collision."""
+Overlaps = Callable[[jax.Array, jax.Array], jax.Array]
+"""(boxes [N, 4], poses [K, 3]) -> [] bool: whether the body meets a box at any pose."""
+
+CollisionResponse = Callable[[jax.Array, jax.Array, jax.Array, Overlaps, jax.Array], jax.Array]
+"""(boxes [N, 4], pose [3], twist [3], overlaps, times [K]) -> pose after a collision."""
 
 
-def revert(boxes, pose, twist, footprint, times):
+def revert(boxes, pose, twist, overlaps, times):
     """On contact the robot stays where it was (the paper's setting)."""
-    del boxes, twist, footprint, times
+    del boxes, twist, overlaps, times
     return pose
 
 
-def slide(boxes, pose, twist, footprint, times):
+def slide(boxes, pose, twist, overlaps, times):
     """On contact the robot keeps the world-x or the world-y part of the motion if either is free.
 
     Habitat's navmesh ``try_step`` slides along walls in the same spirit; the yaw change
@@ -101,7 +107,7 @@ def slide(boxes, pose, twist, footprint, times):
 
     def free(target):
         path = pose + frac * jnp.concatenate([target[:2] - pose[:2], target[2:] - pose[2:]])
-        return ~swept_overlaps(boxes, path, footprint)
+        return ~overlaps(boxes, path)
 
     ok = jax.vmap(free)(candidates)
     first = jnp.argmax(ok)
@@ -122,6 +128,9 @@ class KinematicBackend:
       substeps: poses along the step at which the footprint is checked; at 0.5 m/s and
         8 substeps the body advances at most 6.25 cm between checks, less than any wall.
       response: what happens on contact (:func:`revert` or :func:`slide`).
+      shape: the body's collision shape, ``box`` (the footprint's rectangle) or ``disc``
+        (its inscribed circle, a navmesh agent's cylinder); see
+        :data:`~legnav_jax.scenes.geometry.FOOTPRINT_SHAPES`.
       fall_on_collision: probability in [0, 1] that a step with a collision ends in a fall
         (0: the paper's simulator, which never falls).
     """
@@ -132,12 +141,20 @@ class KinematicBackend:
     substeps: int = 8
     response: CollisionResponse = revert
     fall_on_collision: float = 0.0
+    shape: str = "box"
 
     def __post_init__(self):
+        if self.shape not in FOOTPRINT_SHAPES:
+            raise ValueError(
+                f"unknown footprint shape {self.shape!r}; use one of {', '.join(FOOTPRINT_SHAPES)}"
+            )
         if not 0.0 <= self.fall_on_collision <= 1.0:
             raise ValueError(
                 f"fall_on_collision is a probability in [0, 1], got {self.fall_on_collision}"
             )
+
+    def _overlaps(self, boxes: jax.Array, poses: jax.Array) -> jax.Array:
+        return swept_overlaps(boxes, poses, self.footprint, self.shape)
 
     def init(self, params, key, boxes, pose) -> KinematicState:
         del params, key
@@ -162,8 +179,8 @@ class KinematicBackend:
         twist = jnp.where(invalid, 0.0, twist)
         times = self.control_dt * (jnp.arange(1, self.substeps + 1) / self.substeps)
         path = jax.vmap(integrate_twist, (None, None, 0))(bstate.pose, twist, times)
-        collided = swept_overlaps(bstate.boxes, path, self.footprint)
-        after_contact = self.response(bstate.boxes, bstate.pose, twist, self.footprint, times)
+        collided = self._overlaps(bstate.boxes, path)
+        after_contact = self.response(bstate.boxes, bstate.pose, twist, self._overlaps, times)
         pose = jnp.where(collided, after_contact, path[-1])
         fell = jnp.zeros((), bool)
         if self.fall_on_collision > 0.0:
@@ -178,8 +195,9 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend
     """The kinematic backend of ``robot`` (registry factory; it has no params pytree).
 
     Reads ``options.noise``, ``control_dt``, ``collision_response``,
-    ``collision_fall_prob``, ``randomization`` (which must be ``none``) and
-    ``measured_model`` (which must be empty).
+    ``footprint_shape``, ``collision_fall_prob``, ``randomization`` (which must be
+    ``none``) and ``measured_model`` (which must be empty); the dynamic backend's
+    ``physics`` does not concern it.
 
     Raises:
       ValueError: an unknown collision response or noise model, or a randomisation of
@@ -213,5 +231,6 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend
         control_dt=options.control_dt,
         response=COLLISION_RESPONSES[options.collision_response],
         fall_on_collision=options.collision_fall_prob,
+        shape=options.footprint_shape,
     )
     return backend, None

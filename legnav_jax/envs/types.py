@@ -127,6 +127,11 @@ class MotionOptions(Protocol):
     """Seconds of motion per action, s."""
     collision_response: str
     """Kinematic backend: ``revert`` or ``slide``."""
+    footprint_shape: str
+    """Kinematic backend: the body collides as its ``box`` or its inscribed ``disc``."""
+    physics: str
+    """Dynamic backend: the named numerical settings of the MJX simulation
+    (``legnav_jax.envs.physics.PHYSICS``: ``mjx``, ``mjx_fine``)."""
     collision_fall_prob: float
     """Kinematic backend: probability that a step with a collision ends in a fall."""
     randomization: str

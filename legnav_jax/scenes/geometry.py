@@ -39,9 +39,38 @@ def footprint_overlaps(boxes: jax.Array, pose: jax.Array, footprint: Footprint) 
     return jnp.any(~(sep_x | sep_y | sep_u | sep_v))
 
 
-def swept_overlaps(boxes: jax.Array, poses: jax.Array, footprint: Footprint) -> jax.Array:
-    """Whether the footprint overlaps any box at any of ``poses`` ([K, 3]); [] bool."""
-    return jnp.any(jax.vmap(footprint_overlaps, (None, 0, None))(boxes, poses, footprint))
+def disc_overlaps(boxes: jax.Array, pose: jax.Array, footprint: Footprint) -> jax.Array:
+    """Whether the disc of the footprint's inscribed radius at ``pose`` overlaps any box.
+
+    A navmesh agent's cylinder (Habitat's): the body's ends beyond the radius may pass
+    into walls, and the yaw never matters.
+
+    Args:
+      boxes: [N, 4] scene boxes, m.
+      pose: [3] (x, y, yaw) of the body centre; m, m, rad.
+      footprint: the robot's rectangle, of which only the inscribed radius is used.
+
+    Returns:
+      [] bool, True when the disc's interior meets a box's interior.
+    """
+    nearest = jnp.clip(pose[None, :2], boxes[:, :2], boxes[:, 2:])
+    gap = jnp.sum((nearest - pose[None, :2]) ** 2, axis=-1)
+    return jnp.any(gap < footprint.inscribed_radius**2)
+
+
+FOOTPRINT_SHAPES = {"box": footprint_overlaps, "disc": disc_overlaps}
+"""Collision shapes of the body on the floor: ``box`` (the robot's rectangle, as iGibson
+collides the robot's own geometry) or ``disc`` (its inscribed circle, Habitat's navmesh
+agent)."""
+
+
+def swept_overlaps(
+    boxes: jax.Array, poses: jax.Array, footprint: Footprint, shape: str = "box"
+) -> jax.Array:
+    """Whether the footprint (as ``shape``, :data:`FOOTPRINT_SHAPES`) overlaps any box at
+    any of ``poses`` ([K, 3]); [] bool."""
+    overlaps = FOOTPRINT_SHAPES[shape]
+    return jnp.any(jax.vmap(overlaps, (None, 0, None))(boxes, poses, footprint))
 
 
 def camera_pose(pose: jax.Array, camera: Camera) -> jax.Array:

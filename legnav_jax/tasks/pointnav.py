@@ -66,7 +66,13 @@ class PointNavConfig:
       depth_width: depth image width, pixels (the paper's code used 320).
       depth_height: depth image height, pixels (the paper's code used 240).
       control_dt: seconds of motion per action (the paper: 1 s).
-      collision_response: ``revert`` (the paper: no sliding) or ``slide``.
+      collision_response: kinematic backend only: ``revert`` (the paper: no sliding) or
+        ``slide``.
+      footprint_shape: kinematic backend only: the body collides as its rectangle
+        (``box``) or its inscribed circle (``disc``, a navmesh agent).
+      physics: dynamic backend only: named numerical settings of MJX (``mjx``: the
+        model's; ``mjx_fine``: half the timestep, more solver iterations); see
+        ``legnav_jax.envs.physics.PHYSICS``.
       collision_fall_prob: kinematic backend only: probability that a step with a
         collision ends in a fall (0, the paper's simulator, never falls; the dynamic
         backend's falls are physical and ignore it).
@@ -100,6 +106,8 @@ class PointNavConfig:
     depth_height: int = 24
     control_dt: float = 1.0
     collision_response: str = "revert"
+    footprint_shape: str = "box"
+    physics: str = "mjx"
     collision_fall_prob: float = 0.0
     randomization: str = "none"
     measured_model: str = ""
@@ -467,11 +475,12 @@ def make_for_run(
 def config_for_run(run: Any, split: str = "train", num_scenes: int | None = None) -> PointNavConfig:
     """The PointNav config of a training run's config.
 
-    Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_fall_prob``,
-    ``randomization``, ``measured_model``, ``model_mapping``, ``control_dt``,
-    ``depth_width``, ``depth_height``, ``glass_panes`` and ``seed``;
-    training episodes are sampled with the run's seed, evaluation splits with seed 0, so
-    that every run is evaluated on the same episodes.
+    Reads ``run.robot``, ``sim``, ``noise``, ``controller``, ``collision_response``,
+    ``footprint_shape``, ``physics``, ``collision_fall_prob``, ``randomization``,
+    ``measured_model``, ``model_mapping``, ``control_dt``, ``depth_width``,
+    ``depth_height``, ``glass_panes`` and ``seed``; training episodes are sampled with
+    the run's seed, evaluation splits with seed 0, so that every run is evaluated on
+    the same episodes.
     """
     return PointNavConfig(
         robot=run.robot,
@@ -481,6 +490,9 @@ def config_for_run(run: Any, split: str = "train", num_scenes: int | None = None
         split=split,
         num_scenes=num_scenes,
         scene_seed=run.seed if split == "train" else 0,
+        collision_response=run.collision_response,
+        footprint_shape=run.footprint_shape,
+        physics=run.physics,
         collision_fall_prob=run.collision_fall_prob,
         randomization=run.randomization,
         measured_model=run.measured_model,

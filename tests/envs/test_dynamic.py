@@ -237,3 +237,24 @@ def test_terrain_factor_scales_the_height_field():
         dynamic.make("a1", "raibert", dynamic.DynamicConfig(terrain_cells=1))
     with pytest.raises(ValueError, match="needs a height-field floor"):
         dynamic.make("a1", "raibert").default_params("seed")
+
+
+def test_fine_physics_halves_the_step_and_triples_the_solver_at_the_controllers_rate():
+    from legnav_jax import robots
+    from legnav_jax.envs import physics
+    from legnav_jax.tasks.pointnav import PointNavConfig
+
+    spot = robots.load(ROBOT)
+    base, _ = dynamic.make_backend(spot, PointNavConfig(sim="dynamic"))
+    fine, params = dynamic.make_backend(spot, PointNavConfig(sim="dynamic", physics="mjx_fine"))
+    assert fine.robot.physics_dt == pytest.approx(0.5 * base.robot.physics_dt)
+    assert fine.substeps == 2 * base.substeps and fine.ticks == base.ticks
+    assert fine.controller.control_dt == base.controller.control_dt
+    opt = fine.robot.mj_model.opt
+    assert (opt.iterations, opt.ls_iterations) == (12, 18)
+    assert base.robot.mj_model.opt.iterations == 4
+    assert float(params.physics.model.opt.timestep) == pytest.approx(fine.robot.physics_dt)
+    with pytest.raises(ValueError, match="unknown physics 'bullet'.*mjx, mjx_fine"):
+        dynamic.make_backend(spot, PointNavConfig(sim="dynamic", physics="bullet"))
+    with pytest.raises(ValueError, match="timestep_scale must be > 0"):
+        physics.PhysicsVariant(timestep_scale=0.0)

@@ -184,3 +184,46 @@ def test_same_key_same_motion(rollout):
     c = rollout(actions, jax.random.key(8))
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_disc_collides_by_distance_to_the_nearest_box_point_whatever_the_yaw():
+    from legnav_jax.scenes.geometry import disc_overlaps, footprint_overlaps
+
+    wall = jnp.array([[1.0, -1.0, 2.0, 1.0]], jnp.float32)  # face at x = 1
+    radius = SPOT.footprint.inscribed_radius  # 0.25 m
+    for yaw in (0.0, 0.7, 1.5):
+        near = jnp.array([1.0 - 0.99 * radius, 0.0, yaw])
+        far = jnp.array([1.0 - 1.01 * radius, 0.0, yaw])
+        assert bool(disc_overlaps(wall, near, SPOT.footprint))
+        assert not bool(disc_overlaps(wall, far, SPOT.footprint))
+    # Past a corner the nearest point is the corner: distance hypot(0.15, 0.15) < 0.25.
+    assert bool(disc_overlaps(wall, jnp.array([0.85, 1.15, 0.0]), SPOT.footprint))
+    assert not bool(disc_overlaps(wall, jnp.array([0.8, 1.2, 0.0]), SPOT.footprint))
+    # Spot's 1.1 m box reaches the wall where its disc does not.
+    assert bool(footprint_overlaps(wall, jnp.array([0.5, 0.0, 0.0]), SPOT.footprint))
+    assert not bool(disc_overlaps(wall, jnp.array([0.5, 0.0, 0.0]), SPOT.footprint))
+
+
+def test_navmesh_implementation_slides_a_disc_and_the_option_reaches_the_backend():
+    from legnav_jax.envs.kinematic import make_backend
+    from legnav_jax.tasks.pointnav import PointNavConfig
+
+    options = PointNavConfig(collision_response="slide", footprint_shape="disc")
+    backend, _ = make_backend(SPOT, options)
+    assert backend.shape == "disc" and backend.response is slide
+    # 0.5 m from the right wall's face at 5.9: the box (nose 0.55 m ahead) already hits
+    # it on a step forward-left, the disc (0.25 m) does not.
+    start = jnp.array([5.3, 1.0, 0.0])
+    box = KinematicBackend(footprint=SPOT.footprint)
+    cmd = jnp.array([0.3, 0.3, 0.0])
+    _, hit = box.move(None, box.init(None, None, ROOM, start), cmd, jax.random.key(0))
+    _, free = backend.move(None, backend.init(None, None, ROOM, start), cmd, jax.random.key(0))
+    assert bool(hit.collided) and not bool(free.collided)
+    np.testing.assert_allclose(free.pose[:2], [5.6, 1.3], atol=1e-5)
+    # Into the wall, the disc keeps the free y part of the move.
+    start = jnp.array([5.5, 1.0, 0.0])
+    _, slid = backend.move(None, backend.init(None, None, ROOM, start), cmd, jax.random.key(0))
+    assert bool(slid.collided)
+    assert slid.pose[0] == pytest.approx(5.5, abs=1e-6) and slid.pose[1] > 1.25
+    with pytest.raises(ValueError, match="unknown footprint shape 'hexagon'"):
+        make_backend(SPOT, PointNavConfig(footprint_shape="hexagon"))
