@@ -34,3 +34,32 @@ def test_sweep_notebook_trains_and_plots(tmp_path, monkeypatch):
         for o in c.get("outputs", [])
     )
     assert "final success" in outputs
+
+
+TRANSFER = NOTEBOOK.parent / "transfer_study.ipynb"
+H100_CELLS = NOTEBOOK.parent / "results" / "transfer_spot_h100"
+
+
+def test_transfer_notebook_regenerates_the_studys_figures_and_tables(tmp_path, monkeypatch):
+    """From the committed H100 cells, into a folder of its own."""
+    monkeypatch.setenv("LEGNAV_TRANSFER_DIR", str(H100_CELLS))
+    monkeypatch.setenv("LEGNAV_TRANSFER_FIGURES", str(tmp_path))
+    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    notebook = nbformat.read(TRANSFER, as_version=4)
+    NotebookClient(
+        notebook,
+        timeout=300,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(NOTEBOOK.parents[1])}},
+    ).execute()
+    for name in ("heatmap_30M_none.png", "heatmap_30M_slippery.png", "training_curves.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    outputs = "".join(
+        o.get("text", "")
+        for c in notebook.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+    )
+    # The table's numbers are the cells': Spot's kinematic policy in MJX with Raibert.
+    assert "robot spot" in outputs and "85.5 [79.1, 91.9]" in outputs
+    assert "device time of the cells" in outputs

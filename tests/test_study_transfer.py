@@ -39,6 +39,8 @@ def _flag(flags, name):
 def _sim_of(flags):
     """The evaluation simulator that an eval's flags name."""
     if _flag(flags, "--sim") == "kinematic":
+        if "--noise" not in flags:
+            return "kinematic_as_trained"
         return "kinematic" if _flag(flags, "--footprint-shape") == "box" else "kinematic_navmesh"
     return f"dynamic_{_flag(flags, '--controller')}" + (
         "_fine" if _flag(flags, "--physics") == "mjx_fine" else ""
@@ -116,7 +118,8 @@ def test_flags_are_trains_and_evals_and_name_every_simulator_setting(tmp_path):
         assert (args.iteration, args.num_episodes, args.randomization) == (7, 4, "none")
         # Every setting that picks a simulator is given, so none leaks from training.
         if sim.startswith("kinematic"):
-            assert None not in (args.collision_response, args.footprint_shape, args.noise)
+            assert None not in (args.collision_response, args.footprint_shape)
+            assert (args.noise is None) == (sim == "kinematic_as_trained")
         else:
             assert None not in (args.controller, args.physics)
         assert _sim_of(flags) == sim
@@ -231,6 +234,32 @@ def test_summary_intervals_gaps_and_comparisons_follow_from_the_cells(tmp_path):
     assert (tmp_path / "heatmap_1k_none.png").stat().st_size > 0
     assert (tmp_path / "heatmap_1k_slippery.png").stat().st_size > 0
     assert (tmp_path / "gaps.png").stat().st_size > 0
+
+
+def test_kinematic_to_dynamic_gap_of_a_noisy_policy_is_measured_from_its_own_noise():
+    def row(train, seed, ev, success):
+        return dict(train=train, seed=seed, budget="1k", eval=ev, condition="none",
+                    episodes=4, seconds=1.0, success=success, spl=0.5, fell=0.0,
+                    collisions=1.0)  # fmt: skip
+
+    evals = [
+        row("kinematic_coupled", 0, "kinematic", 0.9),
+        row("kinematic_coupled", 0, "dynamic_raibert", 0.6),
+        row("kinematic", 0, "kinematic", 0.8),
+        row("kinematic", 0, "dynamic_raibert", 0.7),
+    ]
+    gaps = {
+        g["train"]: g for g in transfer.summarize([], evals, "spot")["kinematic_to_dynamic_gap"]
+    }
+    assert gaps["kinematic_coupled"]["baseline"] == "kinematic"  # no as-trained cell: fallback
+    assert gaps["kinematic_coupled"]["gap"]["mean"] == pytest.approx(0.3)
+    evals.append(row("kinematic_coupled", 0, "kinematic_as_trained", 0.7))
+    gaps = {
+        g["train"]: g for g in transfer.summarize([], evals, "spot")["kinematic_to_dynamic_gap"]
+    }
+    assert gaps["kinematic_coupled"]["baseline"] == "kinematic_as_trained"
+    assert gaps["kinematic_coupled"]["gap"]["mean"] == pytest.approx(0.1)
+    assert gaps["kinematic"]["gap"]["mean"] == pytest.approx(0.1)
 
 
 def test_command_line_refuses_bad_input_before_running(tmp_path):

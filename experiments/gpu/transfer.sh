@@ -13,7 +13,7 @@
 set -uo pipefail
 OUT=${OUT:-out}; ROBOT=${ROBOT:-spot}
 TRAIN=${TRAIN:-kinematic,kinematic_fitted}
-EVAL=${EVAL:-kinematic,kinematic_navmesh,dynamic_raibert,dynamic_raibert_fine}
+EVAL=${EVAL:-kinematic,kinematic_as_trained,kinematic_navmesh,dynamic_raibert,dynamic_raibert_fine}
 CONDITIONS=${CONDITIONS:-none,slippery,payload}
 SEEDS=${SEEDS:-3}; BUDGETS=${BUDGETS-30M}; MINUTES=${MINUTES:-}; PRESET=${PRESET:-auto}
 FITTED=${FITTED:-experiments/results/kin2dyn/${ROBOT}_raibert/model.json}

@@ -114,6 +114,7 @@ TRAIN_SIMS: dict[str, Callable[[TransferOptions], list[str] | None]] = {
 
 EVAL_SIMS: dict[str, Callable[[TransferOptions], list[str] | None]] = {
     "kinematic": lambda o: [*KINEMATIC_A, "--noise", "none"],
+    "kinematic_as_trained": lambda o: list(KINEMATIC_A),
     "kinematic_navmesh": lambda o: [*KINEMATIC_B, "--noise", "none"],
     "dynamic_raibert": lambda o: _dynamic("raibert"),
     "dynamic_raibert_fine": lambda o: _dynamic("raibert", "mjx_fine"),
@@ -122,7 +123,10 @@ EVAL_SIMS: dict[str, Callable[[TransferOptions], list[str] | None]] = {
     "dynamic_rma": lambda o: _dynamic("rma") if o.rma_weights else None,
 }
 """Evaluation simulator -> its ``eval`` flags; every flag that picks a simulator is given,
-so nothing of the training simulator leaks into the evaluation."""
+so nothing of the training simulator leaks into the evaluation, except in
+``kinematic_as_trained``: the kinematic backend with the actuation noise the policy was
+trained with (its own simulator, against which the kinematic -> dynamic gap of a policy
+trained with noise is measured)."""
 
 OTHER_IMPLEMENTATION = {
     "kinematic": "kinematic_navmesh",
@@ -156,8 +160,8 @@ DEFAULT_TRAIN = (
     "dynamic_mpc",
     "dynamic_rma",
 )
-DEFAULT_EVAL = ("kinematic", "kinematic_navmesh", "dynamic_raibert", "dynamic_raibert_fine",
-                "dynamic_mpc", "dynamic_rma")  # fmt: skip
+DEFAULT_EVAL = ("kinematic", "kinematic_as_trained", "kinematic_navmesh", "dynamic_raibert",
+                "dynamic_raibert_fine", "dynamic_mpc", "dynamic_rma")  # fmt: skip
 
 PAPER = {
     "table3_gap_points": {
@@ -545,9 +549,12 @@ def summarize(
     for budget in budgets:
         for condition in sorted({r["condition"] for r in evals}):
             for tr in sorted({r["train"] for r in evals if r["train"].startswith("kinematic")}):
+                baseline = "kinematic_as_trained"
+                if not per_seed(budget, "none", tr, baseline):
+                    baseline = OWN_SIM[tr]  # the noise-free kinematic evaluation
                 for ev in sorted({r["eval"] for r in evals if r["eval"].startswith("dynamic")}):
                     gap = _paired(
-                        per_seed(budget, "none", tr, OWN_SIM[tr]),
+                        per_seed(budget, "none", tr, baseline),
                         per_seed(budget, condition, tr, ev),
                     )
                     if gap:
@@ -556,6 +563,7 @@ def summarize(
                                 "budget": budget,
                                 "condition": condition,
                                 "train": tr,
+                                "baseline": baseline,
                                 "eval": ev,
                                 "gap": gap,
                                 "within_5_points": gap["mean"] <= 0.05,
@@ -595,6 +603,7 @@ def summarize(
             "fitted_gap": f["gap"]["mean"],
             "closed": g["gap"]["mean"] - f["gap"]["mean"],
             "fitted_within_5_points": f["within_5_points"],
+            "training_seeds": {"base": g["gap"]["n"], "fitted": f["gap"]["n"]},
         }
         for g in kinematic_to_dynamic
         if g["train"] == "kinematic"
@@ -644,11 +653,11 @@ def table(summary: dict[str, Any]) -> str:
         lines.append(
             f"  {g['budget']:<12}{g['train']:<22}{g['own']} - {g['other']}: {_fmt(g['gap'])}{note}"
         )
-    lines.append("kinematic -> dynamic gap (kinematic success - dynamic success, points)")
+    lines.append("kinematic -> dynamic gap (success in the baseline - in dynamic, points)")
     for g in summary["kinematic_to_dynamic_gap"]:
         lines.append(
             f"  {g['budget']:<12}{g['condition']:<10}{g['train']:<22}-> {g['eval']:<22}"
-            f"{_fmt(g['gap'])}"
+            f"{_fmt(g['gap'])}  (baseline {g['baseline']})"
         )
     lines.append("kinematic- vs dynamic-trained, evaluated in dynamic (points)")
     for c in summary["kinematic_vs_dynamic_trained"]:
@@ -661,7 +670,8 @@ def table(summary: dict[str, Any]) -> str:
         lines.append(
             f"fitted model, {f['budget']} {f['condition']} -> {f['eval']}: K->D gap "
             f"{100 * f['base_gap']:.1f} -> {100 * f['fitted_gap']:.1f} points"
-            f"{' (within 5)' if f['fitted_within_5_points'] else ''}"
+            f"{' (within 5)' if f['fitted_within_5_points'] else ''}; training seeds "
+            f"{f['training_seeds']['base']} and {f['training_seeds']['fitted']}"
         )
     lines.append(f"device time of the cells: {summary['device_hours']:.3f} h")
     return "\n".join(lines)
