@@ -7,7 +7,8 @@
 #   wall-clock; empty: none), PRESET (auto: the GPU preset; paper: 64 x 128, lr 2.5e-4),
 #   FITTED (kinematic_fitted's model.json), EPISODES (val episodes per eval, evenly
 #   spaced; empty: all 1,100), EVAL_SEEDS (1), DEADLINE (8.5 minutes).
-#   STATE: a study.tgz of an earlier call (e.g. .study/transfer_spot.tgz) to go on from.
+#   STATE: a study.tgz of an earlier call (e.g. .study/transfer_spot.tgz), or a study
+#   folder (experiments/results/transfer_spot_h100), to go on from.
 #   OUT gets study.tgz (cells, summary, figures, metrics logs), table.txt, summary.json
 #   and study.log.
 set -uo pipefail
@@ -32,7 +33,8 @@ export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 STUDY=/tmp/study_$ROBOT
 rm -rf "$STUDY"; mkdir -p "$STUDY"
-[ -n "$STATE" ] && tar -xzf "$STATE" -C "$STUDY"
+if [ -d "$STATE" ]; then cp -r "$STATE"/. "$STUDY"/
+elif [ -n "$STATE" ]; then tar -xzf "$STATE" -C "$STUDY"; fi
 flags=(--out "$STUDY" --robot "$ROBOT" --train "$TRAIN" --eval "$EVAL"
   --conditions "$CONDITIONS" --train-seeds "$SEEDS" --budgets "$BUDGETS" --preset "$PRESET"
   --fitted-model "$FITTED" --eval-seeds "$EVAL_SEEDS" --deadline-minutes "$DEADLINE")
