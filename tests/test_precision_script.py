@@ -32,6 +32,8 @@ def test_steps_are_cut_to_the_deadline_and_the_table_is_printed(tmp_path):
     stand_in = tmp_path / "python"
     stand_in.write_text(
         "#!/usr/bin/env bash\n"
+        # The device check imports jax, which takes tens of seconds on a loaded CPU.
+        'case "$*" in *"import jax"*) echo "jax (stand-in)"; exit 0;; esac\n'
         f'case "$*" in *precision_summary.py*|-c*) exec {sys.executable} "$@";; esac\n'
         "exec sleep 120\n"
     )

@@ -20,6 +20,7 @@ FACTORIES: dict[str, str] = {
     "oracle": "legnav_jax.planners.oracle:make_planner",
     "visual": "legnav_jax.planners.visual:make_planner",
     "discrete": "legnav_jax.planners.discrete:make_planner",
+    "costmap": "legnav_jax.planners.costmap:make_planner",
 }
 """Registered planners: name -> ``"module:factory"``. A module may declare the seconds
 per action it is made for as ``CONTROL_DT`` (default: the task's 1 s)."""

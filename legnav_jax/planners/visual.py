@@ -100,8 +100,11 @@ def plan_one(
     depth: jax.Array,
     obs_goal: jax.Array,
     pose: jax.Array,
-) -> tuple[jax.Array, jax.Array]:
-    """One robot's map update and plan: (log_odds [H, W], target point [2])."""
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """One robot's map update and plan: (log_odds [H, W], target point [2], go []).
+
+    ``go`` scales the velocity law's forward speed (1 here: the field always descends;
+    a planner whose target may not lead anywhere sets 0, :mod:`.costmap`)."""
     robot = env.robot
     log_odds = mapping.observe(log_odds, depth, pose, robot.camera, config.map)
     radius = robot.footprint.inscribed_radius + config.margin
@@ -114,7 +117,7 @@ def plan_one(
     target = wavefront.lookahead_point(field, res, pose[:2], config.lookahead)
     # At the goal (or where the field gives no direction) steer straight at the goal.
     stalled = jnp.linalg.norm(target - pose[:2]) < 0.25 * res
-    return log_odds, jnp.where(stalled, goal, target)
+    return log_odds, jnp.where(stalled, goal, target), jnp.ones((), jnp.float32)
 
 
 def fallbacks(
@@ -231,13 +234,17 @@ def pd_law(
     return forward, turn
 
 
-def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams, law=pd_law) -> Act:
+def make_policy(
+    env: PointNav, config: VisualPlannerConfig, params: NavParams, law=pd_law, plan=plan_one
+) -> Act:
     """The planner as a policy function ``act(obs, carry, keys, deterministic)``.
 
     Deterministic (keys are ignored); log-probability and value are 0. A robot whose
     ``carry.start`` is set starts from an empty map at the robot's speed limit. ``law``
     turns the heading to the path into (forward, turn) commands (signature of
     :func:`pd_law`; :mod:`.discrete` has the LoCoBot baseline's turn-then-go law).
+    ``plan`` picks the point to steer at from the map (signature of :func:`plan_one`;
+    :mod:`.costmap` has the seed's greedy descent of a cost map).
     """
     del params  # it senses; it reads nothing of the scene
     limits = env.limits
@@ -265,7 +272,7 @@ def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams, l
         )
         stuck = jnp.where(blocked & ~start, memory.stuck + 1, 0)
         turn_sign = jnp.where(start, 0.0, memory.turn_sign)
-        log_odds, target = jax.vmap(functools.partial(plan_one, env, config))(
+        log_odds, target, go = jax.vmap(functools.partial(plan, env, config))(
             log_odds, obs.depth, obs.goal, pose
         )
         delta = target - pose[:, :2]
@@ -281,6 +288,7 @@ def make_policy(env: PointNav, config: VisualPlannerConfig, params: NavParams, l
             yaw_rate,
             jnp.minimum(speed_limit, limits[0]),
         )
+        forward = go * forward
         twist = jnp.stack([forward, jnp.zeros_like(forward), turn], -1)
         if config.footprint_check:
             twist, turn_sign = jax.vmap(functools.partial(safe_twist, env, config))(

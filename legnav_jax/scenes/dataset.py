@@ -27,7 +27,7 @@ from legnav_jax.robots import Robot
 from legnav_jax.scenes import grid, io, layout
 from legnav_jax.scenes.episodes import EpisodeConfig, sample_episodes
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
-from legnav_jax.scenes.types import EpisodeSet, SceneBank
+from legnav_jax.scenes.types import UNREACHABLE, EpisodeSet, SceneBank
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Folder of the shipped split files."""
@@ -139,6 +139,51 @@ def build_bank(
         start=jnp.asarray(np.concatenate(start)),
         goal=jnp.asarray(np.concatenate(goal)),
         start_geodesic=jnp.asarray(np.concatenate(start_geo)),
+    )
+    return bank, episodes
+
+
+def hand_made_bank(
+    lay: Layout, robot: Robot, starts: np.ndarray, goal: np.ndarray
+) -> tuple[SceneBank, EpisodeSet]:
+    """One scene and episodes placed by hand: every start ([E, 3] x, y, yaw) to one goal
+    ([2], m), with the goal's geodesic field on the map inflated by the robot's footprint
+    (tests, figures, a user's own start and goal).
+
+    Raises:
+      ValueError: a start or the goal the robot cannot stand at, or no path between them.
+    """
+    from legnav_jax.scenes import geodesic
+
+    starts = np.asarray(starts, np.float32).reshape(-1, 3)
+    goal = np.asarray(goal, np.float32).reshape(2)
+    free = grid.inflated_free(lay.boxes, lay.extent, robot.footprint.inscribed_radius)
+    field = geodesic.distance_fields(free, goal[None], grid.RESOLUTION)
+    cells = grid.point_to_cell(starts[:, :2], grid.RESOLUTION)
+    start_geodesic = field[0][cells[:, 0], cells[:, 1]]
+    goal_cell = grid.point_to_cell(goal[None], grid.RESOLUTION)[0]
+    if not free[goal_cell[0], goal_cell[1]]:
+        raise ValueError(f"goal {goal.tolist()} is inside an obstacle for {robot.name}")
+    bad = np.flatnonzero(start_geodesic >= UNREACHABLE)
+    if bad.size:
+        raise ValueError(
+            f"start {starts[bad[0]].tolist()} is inside an obstacle for {robot.name} or has "
+            "no path to the goal"
+        )
+    bank = SceneBank(
+        boxes=jnp.asarray(lay.padded(MAX_BOXES))[None],
+        extent=jnp.asarray([lay.extent], jnp.float32),
+        geodesic=jnp.asarray(field),
+        field_scene=jnp.zeros(1, jnp.int32),
+        resolution=grid.RESOLUTION,
+    )
+    count = starts.shape[0]
+    episodes = EpisodeSet(
+        scene=jnp.zeros(count, jnp.int32),
+        field=jnp.zeros(count, jnp.int32),
+        start=jnp.asarray(starts),
+        goal=jnp.asarray(np.tile(goal, (count, 1))),
+        start_geodesic=jnp.asarray(start_geodesic, jnp.float32),
     )
     return bank, episodes
 

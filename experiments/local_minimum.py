@@ -1,0 +1,174 @@
+"""Seed 001's supplementary Figure 1: a cost map's local minimum that a wheeled base cannot
+leave and a legged robot's swaying gait can.
+
+    python experiments/local_minimum.py [--out experiments/results/local_minimum_cpu]
+        [--seeds 4] [--seconds 80] [--robots locobot,a1]
+
+A room with a U-shaped alcove that opens towards the start, the goal behind it: the
+straight line to the goal runs into the alcove. Two planners over the same depth-built map
+(10 Hz, the seed's heading law): ``costmap`` (:mod:`legnav_jax.planners.costmap`, greedy
+descent of a straight-line-distance + obstacle-cost potential, as the seed's figure
+shows) and ``visual`` (the project's planner, which descends an Eikonal distance field
+and has no local minima). Two robots in MJX: LoCoBot (``--sim wheeled``, exact wheel
+control) and A1 on the Raibert trot (``--sim dynamic``), each from ``--seeds`` starts
+spread across the room's entrance. Writes ``local_minimum.json`` (success, time, final
+distance to the goal) and ``local_minimum.png`` (the trajectories on the potential the
+greedy planner descends, computed from the true walls).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+from legnav_jax import episode_plot, robots
+from legnav_jax.planners import costmap, mapping
+from legnav_jax.planners import registry as planners
+from legnav_jax.scenes import dataset, grid
+from legnav_jax.scenes.layout import Layout
+from legnav_jax.tasks.pointnav import PointNavConfig, make_env
+
+EXTENT = (9.0, 6.0)
+GOAL = np.array([8.0, 3.0], np.float32)
+WALLS = np.array(
+    [
+        [0.0, 0.0, 9.0, 0.1],  # outer walls
+        [0.0, 5.9, 9.0, 6.0],
+        [0.0, 0.0, 0.1, 6.0],
+        [8.9, 0.0, 9.0, 6.0],
+        [5.5, 1.2, 5.7, 4.8],  # the alcove's back, across the line to the goal
+        [3.8, 1.2, 5.7, 1.4],  # and its two sides, open towards the start
+        [3.8, 4.6, 5.7, 4.8],
+    ],
+    np.float32,
+)
+"""A 9 m x 6 m room; the alcove (1.7 m deep, 3.2 m wide inside) between start and goal."""
+
+ROBOTS = {"locobot": "wheeled", "a1": "dynamic"}
+PLANNERS = ("costmap", "visual")
+
+
+def layout() -> Layout:
+    return Layout(boxes=WALLS, extent=EXTENT, seed=0)
+
+
+def starts(count: int) -> np.ndarray:
+    """[count, 3] starts facing the goal, spread across the alcove's mouth."""
+    ys = np.linspace(2.4, 3.6, count) if count > 1 else np.array([3.0])
+    return np.stack([np.full(count, 1.5), ys, np.zeros(count)], -1).astype(np.float32)
+
+
+def true_potential(robot: robots.Robot, config: costmap.CostmapConfig) -> np.ndarray:
+    """[H, W] the greedy planner's potential with every wall known (what its map tends to)."""
+    shape = config.planner.map.shape
+    occupied = grid.occupancy(WALLS, EXTENT, config.planner.map.resolution, shape)
+    log_odds = jnp.where(jnp.asarray(occupied), 10.0, -10.0)
+    radius = robot.footprint.inscribed_radius + config.planner.margin
+    cost = mapping.cost_map(log_odds, radius, config.planner.map)
+    field = costmap.potential(
+        cost, jnp.asarray(GOAL), config.planner.map.resolution, config.obstacle_weight
+    )
+    return np.asarray(field)
+
+
+def run(name: str, planner: str, count: int, seconds: float) -> dict:
+    """One robot and planner from ``count`` starts; returns metrics and trajectories."""
+    robot = robots.load(name)
+    bank, episodes = dataset.hand_made_bank(layout(), robot, starts(count), GOAL)
+    config = PointNavConfig(robot=name, sim=ROBOTS[name], control_dt=costmap.CONTROL_DT)
+    env, params = make_env(config, bank, episodes)
+    # The episode's time limit: ``seconds`` instead of Table 1's.
+    nav = dataclasses.replace(env.robot.nav, max_steps=round(seconds))
+    env = dataclasses.replace(env, robot=dataclasses.replace(env.robot, nav=nav))
+    agent = planners.make(planner, env, params)
+    started = time.perf_counter()
+    traces = episode_plot.trace_episodes(env, params, agent, np.arange(count), deterministic=True)
+    wall = time.perf_counter() - started
+    rows = []
+    for trace in traces:
+        final = trace.poses[-1]
+        rows.append(
+            {
+                "success": trace.metrics["success"],
+                "spl": trace.metrics["spl"],
+                "seconds": trace.metrics["episode_length"] * costmap.CONTROL_DT,
+                "final_distance": float(np.hypot(*(final[:2] - GOAL))),
+                "fell": trace.fell,
+            }
+        )
+    return {
+        "robot": name,
+        "sim": ROBOTS[name],
+        "planner": planner,
+        "episodes": rows,
+        "success": float(np.mean([r["success"] for r in rows])),
+        "wall_seconds": wall,
+        "poses": [t.poses[:, :2].tolist() for t in traces],
+    }
+
+
+def plot(results: list[dict], out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    config = costmap.CostmapConfig()
+    field = true_potential(robots.load("a1"), config)
+    res = config.planner.map.resolution
+    fig, axes = plt.subplots(1, len(PLANNERS), figsize=(11, 4), sharey=True)
+    for ax, planner in zip(axes, PLANNERS, strict=True):
+        shown = np.ma.masked_where(~np.isfinite(field), field)
+        h, w = field.shape
+        top = np.nanpercentile(np.where(np.isfinite(field), field, np.nan), 95)
+        ax.imshow(shown, origin="lower", extent=(0, w * res, 0, h * res), vmax=top)
+        for b in WALLS:
+            ax.add_patch(Rectangle(b[:2], b[2] - b[0], b[3] - b[1], color="0.3"))
+        for r, color in zip(
+            [r for r in results if r["planner"] == planner], ("tab:red", "tab:orange"), strict=False
+        ):
+            for k, poses in enumerate(r["poses"]):
+                p = np.asarray(poses)
+                ax.plot(p[:, 0], p[:, 1], color=color, lw=1, label=r["robot"] if k == 0 else None)
+        ax.plot(*GOAL, "w*", ms=12)
+        ax.set_xlim(0, EXTENT[0])
+        ax.set_ylim(0, EXTENT[1])
+        ax.set_title(f"planner {planner}", fontsize=9)
+        ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("greedy potential descent (colour: its potential) against the Eikonal planner")
+    fig.tight_layout()
+    path = out / "local_minimum.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--out", type=Path, default=Path("experiments/results/local_minimum_cpu"))
+    p.add_argument("--seeds", type=int, default=4, help="starts across the alcove's mouth")
+    p.add_argument("--seconds", type=float, default=80.0, help="episode time limit")
+    p.add_argument("--robots", default=",".join(ROBOTS))
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for name in args.robots.split(","):
+        for planner in PLANNERS:
+            r = run(name, planner, args.seeds, args.seconds)
+            results.append(r)
+            print(f"{name:<8} {planner:<8} success {r['success']:.2f} "
+                  f"final distance {[round(e['final_distance'], 2) for e in r['episodes']]} "
+                  f"({r['wall_seconds']:.0f} s)", flush=True)  # fmt: skip
+    (args.out / "local_minimum.json").write_text(json.dumps({"runs": results}, indent=1))
+    print(f"wrote {args.out / 'local_minimum.json'} and {plot(results, args.out)}")
+
+
+if __name__ == "__main__":
+    main()
