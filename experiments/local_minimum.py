@@ -2,15 +2,16 @@
 leave and a legged robot's swaying gait can.
 
     python experiments/local_minimum.py [--out experiments/results/local_minimum_cpu]
-        [--seeds 4] [--seconds 80] [--robots locobot,a1]
+        [--seeds 4] [--seconds 80] [--walkers locobot,a1_raibert[,a1_rma]]
 
 A room with a U-shaped alcove that opens towards the start, the goal behind it: the
 straight line to the goal runs into the alcove. Two planners over the same depth-built map
 (10 Hz, the seed's heading law): ``costmap`` (:mod:`legnav_jax.planners.costmap`, greedy
 descent of a straight-line-distance + obstacle-cost potential, as the seed's figure
 shows) and ``visual`` (the project's planner, which descends an Eikonal distance field
-and has no local minima). Two robots in MJX: LoCoBot (``--sim wheeled``, exact wheel
-control) and A1 on the Raibert trot (``--sim dynamic``), each from ``--seeds`` starts
+and has no local minima). Three walkers in MJX: LoCoBot (``--sim wheeled``, exact wheel
+control), A1 on the Raibert trot and A1 on the RMA walking policy (the seed's, trained on
+an H100: ``experiments/results/rma_a1_h100/``), each from ``--seeds`` starts
 spread across the room's entrance. Writes ``local_minimum.json`` (success, time, final
 distance to the goal) and ``local_minimum.png`` (the trajectories on the potential the
 greedy planner descends, computed from the true walls).
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 
@@ -28,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax import episode_plot, robots
+from legnav_jax.control import rma
 from legnav_jax.planners import costmap, mapping
 from legnav_jax.planners import registry as planners
 from legnav_jax.scenes import dataset, grid
@@ -50,7 +53,14 @@ WALLS = np.array(
 )
 """A 9 m x 6 m room; the alcove (1.7 m deep, 3.2 m wide inside) between start and goal."""
 
-ROBOTS = {"locobot": "wheeled", "a1": "dynamic"}
+WALKERS = {
+    "locobot": ("locobot", "wheeled", "raibert"),
+    "a1_raibert": ("a1", "dynamic", "raibert"),
+    "a1_rma": ("a1", "dynamic", "rma"),
+}
+"""Robot, simulator and walking controller of each run (the wheeled backend has its own
+wheel PD and ignores the controller)."""
+RMA_WEIGHTS = "experiments/results/rma_a1_h100/rma_policy.msgpack"
 PLANNERS = ("costmap", "visual")
 
 
@@ -77,11 +87,15 @@ def true_potential(robot: robots.Robot, config: costmap.CostmapConfig) -> np.nda
     return np.asarray(field)
 
 
-def run(name: str, planner: str, count: int, seconds: float) -> dict:
-    """One robot and planner from ``count`` starts; returns metrics and trajectories."""
+def run(walker: str, planner: str, count: int, seconds: float) -> dict:
+    """One walker (:data:`WALKERS`) and planner from ``count`` starts; returns metrics and
+    trajectories."""
+    name, sim, controller = WALKERS[walker]
     robot = robots.load(name)
     bank, episodes = dataset.hand_made_bank(layout(), robot, starts(count), GOAL)
-    config = PointNavConfig(robot=name, sim=ROBOTS[name], control_dt=costmap.CONTROL_DT)
+    config = PointNavConfig(
+        robot=name, sim=sim, controller=controller, control_dt=costmap.CONTROL_DT
+    )
     env, params = make_env(config, bank, episodes)
     # The episode's time limit: ``seconds`` instead of Table 1's.
     nav = dataclasses.replace(env.robot.nav, max_steps=round(seconds))
@@ -103,8 +117,10 @@ def run(name: str, planner: str, count: int, seconds: float) -> dict:
             }
         )
     return {
+        "walker": walker,
         "robot": name,
-        "sim": ROBOTS[name],
+        "sim": sim,
+        "controller": controller,
         "planner": planner,
         "episodes": rows,
         "success": float(np.mean([r["success"] for r in rows])),
@@ -131,12 +147,11 @@ def plot(results: list[dict], out: Path) -> Path:
         ax.imshow(shown, origin="lower", extent=(0, w * res, 0, h * res), vmax=top)
         for b in WALLS:
             ax.add_patch(Rectangle(b[:2], b[2] - b[0], b[3] - b[1], color="0.3"))
-        for r, color in zip(
-            [r for r in results if r["planner"] == planner], ("tab:red", "tab:orange"), strict=False
-        ):
+        colors = ("tab:red", "tab:orange", "tab:pink")
+        for r, color in zip([r for r in results if r["planner"] == planner], colors, strict=False):
             for k, poses in enumerate(r["poses"]):
                 p = np.asarray(poses)
-                ax.plot(p[:, 0], p[:, 1], color=color, lw=1, label=r["robot"] if k == 0 else None)
+                ax.plot(p[:, 0], p[:, 1], color=color, lw=1, label=r["walker"] if k == 0 else None)
         ax.plot(*GOAL, "w*", ms=12)
         ax.set_xlim(0, EXTENT[0])
         ax.set_ylim(0, EXTENT[1])
@@ -155,15 +170,16 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=Path("experiments/results/local_minimum_cpu"))
     p.add_argument("--seeds", type=int, default=4, help="starts across the alcove's mouth")
     p.add_argument("--seconds", type=float, default=80.0, help="episode time limit")
-    p.add_argument("--robots", default=",".join(ROBOTS))
+    p.add_argument("--walkers", default="locobot,a1_raibert", help=f"of {', '.join(WALKERS)}")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
-    for name in args.robots.split(","):
+    os.environ.setdefault(rma.WEIGHTS_ENV, RMA_WEIGHTS)
+    for walker in args.walkers.split(","):
         for planner in PLANNERS:
-            r = run(name, planner, args.seeds, args.seconds)
+            r = run(walker, planner, args.seeds, args.seconds)
             results.append(r)
-            print(f"{name:<8} {planner:<8} success {r['success']:.2f} "
+            print(f"{walker:<11} {planner:<8} success {r['success']:.2f} "
                   f"final distance {[round(e['final_distance'], 2) for e in r['episodes']]} "
                   f"({r['wall_seconds']:.0f} s)", flush=True)  # fmt: skip
     (args.out / "local_minimum.json").write_text(json.dumps({"runs": results}, indent=1))

@@ -43,7 +43,7 @@ def test_a_wheeled_robot_sticks_in_the_alcove_that_the_eikonal_planner_goes_roun
     experiment = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(experiment)
     assert "costmap" in registry.names()
-    experiment.ROBOTS = {"locobot": "kinematic"}  # exact motion, as a wheeled base's
+    experiment.WALKERS = {"locobot": ("locobot", "kinematic", "raibert")}  # exact motion
     stuck = experiment.run("locobot", "costmap", 2, 40.0)
     assert stuck["success"] == 0.0
     for poses in stuck["poses"]:

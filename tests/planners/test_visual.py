@@ -12,10 +12,9 @@ import pytest
 from legnav_jax import robots
 from legnav_jax.agents import acting
 from legnav_jax.planners import discrete, heading, mapping, registry, visual, wavefront
-from legnav_jax.scenes import geodesic, grid
+from legnav_jax.scenes import dataset, geodesic
 from legnav_jax.scenes.geometry import render_depth
-from legnav_jax.scenes.layout import MAX_BOXES, Layout
-from legnav_jax.scenes.types import EpisodeSet, SceneBank
+from legnav_jax.scenes.layout import Layout
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
 CONFIG = mapping.MapConfig()
@@ -234,24 +233,7 @@ STARTS = np.array([[1.0, 1.0, 0.0], [1.0, 1.5, np.pi / 2]], np.float32)
 
 
 def _room_env(name):
-    robot = robots.load(name)
-    free = grid.inflated_free(ROOM.boxes, ROOM.extent, robot.footprint.inscribed_radius)
-    field = geodesic.distance_fields(free, GOAL[None], grid.RESOLUTION)
-    bank = SceneBank(
-        boxes=jnp.asarray(ROOM.padded(MAX_BOXES))[None],
-        extent=jnp.asarray([ROOM.extent], jnp.float32),
-        geodesic=jnp.asarray(field),
-        field_scene=jnp.zeros(1, jnp.int32),
-        resolution=grid.RESOLUTION,
-    )
-    cells = grid.point_to_cell(STARTS[:, :2], grid.RESOLUTION)
-    episodes = EpisodeSet(
-        scene=jnp.zeros(2, jnp.int32),
-        field=jnp.zeros(2, jnp.int32),
-        start=jnp.asarray(STARTS),
-        goal=jnp.asarray(np.stack([GOAL, GOAL])),
-        start_geodesic=jnp.asarray(field[0][cells[:, 0], cells[:, 1]]),
-    )
+    bank, episodes = dataset.hand_made_bank(ROOM, robots.load(name), STARTS, GOAL)
     config = PointNavConfig(robot=name, control_dt=visual.CONTROL_DT)
     return make_env(config, bank, episodes)
 
