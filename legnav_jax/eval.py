@@ -383,6 +383,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         ),
         "metrics": summary,
     }
+    if config.glass_panes:
+        report["glass_pane_episodes"] = glass_pane_episodes(env_params, episodes)
     if args.gallery:
         out = Path(args.out) if args.out else default_out(args, report)
         folder = out.with_name(out.stem + "_gallery")
@@ -398,6 +400,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         )
         report["gallery"] = [str(p) for p in paths]
     return report
+
+
+def glass_pane_episodes(env_params: Any, episodes: jax.Array) -> int:
+    """How many of ``episodes`` have a glass pane in their scene (``--glass-panes`` keeps
+    an episode's own scene where a pane would block its way or cover its start or goal)."""
+    transparent = env_params.scenes.transparent
+    if transparent is None:
+        return 0
+    with_pane = np.asarray(transparent).any(axis=-1)
+    return int(with_pane[np.asarray(env_params.episodes.scene)[np.asarray(episodes)]].sum())
 
 
 def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
@@ -437,6 +449,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         f"({report['split']}: {report['num_episodes']} episodes x {report['seeds']} seeds)"
     )
     print(table(report["metrics"]))
+    if "glass_pane_episodes" in report:
+        print(f"episodes with a glass pane: {report['glass_pane_episodes']}")
     print(f"wrote {out}")
 
 

@@ -233,7 +233,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m legnav_jax.rma", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train phase 1 and phase 2, write the weights")
-    t.add_argument("--robot", default="a1", choices=robots.names())
+    t.add_argument("--robot", default="a1", choices=robots.names_with("locomotion"))
     t.add_argument("--run-dir", help="default runs/rma_<robot> (runs/rma_<robot>_robust)")
     t.add_argument(
         "--robust", action="store_true", help="the baseline without extrinsics (phase 1 only)"

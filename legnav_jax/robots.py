@@ -104,6 +104,12 @@ def names() -> tuple[str, ...]:
     return tuple(sorted(p.parent.name for p in ROBOTS_DIR.glob("*/params.toml")))
 
 
+def names_with(section: str) -> tuple[str, ...]:
+    """The registered robots whose ``params.toml`` has a ``[section]`` table (e.g. the
+    legged ones, with ``[locomotion]``, that a walking policy can be trained for)."""
+    return tuple(n for n in names() if isinstance(_read(n).get(section), dict))
+
+
 def _read(name: str) -> dict[str, Any]:
     known = names()
     if name not in known:

@@ -39,3 +39,12 @@ def test_locobot_is_a_differential_drive():
     r = robots.load("locobot")
     assert r.velocity_limits == (0.7, 0.0, 3.14)  # the Kobuki base's limits, no sideways
     assert robots.load("a1").nav.max_lateral_velocity is None  # Table 1 robots: vy = vx
+
+
+def test_only_legged_robots_offer_a_walking_policy():
+    assert robots.names_with("locomotion") == ("a1", "aliengo", "spot")
+    assert "locobot" in robots.names() and robots.names_with("nav") == robots.names()
+    from legnav_jax import rma
+
+    with pytest.raises(SystemExit):  # argparse: invalid choice 'locobot'
+        rma.main(["train", "--robot", "locobot"])

@@ -221,7 +221,7 @@ def learned_agents(weights_files: list[Path]) -> dict[str, Any]:
 
 def main(argv: list[str]) -> None:
     p = argparse.ArgumentParser(prog="python -m legnav_jax.bench rma_tracking")
-    p.add_argument("--robot", default="a1", choices=robots.names())
+    p.add_argument("--robot", default="a1", choices=robots.names_with("locomotion"))
     p.add_argument("--rma", type=Path, help="weights of python -m legnav_jax.rma train")
     p.add_argument("--robust", type=Path, help="weights of its --robust baseline")
     p.add_argument("--controllers", default="raibert,mpc", help="model-based controllers")

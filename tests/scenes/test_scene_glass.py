@@ -143,3 +143,16 @@ def test_the_top_down_picture_draws_the_pane_as_glass():
     assert colors.count(matplotlib.colors.to_hex("tab:cyan")) == 1
     assert colors.count(matplotlib.colors.to_hex("0.35")) == 4  # the corridor's walls
     plt.close(fig)
+
+
+def test_eval_counts_the_episodes_that_got_a_pane():
+    from types import SimpleNamespace
+
+    from legnav_jax import eval as eval_cli
+
+    scenes = SimpleNamespace(transparent=np.array([[False, False], [False, True], [True, False]]))
+    params = SimpleNamespace(scenes=scenes, episodes=SimpleNamespace(scene=np.array([0, 1, 2, 1])))
+    assert eval_cli.glass_pane_episodes(params, np.array([0, 1, 2, 3])) == 3
+    assert eval_cli.glass_pane_episodes(params, np.array([0, 0])) == 0
+    none = SimpleNamespace(scenes=SimpleNamespace(transparent=None), episodes=params.episodes)
+    assert eval_cli.glass_pane_episodes(none, np.array([1])) == 0
