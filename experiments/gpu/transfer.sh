@@ -6,7 +6,10 @@
 #   ROBOT (spot), TRAIN, EVAL, CONDITIONS, SEEDS (3), BUDGETS (30M), MINUTES (equal
 #   wall-clock; empty: none), PRESET (auto: the GPU preset; paper: 64 x 128, lr 2.5e-4),
 #   FITTED (kinematic_fitted's model.json), EPISODES (val episodes per eval, evenly
-#   spaced; empty: all 1,100), EVAL_SEEDS (1), DEADLINE (8.5 minutes).
+#   spaced, 300: the cells of experiments/results/transfer_spot_h100 used 300; empty: all
+#   1,100. A dynamic eval runs up to 150 x 250 sequential physics steps whatever the
+#   batch: 46-92 s for 300 episodes on an H100, the batch's size not measured apart),
+#   EVAL_SEEDS (1), DEADLINE (8.5 minutes).
 #   STATE: a study.tgz of an earlier call (e.g. .study/transfer_spot.tgz), or a study
 #   folder (experiments/results/transfer_spot_h100), to go on from.
 #   OUT gets study.tgz (cells, summary, figures, metrics logs), table.txt, summary.json
