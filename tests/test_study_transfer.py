@@ -110,6 +110,13 @@ def test_flags_are_trains_and_evals_and_name_every_simulator_setting(tmp_path):
         config = train.config_from_args(train._parser().parse_args(flags))
         assert config.seed == 2 and config.robot == "spot"
         assert config.sim == ("kinematic" if sim.startswith("kinematic") else "dynamic")
+    sized = dataclasses_replace(rma="w")
+    sized = type(sized)(**{**vars(sized), "dynamic_train_args": ("--rollout-length", "16")})
+    for sim, length in (("kinematic", 32), ("dynamic_mpc", 16)):  # the CPU preset's 32
+        flags = transfer.train_flags(sim, 0, sized)
+        assert train.config_from_args(train._parser().parse_args(flags)).ppo.rollout_length == (
+            length
+        )
     assert transfer.train_flags("kinematic_fitted", 0, OPTIONS) is None
     assert transfer.train_flags("dynamic_rma", 0, OPTIONS) is None
     for sim in transfer.EVAL_SIMS:

@@ -4,7 +4,8 @@
         [--train kinematic,kinematic_coupled,...] [--eval kinematic,dynamic_raibert,...]
         [--conditions none,rough,slippery,payload] [--train-seeds 3]
         [--budgets 12M,25M,50M] [--minutes 5] [--variants steps,wall]
-        [--preset paper] [--fitted-model model.json] [--rma-weights W]
+        [--preset paper] [--fitted-model model.json] [--rma-weights W] [--train-args A]
+        [--dynamic-train-args A]
         [--eval-seeds 1] [--num-episodes N] [--deadline-minutes M] [--summary-only]
 
 Every policy is trained in one simulator of :data:`TRAIN_SIMS` with each training seed,
@@ -78,6 +79,9 @@ class TransferOptions:
         that ``kinematic_fitted`` trains with; "" leaves that policy out.
       rma_weights: the RMA walking policy's weights; "" leaves ``dynamic_rma`` out.
       train_args: further ``train`` flags of every run (e.g. ``--num-scenes 4``).
+      dynamic_train_args: further flags of the dynamic-trained runs, after
+        ``train_args`` (an MJX rollout step costs about a hundred kinematic ones, so a
+        dynamic policy may want e.g. ``--rollout-length 32`` for more updates per hour).
       eval_seeds: evaluation seeds per policy and simulator.
       num_episodes: an evenly spaced subset of the val episodes (None: all 1,100).
       num_scenes: only the first val scenes (None: all).
@@ -90,6 +94,7 @@ class TransferOptions:
     fitted_model: str = ""
     rma_weights: str = ""
     train_args: tuple[str, ...] = ()
+    dynamic_train_args: tuple[str, ...] = ()
     eval_seeds: int = 1
     num_episodes: int | None = None
     num_scenes: int | None = None
@@ -237,6 +242,7 @@ def train_flags(sim: str, seed: int, options: TransferOptions) -> list[str] | No
         "50",
         *flags,
         *options.train_args,
+        *(options.dynamic_train_args if sim.startswith("dynamic") else ()),
     ]
 
 
@@ -781,6 +787,11 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--fitted-model", default="", help="model.json for kinematic_fitted")
     p.add_argument("--rma-weights", default="", help="RMA weights for dynamic_rma")
     p.add_argument("--train-args", default="", help="further train flags, e.g. '--num-scenes 4'")
+    p.add_argument(
+        "--dynamic-train-args",
+        default="",
+        help="further train flags of the dynamic-trained policies, e.g. '--rollout-length 32'",
+    )
     p.add_argument("--eval-seeds", type=int, default=d.eval_seeds)
     p.add_argument("--num-episodes", type=int)
     p.add_argument("--num-scenes", type=int)
@@ -822,6 +833,7 @@ def main(args: argparse.Namespace) -> None:
         fitted_model=args.fitted_model,
         rma_weights=args.rma_weights,
         train_args=tuple(args.train_args.split()),
+        dynamic_train_args=tuple(args.dynamic_train_args.split()),
         eval_seeds=args.eval_seeds,
         num_episodes=args.num_episodes,
         num_scenes=args.num_scenes,
