@@ -10,6 +10,7 @@
 #   1,100. A dynamic eval runs up to 150 x 250 sequential physics steps whatever the
 #   batch: 46-92 s for 300 episodes on an H100, the batch's size not measured apart),
 #   EVAL_SEEDS (1), DEADLINE (8.5 minutes).
+#   DYN_TRAIN_ARGS: train flags of the dynamic-trained policies only.
 #   STATE: a study.tgz of an earlier call (e.g. .study/transfer_spot.tgz), or a study
 #   folder (experiments/results/transfer_spot_h100), to go on from.
 #   OUT gets study.tgz (cells, summary, figures, metrics logs), table.txt, summary.json
@@ -22,7 +23,7 @@ CONDITIONS=${CONDITIONS:-none,slippery,payload}
 SEEDS=${SEEDS:-3}; BUDGETS=${BUDGETS-30M}; MINUTES=${MINUTES:-}; PRESET=${PRESET:-auto}
 FITTED=${FITTED:-experiments/results/kin2dyn/${ROBOT}_raibert/model.json}
 EPISODES=${EPISODES-300}; EVAL_SEEDS=${EVAL_SEEDS:-1}; DEADLINE=${DEADLINE:-8.5}
-STATE=${STATE:-}
+STATE=${STATE:-}; DYN_TRAIN_ARGS=${DYN_TRAIN_ARGS:-}
 mkdir -p "$OUT"
 if ! python3 -c "import mujoco" 2>/dev/null; then
   python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
@@ -42,6 +43,7 @@ flags=(--out "$STUDY" --robot "$ROBOT" --train "$TRAIN" --eval "$EVAL"
   --conditions "$CONDITIONS" --train-seeds "$SEEDS" --budgets "$BUDGETS" --preset "$PRESET"
   --fitted-model "$FITTED" --eval-seeds "$EVAL_SEEDS" --deadline-minutes "$DEADLINE")
 [ -n "$MINUTES" ] && flags+=(--minutes "$MINUTES")
+[ -n "$DYN_TRAIN_ARGS" ] && flags+=(--dynamic-train-args "$DYN_TRAIN_ARGS")
 [ -n "$EPISODES" ] && flags+=(--num-episodes "$EPISODES")
 start=$(date +%s)
 limit=$(python3 -c "print(int(60 * $DEADLINE + 60))")

@@ -3,7 +3,7 @@
     python -m legnav_jax.study transfer --out experiments/results/transfer_spot [--robot spot]
         [--train kinematic,kinematic_coupled,...] [--eval kinematic,dynamic_raibert,...]
         [--conditions none,rough,slippery,payload] [--train-seeds 3]
-        [--budgets 12M,25M,50M] [--minutes 5] [--variants steps,wall]
+        [--budgets 12M,25M,50M] [--minutes 5]
         [--preset paper] [--fitted-model model.json] [--rma-weights W] [--train-args A]
         [--dynamic-train-args A]
         [--eval-seeds 1] [--num-episodes N] [--deadline-minutes M] [--summary-only]
