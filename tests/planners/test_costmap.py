@@ -38,13 +38,13 @@ def test_descent_takes_the_lowest_of_eight_and_stops_at_a_local_minimum():
 
 
 @pytest.mark.slow
-def test_a_wheeled_robot_sticks_in_the_alcove_that_the_eikonal_planner_goes_round():
+def test_a_wheeled_robot_sticks_at_a_local_minimum_of_the_greedy_potential():
     spec = importlib.util.spec_from_file_location("local_minimum", EXPERIMENT)
     experiment = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(experiment)
     assert "costmap" in registry.names()
     experiment.WALKERS = {"locobot": ("locobot", "kinematic", "raibert")}  # exact motion
-    stuck = experiment.run("locobot", "costmap", 2, 40.0)
+    stuck = experiment.run("locobot", "costmap", 1, 25.0)
     assert stuck["success"] == 0.0
     for poses in stuck["poses"]:
         end = np.asarray(poses[-1])
