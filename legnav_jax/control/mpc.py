@@ -194,14 +194,24 @@ class Mpc:
         return raibert.Raibert(robot=self.robot, leg=self.leg, control_dt=self.control_dt)
 
     def default_params(self) -> MpcParams:
-        """The robot's numbers: mass properties from the MJCF model, ``[mpc]`` gains."""
-        table = robots.load_section(self.robot, "mpc")
+        """The robot's numbers: mass properties from the project's MJCF model, ``[mpc]``
+        gains."""
         mj_model = robot_model.load_mj_model(self.robot)
         pose = robot_model.standing_pose(self.robot)
         qpos = np.zeros(mj_model.nq)
         qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
         qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
         qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
+        return self.params_for_model(mj_model, qpos)
+
+    def params_for_model(self, mj_model: mujoco.MjModel, qpos: np.ndarray) -> MpcParams:
+        """The numbers for the robot that ``mj_model`` describes, standing at ``qpos``
+        ([nq], trunk level): its own mass, CoM height and inertia, and the ``[mpc]`` gains
+        of the robot this controller was made for. The dynamic backend asks for these when
+        it simulates a user's model (``--measured-model``), as a lab plans with its own
+        robot's mass properties; Menagerie's Spot weighs 50.3 kg where the project's
+        model weighs 32.5, and MPC planned with the latter falls within 2 s."""
+        table = robots.load_section(self.robot, "mpc")
         mass, com, inertia = composite_body(mj_model, qpos)
         kd = [float(v) for v in table["stance_kd"]]
         if len(kd) != robot_model.JOINTS_PER_LEG:

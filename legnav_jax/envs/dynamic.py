@@ -233,10 +233,19 @@ class DynamicBackend:
     def default_params(self, randomization: str = "none") -> DynamicParams:
         """The robot's model, its controller's numbers and the named factor randomisation
         (:data:`~legnav_jax.envs.factors.RANDOMIZATIONS`) that every ``init`` draws from
-        (default: the model as written)."""
+        (default: the model as written).
+
+        A controller that plans with a model of the robot (``params_for_model(mj_model,
+        qpos)``, MPC's) gets a measured model's own mass properties; the others, and every
+        controller on the project's models, their ``default_params()``."""
+        for_model = getattr(self.controller, "params_for_model", None)
+        if self.robot.config.model_file and for_model is not None:
+            controller = for_model(self.robot.mj_model, self.robot.standing_qpos)
+        else:
+            controller = self.controller.default_params()
         return DynamicParams(
             physics=self.robot.default_params(factors_lib.get_randomization(randomization)),
-            controller=self.controller.default_params(),
+            controller=controller,
         )
 
     def _model(

@@ -7,6 +7,7 @@ import dataclasses
 import os
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -118,3 +119,26 @@ def test_the_kinematic_backend_refuses_a_measured_model():
     options = dataclasses.replace(PointNavConfig(), measured_model=str(A1))
     with pytest.raises(ValueError, match="use --sim dynamic"):
         kinematic.make_backend(robots.load("a1"), options)
+
+
+def test_mpc_plans_with_the_measured_robots_own_mass_properties():
+    """MPC's single rigid body is the simulated robot's: Menagerie's Spot weighs 50.3 kg
+    where the project's model (the controller's own robot) weighs 32.5; Raibert, which
+    has no model, keeps its numbers."""
+    config = dynamic.DynamicConfig(
+        walls=False, model_file=str(MODELS["spot"]), self_collisions=False
+    )
+    measured = dynamic.make("spot", "mpc", config).default_params().controller
+    ours = dynamic.make("spot", "mpc").default_params().controller
+    lab = mujoco.MjModel.from_xml_path(str(MODELS["spot"]))
+    assert float(measured.body.mass) == pytest.approx(float(lab.body_mass.sum()), rel=1e-5)
+    assert float(ours.body.mass) == pytest.approx(32.5, rel=1e-4)
+    assert float(measured.body_height) > float(ours.body_height)
+    np.testing.assert_array_equal(measured.stance_kd, ours.stance_kd)  # the [mpc] gains
+    raibert = dynamic.make("spot", "raibert", config)
+    for got, want in zip(
+        jax.tree_util.tree_leaves(raibert.default_params().controller),
+        jax.tree_util.tree_leaves(raibert.controller.default_params()),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(got, want)
