@@ -20,6 +20,7 @@ import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -148,7 +149,8 @@ def hand_made_bank(
 ) -> tuple[SceneBank, EpisodeSet]:
     """One scene and episodes placed by hand: every start ([E, 3] x, y, yaw) to one goal
     ([2], m), with the goal's geodesic field on the map inflated by the robot's footprint
-    (tests, figures, a user's own start and goal).
+    and each start's geodesic distance read from it as sampled episodes' are
+    (:func:`geodesic.lookup`) (tests, figures, a user's own start and goal).
 
     Raises:
       ValueError: a start or the goal the robot cannot stand at, or no path between them.
@@ -158,18 +160,18 @@ def hand_made_bank(
     starts = np.asarray(starts, np.float32).reshape(-1, 3)
     goal = np.asarray(goal, np.float32).reshape(2)
     free = grid.inflated_free(lay.boxes, lay.extent, robot.footprint.inscribed_radius)
-    field = geodesic.distance_fields(free, goal[None], grid.RESOLUTION)
+    field = geodesic.distance_fields(free, goal[None], grid.RESOLUTION)  # checks the goal
     cells = grid.point_to_cell(starts[:, :2], grid.RESOLUTION)
-    start_geodesic = field[0][cells[:, 0], cells[:, 1]]
-    goal_cell = grid.point_to_cell(goal[None], grid.RESOLUTION)[0]
-    if not free[goal_cell[0], goal_cell[1]]:
-        raise ValueError(f"goal {goal.tolist()} is inside an obstacle for {robot.name}")
-    bad = np.flatnonzero(start_geodesic >= UNREACHABLE)
-    if bad.size:
+    blocked = np.flatnonzero(~free[cells[:, 0], cells[:, 1]])
+    if blocked.size:
         raise ValueError(
-            f"start {starts[bad[0]].tolist()} is inside an obstacle for {robot.name} or has "
-            "no path to the goal"
+            f"start {starts[blocked[0], :2].tolist()} is inside an obstacle for {robot.name}"
         )
+    lookup = jax.vmap(geodesic.lookup, (None, None, 0))
+    start_geodesic = np.asarray(lookup(jnp.asarray(field[0]), grid.RESOLUTION, starts[:, :2]))
+    unreachable = np.flatnonzero(start_geodesic >= UNREACHABLE)
+    if unreachable.size:
+        raise ValueError(f"start {starts[unreachable[0]].tolist()} has no path to the goal")
     bank = SceneBank(
         boxes=jnp.asarray(lay.padded(MAX_BOXES))[None],
         extent=jnp.asarray([lay.extent], jnp.float32),

@@ -108,3 +108,28 @@ def test_bad_input(make_room, spot):
     # A room too narrow for Spot's 0.25 m inscribed radius.
     with pytest.raises(ValueError, match="no free cell"):
         episodes.sample_episodes(make_room(5.0, 0.6), spot, 1, 1, seed=0)
+
+
+def test_hand_made_episodes_read_the_geodesic_as_sampled_ones_and_refuse_bad_places():
+    from legnav_jax import robots
+    from legnav_jax.scenes.layout import Layout
+
+    robot = robots.load("a1")
+    # A 6 x 4 m room; a closed 1 x 1 m box of walls in its corner holds no path out.
+    walls = [[0, 0, 6, 0.1], [0, 3.9, 6, 4], [0, 0, 0.1, 4], [5.9, 0, 6, 4]]
+    closet = [[4.5, 2.5, 5.9, 2.6], [4.5, 2.5, 4.6, 3.9]]
+    room = Layout(boxes=np.array(walls + closet, np.float32), extent=(6.0, 4.0), seed=0)
+    starts = np.array([[1.0, 1.0, 0.0], [2.3, 3.1, 1.0]], np.float32)
+    goal = np.array([5.0, 1.0], np.float32)
+    bank, episodes = dataset.hand_made_bank(room, robot, starts, goal)
+    for k, start in enumerate(starts):
+        want = geodesic.lookup(bank.geodesic[0], bank.resolution, jnp.asarray(start[:2]))
+        assert float(episodes.start_geodesic[k]) == pytest.approx(float(want))
+    assert float(episodes.start_geodesic[0]) == pytest.approx(4.0, abs=0.05)  # straight
+    np.testing.assert_array_equal(np.asarray(episodes.goal), np.tile(goal, (2, 1)))
+    with pytest.raises(ValueError, match=r"goal .* lies in a blocked cell"):
+        dataset.hand_made_bank(room, robot, starts, np.array([3.0, 0.05]))
+    with pytest.raises(ValueError, match=r"start \[0.05.*, 2.0\] is inside an obstacle for a1"):
+        dataset.hand_made_bank(room, robot, np.array([[0.05, 2.0, 0.0]]), goal)
+    with pytest.raises(ValueError, match=r"start \[5.3.*has no path to the goal"):
+        dataset.hand_made_bank(room, robot, np.array([[5.3, 3.3, 0.0]]), goal)

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from legnav_jax import robots
-from legnav_jax.scenes import geodesic, glass, grid
+from legnav_jax.scenes import dataset, glass
 from legnav_jax.scenes.geometry import render_depth
-from legnav_jax.scenes.layout import MAX_BOXES, Layout
-from legnav_jax.scenes.types import PAD_BOX, EpisodeSet, SceneBank
+from legnav_jax.scenes.layout import Layout
+from legnav_jax.scenes.types import PAD_BOX
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
 SPOT = robots.load("spot")
@@ -30,25 +30,7 @@ def _corridor(inner_width: float, starts: np.ndarray, goal: np.ndarray):
         extent=(8.0, depth),
         seed=0,
     )
-    free = grid.inflated_free(layout.boxes, layout.extent, SPOT.footprint.inscribed_radius)
-    field = geodesic.distance_fields(free, goal[None], grid.RESOLUTION)
-    bank = SceneBank(
-        boxes=jnp.asarray(layout.padded(MAX_BOXES))[None],
-        extent=jnp.asarray([layout.extent], jnp.float32),
-        geodesic=jnp.asarray(field),
-        field_scene=jnp.zeros(1, jnp.int32),
-        resolution=grid.RESOLUTION,
-    )
-    n = len(starts)
-    geo = [float(geodesic.lookup(bank.geodesic[0], grid.RESOLUTION, s[:2])) for s in starts]
-    episodes = EpisodeSet(
-        scene=jnp.zeros(n, jnp.int32),
-        field=jnp.zeros(n, jnp.int32),
-        start=jnp.asarray(starts, jnp.float32),
-        goal=jnp.asarray(np.tile(goal, (n, 1)), jnp.float32),
-        start_geodesic=jnp.asarray(geo, jnp.float32),
-    )
-    return bank, episodes
+    return dataset.hand_made_bank(layout, SPOT, starts, goal)
 
 
 GOAL = np.array([6.5, 1.5], np.float32)
