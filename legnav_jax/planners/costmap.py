@@ -59,12 +59,8 @@ def potential(cost: jax.Array, goal: jax.Array, resolution: float, weight: float
 
 def sample(field: jax.Array, points: jax.Array, resolution: float) -> jax.Array:
     """[K] the field's value at the cells holding ``points`` ([K, 2], m); inf outside."""
-    h, w = field.shape
-    col = jnp.floor(points[:, 0] / resolution).astype(jnp.int32)
-    row = jnp.floor(points[:, 1] / resolution).astype(jnp.int32)
-    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    value = field[jnp.clip(row, 0, h - 1), jnp.clip(col, 0, w - 1)]
-    return jnp.where(inside, value, jnp.inf)
+    flat = jnp.append(field.ravel(), jnp.inf)  # the off-grid index reads inf
+    return flat[mapping.cell_index(points, resolution, field.shape)]
 
 
 def descent(

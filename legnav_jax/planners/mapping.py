@@ -131,13 +131,19 @@ def depth_points(depth: jax.Array, pose: jax.Array, camera: Camera) -> tuple[jax
     return xy, height, ground_range, returned
 
 
-def _cell_index(xy: jax.Array, config: MapConfig) -> jax.Array:
-    """Flat cell index of each point [..., 2]; ``H * W`` (dropped) off the map."""
-    rows, cols = config.shape
-    i = jnp.floor(xy[..., 1] / config.resolution).astype(jnp.int32)
-    j = jnp.floor(xy[..., 0] / config.resolution).astype(jnp.int32)
+def cell_index(xy: jax.Array, resolution: float, shape: tuple[int, int]) -> jax.Array:
+    """Flat index of the cell holding each point [..., 2] (m) of a grid of ``shape``
+    (rows along y, columns along x) and cell size ``resolution``; ``H * W`` off the grid."""
+    rows, cols = shape
+    i = jnp.floor(xy[..., 1] / resolution).astype(jnp.int32)
+    j = jnp.floor(xy[..., 0] / resolution).astype(jnp.int32)
     inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols) & jnp.all(jnp.isfinite(xy), -1)
     return jnp.where(inside, i * cols + j, rows * cols)
+
+
+def _cell_index(xy: jax.Array, config: MapConfig) -> jax.Array:
+    """:func:`cell_index` on the map's grid (``H * W``: dropped)."""
+    return cell_index(xy, config.resolution, config.shape)
 
 
 def _mark(index: jax.Array, valid: jax.Array, config: MapConfig) -> jax.Array:
