@@ -587,6 +587,8 @@ def summarize(
                     mine = per_seed(budget, condition, tr, ev)
                     if not mine:
                         continue
+                    kinematic = seed_interval(list(mine.values()))
+                    dynamic = seed_interval(list(theirs.values()))
                     kinematic_vs_dynamic.append(
                         {
                             "budget": budget,
@@ -594,10 +596,9 @@ def summarize(
                             "eval": ev,
                             "kinematic_trained": tr,
                             "dynamic_trained": dyn_train,
-                            "kinematic": seed_interval(list(mine.values())),
-                            "dynamic": seed_interval(list(theirs.values())),
-                            "difference": seed_interval(list(mine.values()))["mean"]
-                            - seed_interval(list(theirs.values()))["mean"],
+                            "kinematic": kinematic,
+                            "dynamic": dynamic,
+                            "difference": kinematic["mean"] - dynamic["mean"],
                         }
                     )
     fitted = [
@@ -807,15 +808,6 @@ def main(args: argparse.Namespace) -> None:
         "eval": [s for s in args.eval.split(",") if s],
         "conditions": [c for c in args.conditions.split(",") if c],
     }
-    for sim in names["train"]:
-        if sim not in TRAIN_SIMS:
-            raise ValueError(f"unknown training simulator {sim!r}; use {', '.join(TRAIN_SIMS)}")
-    for sim in names["eval"]:
-        if sim not in EVAL_SIMS:
-            raise ValueError(f"unknown evaluation simulator {sim!r}; use {', '.join(EVAL_SIMS)}")
-    for c in names["conditions"]:
-        if c not in RANDOMIZATIONS:
-            raise ValueError(f"unknown condition {c!r}; use {', '.join(RANDOMIZATIONS)}")
     if args.train_seeds < 1:
         raise ValueError(f"--train-seeds must be >= 1, got {args.train_seeds}")
     budgets = [parse_budget(b) for b in args.budgets.split(",") if b.strip()]
@@ -840,6 +832,11 @@ def main(args: argparse.Namespace) -> None:
         split=args.split,
         deterministic=args.deterministic,
     )
+    for sim in names["train"]:  # every name checked before anything runs
+        train_flags(sim, 0, options)
+    for eval_sim in names["eval"]:
+        for condition in names["conditions"]:
+            eval_flags(Path(args.out), 0, eval_sim, condition, options)
     if not args.summary_only:
         deadline = (
             None if args.deadline_minutes is None else time.monotonic() + 60 * args.deadline_minutes
