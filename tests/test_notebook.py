@@ -11,28 +11,34 @@ from nbclient import NotebookClient
 NOTEBOOK = Path(__file__).resolve().parents[1] / "experiments" / "sweep.ipynb"
 
 
-@pytest.mark.slow
-def test_sweep_notebook_trains_and_plots(tmp_path, monkeypatch):
-    monkeypatch.setenv("LEGNAV_SWEEP_SCALE", "tiny")
-    monkeypatch.setenv("LEGNAV_SWEEP_DIR", str(tmp_path))
-    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
-    notebook = nbformat.read(NOTEBOOK, as_version=4)
+def _run(path: Path, timeout: int) -> str:
+    """Executes the notebook at ``path`` from the repository root; returns the text its
+    code cells printed."""
+    notebook = nbformat.read(path, as_version=4)
     NotebookClient(
         notebook,
-        timeout=600,
+        timeout=timeout,
         kernel_name="python3",
         resources={"metadata": {"path": str(NOTEBOOK.parents[1])}},
     ).execute()
-    assert (tmp_path / "sweep_curves.png").stat().st_size > 0
-    for lr in ("0.0003", "0.001"):
-        lines = (tmp_path / f"lr_{lr}" / "metrics.jsonl").read_text().splitlines()
-        assert len(lines) == 3
-    outputs = "".join(
+    return "".join(
         o.get("text", "")
         for c in notebook.cells
         if c.cell_type == "code"
         for o in c.get("outputs", [])
     )
+
+
+@pytest.mark.slow
+def test_sweep_notebook_trains_and_plots(tmp_path, monkeypatch):
+    monkeypatch.setenv("LEGNAV_SWEEP_SCALE", "tiny")
+    monkeypatch.setenv("LEGNAV_SWEEP_DIR", str(tmp_path))
+    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    outputs = _run(NOTEBOOK, timeout=600)
+    assert (tmp_path / "sweep_curves.png").stat().st_size > 0
+    for lr in ("0.0003", "0.001"):
+        lines = (tmp_path / f"lr_{lr}" / "metrics.jsonl").read_text().splitlines()
+        assert len(lines) == 3
     assert "final success" in outputs
 
 
@@ -45,21 +51,9 @@ def test_transfer_notebook_regenerates_the_studys_figures_and_tables(tmp_path, m
     monkeypatch.setenv("LEGNAV_TRANSFER_DIR", str(H100_CELLS))
     monkeypatch.setenv("LEGNAV_TRANSFER_FIGURES", str(tmp_path))
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
-    notebook = nbformat.read(TRANSFER, as_version=4)
-    NotebookClient(
-        notebook,
-        timeout=300,
-        kernel_name="python3",
-        resources={"metadata": {"path": str(NOTEBOOK.parents[1])}},
-    ).execute()
+    outputs = _run(TRANSFER, timeout=300)
     for name in ("heatmap_30M_none.png", "heatmap_30M_slippery.png", "training_curves.png"):
         assert (tmp_path / name).stat().st_size > 0
-    outputs = "".join(
-        o.get("text", "")
-        for c in notebook.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-    )
     # The table's numbers are the cells': Spot's kinematic policy in MJX with Raibert.
     assert "robot spot" in outputs and "85.5 [79.1, 91.9]" in outputs
     assert "device time of the cells" in outputs
