@@ -10,13 +10,7 @@ RMA=${RMA:-experiments/results/rma_a1_h100/rma_policy.msgpack}
 EPISODES=${EPISODES:-4096}; BATCH=${BATCH:-2048}; STEPS=${STEPS:-1000}
 ITERS=${ITERS:-6000}; HEAD_BATCH=${HEAD_BATCH:-1000}; LIMIT=${LIMIT:-450}
 mkdir -p $OUT
-if ! python3 -c "import mujoco" 2>/dev/null; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
-  export PYTHONPATH=/tmp/site:$PWD
-else
-  export PYTHONPATH=$PWD
-fi
-export PYTHONUNBUFFERED=1
+source "$(dirname "$0")/wheels.sh"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__, jax.devices())"
 start=$(date +%s)

@@ -25,13 +25,7 @@ FITTED=${FITTED:-experiments/results/kin2dyn/${ROBOT}_raibert/model.json}
 EPISODES=${EPISODES-300}; EVAL_SEEDS=${EVAL_SEEDS:-1}; DEADLINE=${DEADLINE:-8.5}
 STATE=${STATE:-}; DYN_TRAIN_ARGS=${DYN_TRAIN_ARGS:-}
 mkdir -p "$OUT"
-if ! python3 -c "import mujoco" 2>/dev/null; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
-  export PYTHONPATH=/tmp/site:$PWD
-else
-  export PYTHONPATH=$PWD
-fi
-export PYTHONUNBUFFERED=1
+source "$(dirname "$0")/wheels.sh"
 # Cells of one evaluation simulator share their compiled programs (params are inputs).
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
