@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from legnav_jax import robots  # noqa: E402
+from legnav_jax import episode_plot, robots  # noqa: E402
 from legnav_jax.scenes import geodesic, grid, layout  # noqa: E402
 
 
@@ -41,8 +41,7 @@ def main() -> None:
         x, y = grid.cell_centres()
         ax.contour(x, y, masked, levels=np.arange(0.5, 30, 1.0), linewidths=0.5)
         ax.plot(*goal, "r*")
-        for x0, y0, x1, y1 in lay.boxes:
-            ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="k"))
+        episode_plot.draw_obstacles(ax, lay.boxes, color="k")
         width, depth = lay.extent
         ax.set_title(f"seed {seed}: {lay.num_boxes} boxes, {width:.2f} x {depth:.2f} m")
         ax.set_xlim(0, size)

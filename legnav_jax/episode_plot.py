@@ -21,7 +21,7 @@ import numpy as np
 
 from legnav_jax.agents import acting
 from legnav_jax.agents.policy import Agent
-from legnav_jax.scenes.types import UNREACHABLE
+from legnav_jax.scenes.types import KIND_CYLINDER, UNREACHABLE, as_rows, is_padding
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,6 +117,37 @@ def geodesic_path(field: np.ndarray, resolution: float, start: np.ndarray) -> np
     return (np.asarray(path, np.float64) + 0.5) * resolution
 
 
+def draw_obstacles(
+    ax: Any, boxes: np.ndarray, transparent: np.ndarray | None = None, color: str = "0.35"
+) -> None:
+    """Draws obstacle rows ([N, 6] or [N, 4], :mod:`legnav_jax.scenes.types`) on a
+    matplotlib axes: turned boxes as rectangles, cylinders as discs, glass panes
+    (``transparent``, [N] bool) in light blue; padding rows are left out."""
+    from matplotlib.patches import Circle, Rectangle
+
+    rows = as_rows(np.asarray(boxes, np.float32))
+    glass = np.zeros(len(rows), bool) if transparent is None else np.asarray(transparent)
+    for row, pane, pad in zip(rows, glass, is_padding(rows), strict=True):
+        if pad:
+            continue
+        style = {"color": "tab:cyan" if pane else color, "lw": 1.5 if pane else 0}
+        (x0, y0, x1, y1), yaw = row[:4], float(row[4])
+        if row[5] == KIND_CYLINDER:
+            ax.add_patch(Circle((0.5 * (x0 + x1), 0.5 * (y0 + y1)), 0.5 * (x1 - x0), **style))
+        else:
+            centre = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+            ax.add_patch(
+                Rectangle(
+                    (x0, y0),
+                    x1 - x0,
+                    y1 - y0,
+                    angle=np.degrees(yaw),
+                    rotation_point=centre,
+                    **style,
+                )
+            )
+
+
 def draw_episode(
     ax: Any,
     boxes: np.ndarray,
@@ -131,7 +162,7 @@ def draw_episode(
 ) -> None:
     """Draws one episode on a matplotlib axes (see the module docstring); ``transparent``
     ([N] bool) marks the glass panes among ``boxes``, drawn in light blue."""
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle
 
     reachable = np.ma.masked_where(field >= UNREACHABLE, field)
     h, w = field.shape
@@ -142,11 +173,7 @@ def draw_episode(
         cmap="Blues_r",
         alpha=0.35,
     )
-    glass = np.zeros(len(boxes), bool) if transparent is None else np.asarray(transparent)
-    for (x0, y0, x1, y1), pane in zip(boxes, glass, strict=True):
-        if x0 < 1e3:  # padding boxes lie far away
-            color = "tab:cyan" if pane else "0.35"
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=color, lw=1.5 if pane else 0))
+    draw_obstacles(ax, boxes, transparent)
     path = geodesic_path(field, resolution, trace.poses[0, :2])
     ax.plot(path[:, 0], path[:, 1], "--", color="tab:green", lw=1.2, label="geodesic path")
     xy = trace.poses[:, :2]

@@ -71,7 +71,7 @@ def rollout(
     Args:
       backend: a MotionBackend (e.g. ``legnav_jax.envs.dynamic.make(robot)``).
       params: its params, shared by the batch.
-      boxes: [N, 4] scene boxes, shared by the batch.
+      boxes: [N, 6] obstacle rows (or [N, 4] boxes), shared by the batch.
       commands: [B, S, 3] velocity command of every step.
       start: [3] (x, y, yaw) every robot starts standing at (default the origin).
 
@@ -88,7 +88,7 @@ def rollout(
 
 
 def flat_ground_boxes(count: int = 48) -> jax.Array:
-    """[count, 4] scene boxes that are all padding: flat ground, no walls."""
+    """[count, 6] obstacle rows that are all padding: flat ground, no walls."""
     return jnp.asarray(np.tile(PAD_BOX, (count, 1)))
 
 

@@ -31,6 +31,7 @@ from legnav_jax.envs.factors import NOMINAL_PRIVILEGED
 from legnav_jax.envs.types import Motion, MotionOptions
 from legnav_jax.robots import Footprint, Robot
 from legnav_jax.scenes.geometry import FOOTPRINT_SHAPES, swept_overlaps
+from legnav_jax.scenes.types import as_rows
 
 
 @struct.dataclass
@@ -39,7 +40,7 @@ class KinematicState:
 
     Attributes:
       pose: [3] body (x, y, yaw); m, m, rad.
-      boxes: [N, 4] the scene's boxes, m.
+      boxes: [N, 6] the scene's obstacle rows (:mod:`legnav_jax.scenes.types`), m.
       actuation: the actuation model's state.
     """
 
@@ -76,10 +77,10 @@ def integrate_twist(pose: jax.Array, twist: jax.Array, t: jax.Array) -> jax.Arra
 
 
 Overlaps = Callable[[jax.Array, jax.Array], jax.Array]
-"""(boxes [N, 4], poses [K, 3]) -> [] bool: whether the body meets a box at any pose."""
+"""(boxes [N, 6], poses [K, 3]) -> [] bool: whether the body meets an obstacle at any pose."""
 
 CollisionResponse = Callable[[jax.Array, jax.Array, jax.Array, Overlaps, jax.Array], jax.Array]
-"""(boxes [N, 4], pose [3], twist [3], overlaps, times [K]) -> pose after a collision."""
+"""(boxes [N, 6], pose [3], twist [3], overlaps, times [K]) -> pose after a collision."""
 
 
 def revert(boxes, pose, twist, overlaps, times):
@@ -160,7 +161,7 @@ class KinematicBackend:
         del params, key
         return KinematicState(
             pose=jnp.asarray(pose, jnp.float32),
-            boxes=jnp.asarray(boxes, jnp.float32),
+            boxes=as_rows(jnp.asarray(boxes, jnp.float32)),
             actuation=self.actuation.init(),
         )
 

@@ -48,7 +48,8 @@ class MotionBackend(Protocol):
     """A simulator of body motion under a velocity command (kinematic or MJX)."""
 
     def init(self, params: Any, key: jax.Array, boxes: jax.Array, pose: jax.Array) -> Any:
-        """Backend state of a robot standing at ``pose`` ([3]) among ``boxes`` ([N, 4])."""
+        """Backend state of a robot standing at ``pose`` ([3]) among the obstacle rows
+        ``boxes`` ([N, 6], :mod:`legnav_jax.scenes.types`)."""
 
     def move(
         self, params: Any, bstate: Any, v_cmd: jax.Array, key: jax.Array

@@ -31,7 +31,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from legnav_jax.scenes import grid
-from legnav_jax.scenes.types import UNREACHABLE, SceneBank
+from legnav_jax.scenes.types import UNREACHABLE, SceneBank, as_rows
 
 METRICATION_BOUND = 1.0 / np.cos(np.arctan(0.5) / 2.0) - 1.0
 """Largest relative overestimate of a 16-neighbour path in open space (about 0.0275)."""
@@ -181,7 +181,10 @@ def cache_key(
     h = hashlib.sha256()
     h.update(f"geodesic-v{CACHE_FORMAT};{shape};{resolution!r};{radius!r};".encode())
     h.update(np.asarray(extent, np.float64).tobytes())
-    h.update(np.ascontiguousarray(boxes, np.float32).tobytes())
+    rows = as_rows(np.asarray(boxes, np.float32))
+    if np.all(rows[:, 4:] == 0.0):  # axis-aligned boxes only: the key they always had
+        rows = rows[:, :4]
+    h.update(np.ascontiguousarray(rows).tobytes())
     h.update(np.ascontiguousarray(goals_xy, np.float32).tobytes())
     return h.hexdigest()
 
@@ -228,7 +231,7 @@ def cached_distance_fields(
     goals). A missing, unreadable or inconsistent file is recomputed and rewritten.
 
     Args:
-      boxes: [N, 4] the scene's boxes (without padding), m.
+      boxes: [N, 6] the scene's obstacle rows (or [N, 4] boxes), without padding, m.
       extent: (width, depth) of the scene, m.
       radius: inflation radius, m (the robot's inscribed radius).
       goals_xy: [G, 2] goals, m.

@@ -24,7 +24,7 @@ import numpy as np
 
 from legnav_jax.robots import Robot
 from legnav_jax.scenes import geodesic, grid
-from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE, EpisodeSet, SceneBank
+from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE, EpisodeSet, SceneBank, as_rows
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,15 +93,15 @@ def path_point(field: np.ndarray, start_xy: np.ndarray, distance: float, resolut
 
 
 def pane_box(centre: np.ndarray, direction: np.ndarray, config: GlassConfig) -> np.ndarray:
-    """[4] the pane across ``direction`` at ``centre``: thin along the direction's larger
-    axis."""
+    """[6] the obstacle row of the pane across ``direction`` at ``centre``: an axis-aligned
+    box, thin along the direction's larger axis."""
     half_t, half_w = config.thickness / 2, config.width / 2
     if abs(direction[0]) >= abs(direction[1]):
         hx, hy = half_t, half_w
     else:
         hx, hy = half_w, half_t
     x, y = centre
-    return np.array([x - hx, y - hy, x + hx, y + hy], np.float32)
+    return as_rows(np.array([x - hx, y - hy, x + hx, y + hy], np.float32))
 
 
 def _clear_of(box: np.ndarray, xy: np.ndarray, radius: float) -> bool:

@@ -1,8 +1,9 @@
 """Scene collections on disk: one ``.npz`` per collection, validated on load.
 
-Keys: ``version`` ([] int32, :data:`FORMAT_VERSION`), ``boxes`` ([S, MAX_BOXES, 4] float32,
-padded with PAD_BOX after each scene's real boxes), ``extent`` ([S, 2] float32, m) and
-``seeds`` ([S] int64).
+Keys: ``version`` ([] int32, :data:`FORMAT_VERSION`), ``boxes`` ([S, MAX_BOXES, 6] float32
+obstacle rows of :mod:`legnav_jax.scenes.types`, padded with PAD_BOX after each scene's
+real obstacles), ``extent`` ([S, 2] float32, m) and ``seeds`` ([S] int64). Version 1 files
+(``[S, MAX_BOXES, 4]`` axis-aligned boxes) still load.
 """
 
 from __future__ import annotations
@@ -17,10 +18,12 @@ import numpy as np
 
 from legnav_jax.scenes import grid
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
-from legnav_jax.scenes.types import PAD_BOX
+from legnav_jax.scenes.types import BOX_COLUMNS, PAD_BOX, as_rows, bounds, check_rows
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Version of the file layout; bumped on any change to the keys or their meaning."""
+COLUMNS = {1: 4, 2: BOX_COLUMNS}
+"""Numbers per obstacle row in each readable version."""
 KEYS = ("version", "boxes", "extent", "seeds")
 REBUILD_HINT = "regenerate with: python -m legnav_jax.scenes.dataset build"
 
@@ -71,12 +74,14 @@ def _validate(path: Path, data: dict[str, np.ndarray]) -> None:
     version = data["version"]
     if version.shape != () or not np.issubdtype(version.dtype, np.integer):
         raise _fail(path, f"version must be an integer scalar, got {version.dtype}{version.shape}")
-    if int(version) != FORMAT_VERSION:
-        raise _fail(path, f"format version {int(version)}, this code reads {FORMAT_VERSION}")
+    if int(version) not in COLUMNS:
+        raise _fail(path, f"format version {int(version)}, this code reads {sorted(COLUMNS)}")
     boxes, extent, seeds = data["boxes"], data["extent"], data["seeds"]
-    if boxes.dtype != np.float32 or boxes.ndim != 3 or boxes.shape[1:] != (MAX_BOXES, 4):
+    width = COLUMNS[int(version)]
+    if boxes.dtype != np.float32 or boxes.ndim != 3 or boxes.shape[1:] != (MAX_BOXES, width):
         got = f"{boxes.dtype}{boxes.shape}"
-        raise _fail(path, f"boxes must be float32 [S, {MAX_BOXES}, 4], got {got}")
+        raise _fail(path, f"boxes must be float32 [S, {MAX_BOXES}, {width}], got {got}")
+    boxes = as_rows(boxes)
     num = boxes.shape[0]
     if extent.dtype != np.float32 or extent.shape != (num, 2):
         raise _fail(path, f"extent must be float32 [{num}, 2], got {extent.dtype}{extent.shape}")
@@ -93,9 +98,10 @@ def _validate(path: Path, data: dict[str, np.ndarray]) -> None:
         count = int(np.sum(~pad[s]))
         if np.any(pad[s, :count]):
             raise _fail(path, f"scene {s} has padding rows before real boxes")
-        real = boxes[s, :count]
-        if np.any(real[:, 2:] <= real[:, :2]):
-            raise _fail(path, f"scene {s} has a box with x_max <= x_min or y_max <= y_min")
+        try:
+            real = bounds(check_rows(boxes[s, :count]))
+        except ValueError as err:
+            raise _fail(path, f"scene {s}: {err}") from err
         tol = 1e-4
         if np.any(real[:, :2] < -tol) or np.any(real[:, 2:] > extent[s] + tol):
             raise _fail(path, f"scene {s} has a box outside its extent {tuple(extent[s])}")
@@ -114,8 +120,9 @@ def load_scenes(path: str | Path) -> list[Layout]:
     if not data and not path.is_file():
         raise _fail(path, "file not found")
     _validate(path, data)
-    pad = np.all(data["boxes"] == PAD_BOX, axis=-1)
+    boxes = as_rows(data["boxes"])
+    pad = np.all(boxes == PAD_BOX, axis=-1)
     return [
-        Layout(data["boxes"][s, ~pad[s]], tuple(data["extent"][s].tolist()), int(data["seeds"][s]))
-        for s in range(data["boxes"].shape[0])
+        Layout(boxes[s, ~pad[s]], tuple(data["extent"][s].tolist()), int(data["seeds"][s]))
+        for s in range(boxes.shape[0])
     ]

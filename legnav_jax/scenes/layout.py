@@ -18,7 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from legnav_jax.scenes import grid
-from legnav_jax.scenes.types import PAD_BOX
+from legnav_jax.scenes.types import BOX_COLUMNS, PAD_BOX, check_rows
 
 MAX_BOXES = 48
 """Most boxes in one scene (the MJX backend places each as a geom)."""
@@ -85,7 +85,9 @@ class Layout:
     """One scene's geometry.
 
     Attributes:
-      boxes: [n, 4] float32 (x_min, y_min, x_max, y_max), m, n <= MAX_BOXES; no padding.
+      boxes: [n, 6] float32 obstacle rows (x_min, y_min, x_max, y_max, yaw, kind) of
+        :mod:`legnav_jax.scenes.types`, m and rad, n <= MAX_BOXES; no padding. [n, 4]
+        axis-aligned boxes are accepted and widened.
       extent: (width along x, depth along y), m.
       seed: the seed it was generated from (or any id for hand-made layouts).
     """
@@ -96,10 +98,11 @@ class Layout:
 
     def __post_init__(self):
         boxes = np.asarray(self.boxes, np.float32)
-        if boxes.ndim != 2 or boxes.shape[1] != 4:
-            raise ValueError(f"Layout boxes must have shape [n, 4], got {boxes.shape}")
+        if boxes.ndim != 2 or boxes.shape[1] not in (4, BOX_COLUMNS):
+            raise ValueError(f"Layout boxes must have shape [n, 4] or [n, 6], got {boxes.shape}")
         if boxes.shape[0] > MAX_BOXES:
             raise ValueError(f"Layout has {boxes.shape[0]} boxes; at most {MAX_BOXES} fit")
+        boxes = check_rows(boxes)
         # float32 like the saved files, so a loaded layout equals the generated one.
         ex, ey = (float(np.float32(v)) for v in self.extent)
         if not (0 < ex <= grid.MAX_EXTENT + 1e-6 and 0 < ey <= grid.MAX_EXTENT + 1e-6):
@@ -113,7 +116,7 @@ class Layout:
         return self.boxes.shape[0]
 
     def padded(self, num: int = MAX_BOXES) -> np.ndarray:
-        """[num, 4] float32 boxes, rows past the real ones set to PAD_BOX."""
+        """[num, 6] float32 obstacle rows, rows past the real ones set to PAD_BOX."""
         out = np.tile(PAD_BOX, (num, 1))
         out[: self.num_boxes] = self.boxes
         return out

@@ -13,8 +13,10 @@
   corner), unknown counts as an obstacle (a robot cannot plan through it), and the
   occupied cells are merged into as few axis-aligned boxes as a greedy row-run merge
   finds;
-* a JSON of shapes: ``{"scenes": [{"extent": [w, d], "boxes": [[x0, y0, x1, y1], ...]}]}``
-  (m; or one scene object without the list);
+* a JSON of shapes: ``{"scenes": [{"extent": [w, d], "boxes": [[x0, y0, x1, y1], ...],
+  "turned_boxes": [[x, y, half_x, half_y, yaw], ...], "cylinders": [[x, y, radius], ...]}]}``
+  (m and rad; ``boxes`` axis-aligned, ``turned_boxes`` centred at (x, y) and turned by yaw
+  counter-clockwise; every list optional; or one scene object without the outer list);
 * a folder: every such file in it, in name order.
 
 Every problem gets an error that names it and the fix: a map larger than the geodesic
@@ -35,6 +37,7 @@ from PIL import Image
 
 from legnav_jax.scenes import grid, io
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
+from legnav_jax.scenes.types import as_rows, cylinder, turned_box
 
 RESOLUTION_RANGE = (0.01, 0.2)
 """Map resolutions (m per pixel) a ROS map may have: finer is noise at the 5 cm geodesic
@@ -135,17 +138,46 @@ def _json_scenes(path: Path, seed: int) -> list[Layout]:
         )
     layouts = []
     for k, scene in enumerate(scenes):
-        boxes = np.asarray(scene.get("boxes", []), np.float64).reshape(-1, 4)
+        try:
+            rows = _json_rows(scene)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"scene file {path}: scene {k}: {err}") from err
         extent = scene.get("extent")
         if extent is None or len(extent) != 2:
             raise ValueError(f"scene file {path}: scene {k} needs an extent [width, depth] in m")
-        if (boxes[:, 2:] <= boxes[:, :2]).any():
-            raise ValueError(f"scene file {path}: scene {k} has boxes with x1 <= x0 or y1 <= y0")
         try:
-            layouts.append(Layout(boxes.astype(np.float32), tuple(extent), seed + k))
+            layouts.append(Layout(rows, tuple(extent), seed + k))
         except ValueError as err:
             raise ValueError(f"scene file {path}: scene {k}: {err}") from err
     return layouts
+
+
+JSON_SHAPES = {"boxes": 4, "turned_boxes": 5, "cylinders": 3}
+"""The JSON keys of a scene's obstacles and the numbers each entry has."""
+
+
+def _json_rows(scene: dict) -> np.ndarray:
+    """[n, 6] obstacle rows of one JSON scene object (see the module docstring)."""
+    unknown = sorted(set(scene) - set(JSON_SHAPES) - {"extent"})
+    if unknown:
+        raise ValueError(f"unknown keys {unknown}; a scene has extent, {', '.join(JSON_SHAPES)}")
+    lists = {}
+    for key, width in JSON_SHAPES.items():
+        values = np.asarray(scene.get(key, []), np.float64)
+        if values.size and (values.ndim != 2 or values.shape[1] != width):
+            raise ValueError(
+                f"{key} must be a list of [{width}]-number entries, got {values.shape}"
+            )
+        lists[key] = values.reshape(-1, width)
+    boxes = lists["boxes"]
+    if (boxes[:, 2:] <= boxes[:, :2]).any():
+        raise ValueError("boxes with x1 <= x0 or y1 <= y0")
+    if (lists["turned_boxes"][:, 2:4] <= 0).any() or (lists["cylinders"][:, 2] <= 0).any():
+        raise ValueError("turned_boxes need half sizes > 0 and cylinders a radius > 0 (m)")
+    rows = [as_rows(boxes.astype(np.float32))]
+    rows += [turned_box(*t) for t in lists["turned_boxes"]]
+    rows += [cylinder(*c) for c in lists["cylinders"]]
+    return np.vstack([np.reshape(r, (-1, 6)) for r in rows]).astype(np.float32)
 
 
 def load(path: str | Path) -> list[Layout]:
@@ -171,5 +203,5 @@ def load(path: str | Path) -> list[Layout]:
         return _json_scenes(path, seed)
     raise ValueError(
         f"scenes {path}: unknown format {path.suffix!r}; use a scene .npz, a ROS map .yaml "
-        "(with its image) or a .json of boxes"
+        "(with its image) or a .json of shapes"
     )

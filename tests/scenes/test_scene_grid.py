@@ -57,5 +57,5 @@ def test_inflation_blocks_the_scene_border():
 def test_bad_input():
     with pytest.raises(ValueError, match="radius"):
         grid.inflated_free(np.zeros((0, 4)), (5.0, 5.0), -0.1)
-    with pytest.raises(ValueError, match=r"\[N, 4\]"):
+    with pytest.raises(ValueError, match="axis-aligned boxes"):
         grid.inflated_free(np.zeros((3, 3)), (5.0, 5.0), 0.1)

@@ -19,7 +19,7 @@ def saved(tmp_path, generated_layouts):
 
 def test_round_trip(saved, generated_layouts):
     path, arrays = saved
-    assert arrays["boxes"].shape == (3, layout.MAX_BOXES, 4)
+    assert arrays["boxes"].shape == (3, layout.MAX_BOXES, 6)
     loaded = io.load_scenes(path)
     assert len(loaded) == 3
     for a, b in zip(loaded, generated_layouts[:3], strict=True):
@@ -56,7 +56,7 @@ def _early_padding(arrays):
         (lambda a: {"extent": None}, "keys are"),
         (lambda a: {"extra": np.zeros(1)}, "keys are"),
         (lambda a: {"version": np.int32(99)}, "format version 99"),
-        (lambda a: {"boxes": a["boxes"][:, :10]}, r"boxes must be float32 \[S, 48, 4\]"),
+        (lambda a: {"boxes": a["boxes"][:, :10]}, r"boxes must be float32 \[S, 48, 6\]"),
         (lambda a: {"boxes": a["boxes"].astype(np.float64)}, "boxes must be float32"),
         (lambda a: {"extent": a["extent"][:2]}, r"extent must be float32 \[3, 2\]"),
         (lambda a: {"seeds": a["seeds"].astype(np.float32)}, "seeds must be integer"),

@@ -35,15 +35,15 @@ def test_every_shipped_layout_connected_for_spot(spot):
 def test_boxes_few_valid_and_inside(generated_layouts):
     for lay in generated_layouts:
         b = lay.boxes
-        assert b.dtype == np.float32 and b.ndim == 2 and b.shape[1] == 4
+        assert b.dtype == np.float32 and b.ndim == 2 and b.shape[1] == 6
         assert 4 < lay.num_boxes <= layout.MAX_BOXES
-        assert np.all(b[:, 2:] > b[:, :2])
-        assert np.all(b[:, :2] >= -1e-5) and np.all(b[:, 2:] <= np.asarray(lay.extent) + 1e-5)
+        assert np.all(b[:, 2:4] > b[:, :2]) and np.all(b[:, 4:] == 0.0)  # axis-aligned boxes
+        assert np.all(b[:, :2] >= -1e-5) and np.all(b[:, 2:4] <= np.asarray(lay.extent) + 1e-5)
         assert all(6.0 - 1e-5 <= e <= grid.MAX_EXTENT + 1e-5 for e in lay.extent)
         # Coordinates on the 5 cm grid, so walls lie on cell borders.
         np.testing.assert_allclose(b / grid.RESOLUTION, np.round(b / grid.RESOLUTION), atol=1e-3)
         padded = lay.padded()
-        assert padded.shape == (layout.MAX_BOXES, 4)
+        assert padded.shape == (layout.MAX_BOXES, 6)
         assert np.all(padded[lay.num_boxes :] == PAD_BOX)
 
 
@@ -105,4 +105,6 @@ def test_bad_input():
     with pytest.raises(ValueError, match="at most 48"):
         layout.Layout(np.zeros((49, 4)), (5.0, 5.0), 0)
     with pytest.raises(ValueError, match="extent"):
-        layout.Layout(np.zeros((1, 4)), (15.0, 5.0), 0)
+        layout.Layout(np.array([[1.0, 1.0, 2.0, 2.0]]), (15.0, 5.0), 0)
+    with pytest.raises(ValueError, match="x_max <= x_min"):
+        layout.Layout(np.zeros((1, 4)), (5.0, 5.0), 0)

@@ -50,7 +50,8 @@ def test_a_ros_map_of_a_room_loads_into_its_walls(tmp_path):
     # which bound the free cells) in a ring of one cell.
     assert layout.extent == pytest.approx((4.0 - 4 * RES + 2 * RES, 3.0 - 4 * RES + 2 * RES))
     occupied = np.zeros((58, 78), bool)  # rebuild the grid the boxes cover
-    for x0, y0, x1, y1 in layout.boxes / RES:
+    assert np.all(layout.boxes[:, 4:] == 0.0)  # axis-aligned boxes
+    for x0, y0, x1, y1 in layout.boxes[:, :4] / RES:
         occupied[round(y0) : round(y1), round(x0) : round(x1)] = True
     expected = np.ones((58, 78), bool)
     expected[1:-1, 1:-1] = False
@@ -74,7 +75,8 @@ def test_json_and_npz_scenes_load(tmp_path):
     scenes = {"scenes": [{"extent": [4, 3], "boxes": [[0, 0, 4, 0.1], [2, 0, 2.1, 2]]}]}
     (tmp_path / "a.json").write_text(json.dumps(scenes))
     (layout,) = user_maps.load(tmp_path / "a.json")
-    np.testing.assert_allclose(layout.boxes, scenes["scenes"][0]["boxes"])
+    np.testing.assert_allclose(layout.boxes[:, :4], scenes["scenes"][0]["boxes"])
+    assert np.all(layout.boxes[:, 4:] == 0.0)
     io.save_scenes(tmp_path / "b.npz", [Layout(np.array([[1, 1, 2, 2]]), (4.0, 4.0), 7)])
     both = user_maps.load(tmp_path)  # the folder: a.json, then b.npz
     assert [len(s.boxes) for s in both] == [2, 1]
