@@ -83,7 +83,8 @@ class TrainConfig:
       self_collisions: dynamic backend: False keeps a measured model's parts from
         colliding with each other (the project's models have none).
       scenes: PointNav: a user's scenes instead of the shipped splits (a scene ``.npz``,
-        a ROS map ``.yaml``, a ``.json`` of boxes, or a folder of them); "": the shipped.
+        a ROS map ``.yaml``, a ``.json`` of shapes, or a folder of them), or
+        ``families:a,b``: generated layout families; "": the shipped.
       glass_panes: PointNav: a glass pane (collides, casts no depth) across every
         episode's path (``legnav_jax.scenes.glass``).
       control_dt: PointNav: seconds of motion per action (the paper's 1 s; the episode's
@@ -662,10 +663,14 @@ def add_implementation_flags(p: argparse.ArgumentParser) -> None:
 
 def add_scenes_flag(p: argparse.ArgumentParser) -> None:
     """``--scenes PATH``: a user's scenes instead of the shipped splits."""
+    from legnav_jax.scenes.families import FAMILIES
+
     p.add_argument(
         "--scenes",
         help="PointNav: your own scenes: a scene .npz, a ROS map_server .yaml (with its "
-        "image), a .json of boxes, or a folder of them (legnav_jax.scenes.user_maps)",
+        "image), a .json of shapes, or a folder of them (legnav_jax.scenes.user_maps); or "
+        "families:NAME[,NAME...]: generated layout families (legnav_jax.scenes.families: "
+        f"{', '.join(FAMILIES)}), mixed round-robin",
     )
 
 

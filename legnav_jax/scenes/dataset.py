@@ -7,6 +7,11 @@ robot when a split is loaded (deterministic, fields cached on disk). Val mirrors
 paper's HM3D + Gibson validation split (110 scenes x 10 episodes, one goal each); train
 shares each goal's field among many starts to keep device memory modest.
 
+Generated layout families (:mod:`legnav_jax.scenes.families`) stand in for the shipped
+files with ``scenes="families:maze,pillars"``: the split's scene count, drawn round-robin
+from the named families (scene ``k`` is family ``k % F``'s scene ``k // F`` of that
+split, whose seeds no other split or family shares).
+
 ``python -m legnav_jax.bench scenes`` times loading a split cold and warm and the
 device lookup.
 """
@@ -25,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax.robots import Robot
-from legnav_jax.scenes import grid, io, layout
+from legnav_jax.scenes import families, grid, io, layout
 from legnav_jax.scenes.episodes import EpisodeConfig, sample_episodes
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
 from legnav_jax.scenes.types import UNREACHABLE, EpisodeSet, SceneBank
@@ -207,7 +212,8 @@ def load_split(
       robot: the robot.
       scenes: a user's scenes instead of the split's
         (:func:`legnav_jax.scenes.user_maps.load`: a scene ``.npz``, a ROS map, a JSON
-        of boxes or a folder of them); None: the shipped split.
+        of shapes or a folder of them), or ``"families:a,b"``: the split of generated
+        layout families; None: the shipped split.
       num_scenes: use only the first scenes (tiny CPU runs); all when None.
       episodes_per_scene: override the split's default (val/test 10, train 100).
       seed: episode seed.
@@ -222,7 +228,10 @@ def load_split(
         the robot.
     """
     spec = _spec(split)
-    if scenes:
+    named = family_names(scenes)
+    if named:
+        layouts = family_split(named, split, num_scenes)
+    elif scenes:
         from legnav_jax.scenes import user_maps
 
         layouts = user_maps.load(scenes)[:num_scenes]
@@ -241,13 +250,49 @@ def load_split(
             layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps)
         )
     except (ValueError, RuntimeError) as err:
-        if not scenes:
+        if not scenes or named:
             raise
         raise ValueError(
             f"scenes {scenes}: no reachable episodes for {robot.name} in some scene ({err}); "
             "give it free space the robot fits through (doorways wider than the robot), or "
             "remove the scene"
         ) from err
+
+
+FAMILY_PREFIX = "families:"
+"""``scenes`` value that names generated layout families instead of a path."""
+
+
+def family_names(scenes: str | Path | None) -> list[str] | None:
+    """The families a ``scenes`` value names (``"families:a,b"``), None for a path or
+    nothing.
+
+    Raises:
+      ValueError: an empty list or an unknown family (the message lists the known ones).
+    """
+    if not isinstance(scenes, str) or not scenes.startswith(FAMILY_PREFIX):
+        return None
+    names = [n.strip() for n in scenes[len(FAMILY_PREFIX) :].split(",") if n.strip()]
+    unknown = [n for n in names if n not in families.FAMILIES]
+    if not names or unknown:
+        raise ValueError(
+            f"scenes {scenes!r}: name one or more layout families after {FAMILY_PREFIX!r} "
+            f"from {', '.join(families.FAMILIES)}" + (f" (unknown: {unknown})" if unknown else "")
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"scenes {scenes!r} names a family twice")
+    return names
+
+
+def family_split(names: Sequence[str], split: str, num_scenes: int | None = None) -> list[Layout]:
+    """``num_scenes`` (default: the split's) layouts of ``split`` from the families
+    ``names``, round-robin (:func:`legnav_jax.scenes.families.mixture_split`)."""
+    from legnav_jax.scenes import families
+
+    count = _spec(split).num_scenes if num_scenes is None else num_scenes
+    if count < 1:
+        raise ValueError(f"num_scenes must be >= 1, got {count}")
+    return families.mixture_split(names, split, count)
 
 
 def generate_split(split: str, num_scenes: int | None = None) -> list[Layout]:

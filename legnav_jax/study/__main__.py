@@ -6,17 +6,20 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from legnav_jax.study import system, transfer
+from legnav_jax.study import generalise, system, transfer
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m legnav_jax.study", description=__doc__)
     sub = parser.add_subparsers(dest="study", required=True)
     system.add_parser(sub)
+    generalise.add_parser(sub)
     transfer.add_parser(sub)
     args = parser.parse_args(argv)
     try:
-        {"system": system.main, "transfer": transfer.main}[args.study](args)
+        {"system": system.main, "transfer": transfer.main, "families": generalise.main}[args.study](
+            args
+        )
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
 

@@ -85,9 +85,10 @@ class PointNavConfig:
       self_collisions: dynamic backend only: False keeps the robot's parts from
         colliding with each other.
       scenes: a user's scenes instead of the shipped split's (a scene ``.npz``, a ROS
-        map ``.yaml``, a ``.json`` of boxes or a folder of them:
-        :mod:`legnav_jax.scenes.user_maps`); ``split`` then only sets how many episodes
-        each scene gets ("": the shipped split).
+        map ``.yaml``, a ``.json`` of shapes or a folder of them:
+        :mod:`legnav_jax.scenes.user_maps`; ``split`` then only sets how many episodes
+        each scene gets), or ``"families:a,b"``: that split of generated layout families
+        (:mod:`legnav_jax.scenes.families`); "": the shipped split.
       glass_panes: every episode gets a glass pane across its shortest path, which
         collides but casts no depth (:mod:`legnav_jax.scenes.glass`), in a scene of its
         own.
