@@ -92,6 +92,9 @@ def test_deadline_stops_between_cells_and_the_next_call_goes_on(tmp_path):
     fake = Fake()
     assert _run(tmp_path, fake, deadline=time.monotonic() - 1) == 0
     assert fake.calls == []
+    # Time for the oracles but not for a training run of at least an hour.
+    assert _run(tmp_path, fake, deadline=time.monotonic() + 60, min_train_seconds=3600) == 3
+    assert [c[0] for c in fake.calls] == ["oracle"] * 3
     assert _run(tmp_path, fake) > 0
     # A checkpoint that did not travel back is trained again for its pending evals.
     for path in tmp_path.glob(f"eval__without_{NAMES[0]}__s0__*.json"):

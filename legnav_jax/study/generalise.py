@@ -149,13 +149,16 @@ def run_study(
     options: FamilyStudyOptions,
     deadline: float | None = None,
     log: Callable[[str], None] = print,
+    min_train_seconds: float = 0.0,
     train_fn: Callable[..., dict[str, Any]] = transfer.train_segment,
     eval_fn: Callable[[list[str]], dict[str, Any]] = system.run_one,
 ) -> int:
     """Runs every cell not done yet: the oracle on each family, then per seed and
     training set its training and its evaluations. Returns the cells run by this call;
     ``deadline`` (a ``time.monotonic()`` value) stops before a cell once passed, and a
-    training run cut there keeps its checkpoint for the next call."""
+    training run cut there keeps its checkpoint for the next call. A training run starts
+    only with ``min_train_seconds`` left before the deadline (a GPU call whose checkpoints
+    do not travel back would lose a run cut short)."""
     out = Path(out)
     ran = 0
 
@@ -197,6 +200,8 @@ def run_study(
                     trained = None
                 if trained is None:
                     check()
+                    if (remaining := left()) is not None and remaining < min_train_seconds:
+                        raise transfer.DeadlineReached
                     log(f"{name}: training")
                     if not transfer.has_checkpoint(run):
                         shutil.rmtree(run, ignore_errors=True)
@@ -384,6 +389,12 @@ def add_parser(sub: Any) -> None:
         help="reference training sets: all (every family), rooms (today's generator); '' none",
     )
     p.add_argument("--deadline-minutes", type=float, help="stop starting cells after this")
+    p.add_argument(
+        "--min-train-minutes",
+        type=float,
+        default=0.0,
+        help="start a training run only with this much time left before the deadline",
+    )
     p.add_argument("--summary-only", action="store_true")
 
 
@@ -415,7 +426,13 @@ def main(args: argparse.Namespace) -> None:
         deadline = (
             None if args.deadline_minutes is None else time.monotonic() + 60 * args.deadline_minutes
         )
-        run_study(args.out, range(args.train_seeds), options, deadline)
+        run_study(
+            args.out,
+            range(args.train_seeds),
+            options,
+            deadline,
+            min_train_seconds=60 * args.min_train_minutes,
+        )
     summary = write_summary(args.out)
     print(table(summary))
     print(f"wrote {args.out / 'summary.json'}, table.txt and families.png")
