@@ -1,10 +1,12 @@
 """Kinematic PointNav throughput: env steps/s by batch size and depth resolution.
 
 ``python -m legnav_jax.bench kinematic [--robot spot] [--batch-sizes 1024,16384]
-[--resolutions 32x24,64x48] [--steps 100]``
+[--resolutions 32x24,64x48] [--steps 100] [--scenes families:angled,loop]``
 
 Each measurement is one jitted ``lax.scan`` of ``--steps`` auto-resetting, vmapped
-PointNav steps on the val scenes, with uniformly random actions and no learning. Every
+PointNav steps on the val scenes (``--scenes``: any scene set ``train`` takes; scenes
+with turned boxes or cylinders take the geometry's general path, axis-aligned ones its
+fast path), with uniformly random actions and no learning. Every
 observation is folded into a checksum carried through the scan, so XLA cannot drop the
 depth rendering; the observations are not stored (a policy would consume them in place).
 """
@@ -88,10 +90,14 @@ def main(argv: list[str]) -> None:
     )
     parser.add_argument("--steps", type=int, default=100 if on_gpu else 20)
     parser.add_argument("--split", default="val")
+    parser.add_argument("--scenes", default="", help="scene set instead of the shipped split")
+    parser.add_argument("--num-scenes", type=int, help="only the first scenes of the split")
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
 
-    base = PointNavConfig(robot=args.robot, split=args.split)
+    base = PointNavConfig(
+        robot=args.robot, split=args.split, scenes=args.scenes, num_scenes=args.num_scenes
+    )
     rows = []
     for width, height in args.resolutions:
         config = dataclasses.replace(base, depth_width=width, depth_height=height)
@@ -99,8 +105,9 @@ def main(argv: list[str]) -> None:
             row = measure(config, batch, args.steps)
             rows.append(row)
             print(json.dumps(row), flush=True)
-    path = write_result("kinematic", {"rows": rows}, args.out)
-    print(f"\n{device_info()['device_kind']}: kinematic PointNav ({args.robot}, val scenes)")
+    where = args.scenes or "shipped"
+    path = write_result("kinematic", {"rows": rows, "scenes": where}, args.out)
+    print(f"\n{device_info()['device_kind']}: kinematic PointNav ({args.robot}, {where} scenes)")
     print(f"{'depth':>9} {'batch':>9} {'compile s':>10} {'env steps/s':>14}")
     for r in rows:
         print(

@@ -88,8 +88,8 @@ def rollout(
 
 
 def flat_ground_boxes(count: int = 48) -> jax.Array:
-    """[count, 6] obstacle rows that are all padding: flat ground, no walls."""
-    return jnp.asarray(np.tile(PAD_BOX, (count, 1)))
+    """[count, 4] scene boxes that are all padding: flat ground, no walls."""
+    return jnp.asarray(np.tile(PAD_BOX[:4], (count, 1)))
 
 
 def rollout_in_chunks(

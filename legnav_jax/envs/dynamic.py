@@ -7,13 +7,15 @@ strength, clipped to the torque limits) at every physics step. The robot itself 
 preparation, environment factors, standing, torques, contacts, falls) is
 :mod:`legnav_jax.envs.mjx_robot`, which a locomotion task uses without navigation.
 
-Walls: colliding every scene box with every robot geom is too slow in MJX, so the model
-has a few wall-slot box geoms. At the start of each navigation step the backend clips the
-scene boxes to a square window around the robot (the body moves at most about 0.5 m in
-one step), keeps the ``K`` nearest and writes their position and size into that
-environment's model (``model.replace``); unused slots are parked far away. MJX's own
-broadphase (``max_geom_pairs``) then keeps only the nearest robot-wall pairs per
-collision function; contact sensors on the slots say when the robot touches one.
+Walls: colliding every scene obstacle with every robot geom is too slow in MJX, so the
+model has a few slot geoms: ``K`` wall slots (boxes) and ``P`` pillar slots (upright
+capsules). At the start of each navigation step the backend writes the obstacles nearest
+the robot into that environment's model (``model.replace``, :mod:`.slots`): the scene's
+(turned) boxes clipped to a square window around the robot (the body moves at most about
+0.5 m in one step) into the wall slots, its cylinders into the pillar slots; unused
+slots are parked far away. MJX's own broadphase (``max_geom_pairs``) then keeps only the
+nearest robot-slot pairs per collision function; contact sensors on the slots say when
+the robot touches one.
 
 Environment factors (friction, a payload and its position, motor strengths, terrain
 roughness) are drawn at every ``init`` (so at every PointNav reset) from the params'
@@ -37,9 +39,10 @@ from legnav_jax.envs import mjx_robot
 from legnav_jax.envs import physics as physics_variants
 from legnav_jax.envs.factors import Factors
 from legnav_jax.envs.mjx_robot import MjxRobot, PhysicsConfig, PhysicsParams
+from legnav_jax.envs.slots import place_slots
 from legnav_jax.envs.types import Motion, MotionOptions
 from legnav_jax.robots import Robot
-from legnav_jax.scenes.types import WALL_HEIGHT
+from legnav_jax.scenes.types import as_rows
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,8 +54,9 @@ class DynamicConfig:
       fall_height_drop: the robot fell when the trunk sinks this far below its start
         height over the floor under it, m (the paper: 0.1).
       fall_tilt: ... or when |roll| or |pitch| exceeds this, rad.
-      wall_window: half-size of the square around the robot whose walls go into the wall
-        slots, m; must exceed the robot's reach plus one step of motion.
+      wall_window: half-size of the square around the robot whose obstacles go into the
+        wall and pillar slots, m (a turned box's square is turned with it); must exceed
+        the robot's reach plus one step of motion.
       max_wall_pairs: robot-wall geom pairs kept per collision function by MJX's
         bounding-sphere broadphase (``max_geom_pairs``).
       max_wall_contacts: contacts kept per condim group (``max_contact_points``).
@@ -65,7 +69,10 @@ class DynamicConfig:
       terrain_size: side of the square height field, m; it covers [0, size]^2, where
         the scenes lie.
       terrain_max_height: the largest terrain scale, m.
-      walls: False leaves the wall slots out of collision (open ground: tracking
+      pillar_slots: P, the slots for the scene's cylinders nearest the robot
+        (:data:`legnav_jax.robot_model.PILLAR_SLOTS` says why 4); 0: cylinders collide
+        with nothing.
+      walls: False leaves the wall and pillar slots out of collision (open ground: tracking
         statistics, discrepancy logs, controller tests). The motion is the same as with
         all slots parked (poses agree to 2e-6 m after 20 s), the scene boxes given to
         ``init`` and ``move`` are ignored and ``collided`` is never set; MJX then has no
@@ -100,6 +107,7 @@ class DynamicConfig:
     terrain_cells: int = 0
     terrain_size: float = 12.0
     terrain_max_height: float = 0.1
+    pillar_slots: int = robot_model.PILLAR_SLOTS
     walls: bool = True
     max_accel: tuple[float, float, float] = (1.0, 1.0, 1.0)
     timestep: float | None = None
@@ -135,7 +143,8 @@ class DynamicState:
     Attributes:
       data: the mjx.Data.
       controller: the controller state.
-      boxes: [N, 4] the scene's boxes, m.
+      boxes: [N, 6] the scene's obstacle rows (x_min, y_min, x_max, y_max, yaw, kind), m
+        and rad (:mod:`legnav_jax.scenes.types`).
       factors: the environment factors of this episode (drawn at ``init``).
       start_clearance: [] trunk height over the floor at ``init``, m (the fall reference).
       last_pose: [3] last finite (x, y, yaw).
@@ -154,47 +163,6 @@ class DynamicState:
 def ramp_command(v_now: jax.Array, v_cmd: jax.Array, max_change: jax.Array) -> jax.Array:
     """[3] ``v_now`` moved towards ``v_cmd`` by at most ``max_change`` per axis ([3] each)."""
     return v_now + jnp.clip(v_cmd - v_now, -max_change, max_change)
-
-
-def nearest_walls(
-    boxes: jax.Array, centre: jax.Array, window: float, num_slots: int
-) -> tuple[jax.Array, jax.Array]:
-    """The scene boxes clipped to a window around ``centre``, nearest first.
-
-    Args:
-      boxes: [N, 4] (x_min, y_min, x_max, y_max), m.
-      centre: [2] robot (x, y), m.
-      window: half-size of the square window, m.
-      num_slots: K, the number of wall slots (static).
-
-    Returns:
-      (pos, size): [K, 3] box centres and half-sizes, m, for the wall geoms; slots with no
-      box in the window are parked beyond every scene.
-    """
-    lo = jnp.maximum(boxes[:, :2], centre - window)
-    hi = jnp.minimum(boxes[:, 2:], centre + window)
-    inside = jnp.all(hi > lo, axis=-1)
-    gap = jnp.maximum(jnp.maximum(lo - centre, centre - hi), 0.0)
-    dist = jnp.where(inside, jnp.linalg.norm(gap, axis=-1), jnp.inf)
-    neg_dist, idx = jax.lax.top_k(-dist, num_slots)
-    used = jnp.isfinite(neg_dist)
-    half_height = 0.5 * WALL_HEIGHT
-    pos = jnp.concatenate([0.5 * (lo[idx] + hi[idx]), jnp.full((num_slots, 1), half_height)], -1)
-    size = jnp.concatenate([0.5 * (hi[idx] - lo[idx]), jnp.full((num_slots, 1), half_height)], -1)
-    slot = jnp.arange(num_slots, dtype=jnp.float32)
-    parked_pos = jnp.stack(
-        [
-            robot_model.PARK_DISTANCE + 10.0 * slot,
-            jnp.full_like(slot, robot_model.PARK_DISTANCE),
-            jnp.full_like(slot, half_height),
-        ],
-        -1,
-    )
-    parked_size = jnp.broadcast_to(jnp.array([0.1, 0.1, half_height]), (num_slots, 3))
-    return (
-        jnp.where(used[:, None], pos, parked_pos),
-        jnp.where(used[:, None], size, parked_size),
-    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -251,19 +219,17 @@ class DynamicBackend:
     def _model(
         self, params: DynamicParams, factors: Factors, boxes: jax.Array, centre: jax.Array
     ) -> mjx.Model:
-        """The model of this env for one step: its factors applied, and the wall slots
-        placed on the boxes nearest ``centre`` ([2] m) when the config has walls."""
+        """The model of this env for one step: its factors applied, and the wall and
+        pillar slots placed on the obstacles ([N, 6] rows) nearest ``centre`` ([2] m)
+        when the config has walls (:func:`place_slots`)."""
         model = mjx_robot.apply_factors(self.robot, params.physics, factors)
         if not self.config.walls:
-            # The wall slots collide with nothing (``make`` cleared their contype and
+            # The slots collide with nothing (``make`` cleared their contype and
             # conaffinity), so where they stand cannot change the physics.
             return model
-        wall_ids = self.robot.wall_ids
-        pos, size = nearest_walls(boxes, centre, self.config.wall_window, len(wall_ids))
-        return model.replace(
-            geom_pos=model.geom_pos.at[wall_ids].set(pos),
-            geom_size=model.geom_size.at[wall_ids].set(size),
-            geom_rbound=model.geom_rbound.at[wall_ids].set(jnp.linalg.norm(size, axis=-1)),
+        robot = self.robot
+        return place_slots(
+            model, robot.wall_ids, robot.pillar_ids, boxes, centre, self.config.wall_window
         )
 
     def _standing_qpos(self, params: DynamicParams, factors: Factors, pose: jax.Array):
@@ -296,8 +262,8 @@ class DynamicBackend:
     def init(
         self, params: DynamicParams, key: jax.Array, boxes: jax.Array, pose: jax.Array
     ) -> DynamicState:
-        """A robot standing at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 4]), with
-        environment factors drawn from ``key``."""
+        """A robot standing at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 6] obstacle
+        rows, or [N, 4] axis-aligned boxes), with environment factors drawn from ``key``."""
         return self.init_with(params, mjx_robot.randomize(params.physics, key), boxes, pose)
 
     def init_with(
@@ -305,6 +271,7 @@ class DynamicBackend:
     ) -> DynamicState:
         """:meth:`init` with the given environment factors (benchmarks fix them)."""
         mjx_robot.check_boxes(boxes)
+        boxes = as_rows(jnp.asarray(boxes))
         pose = jnp.asarray(pose, jnp.float32)
         model = self._model(params, factors, boxes, pose[:2])
         data = mjx.make_data(model).replace(qpos=self._standing_qpos(params, factors, pose))

@@ -31,7 +31,6 @@ from legnav_jax.envs.factors import NOMINAL_PRIVILEGED
 from legnav_jax.envs.types import Motion, MotionOptions
 from legnav_jax.robots import Footprint, Robot
 from legnav_jax.scenes.geometry import FOOTPRINT_SHAPES, swept_overlaps
-from legnav_jax.scenes.types import as_rows
 
 
 @struct.dataclass
@@ -40,7 +39,8 @@ class KinematicState:
 
     Attributes:
       pose: [3] body (x, y, yaw); m, m, rad.
-      boxes: [N, 6] the scene's obstacle rows (:mod:`legnav_jax.scenes.types`), m.
+      boxes: [N, 6] the scene's obstacle rows, or [N, 4] axis-aligned boxes
+        (:mod:`legnav_jax.scenes.types`), m.
       actuation: the actuation model's state.
     """
 
@@ -161,7 +161,7 @@ class KinematicBackend:
         del params, key
         return KinematicState(
             pose=jnp.asarray(pose, jnp.float32),
-            boxes=as_rows(jnp.asarray(boxes, jnp.float32)),
+            boxes=jnp.asarray(boxes, jnp.float32),
             actuation=self.actuation.init(),
         )
 

@@ -16,9 +16,14 @@ so every episode of an environment slot gets new ones;
 values), the privileged observation that a critic or an environment-factor encoder may
 read.
 
+**Scene obstacles** go into slots of the model: box geoms ``wall0 ..`` (the project's
+models declare them) for boxes, and upright capsules ``pillar0 ..`` (added by
+:func:`make_robot`, :func:`legnav_jax.robot_model.add_pillar_slots`) for cylinders, which
+MJX cannot collide as cylinders with the robots' box colliders.
+
 **Contacts** are read through MJX's public API: :func:`make_robot` adds a MuJoCo contact
-sensor (``data="found"``: the number of contacts) for every wall slot and for every foot
-against the floor (:func:`legnav_jax.robot_model.add_contact_sensors`), and
+sensor (``data="found"``: the number of contacts) for every wall and pillar slot and for
+every foot against the floor (:func:`legnav_jax.robot_model.add_contact_sensors`), and
 :func:`contact_counts` reads ``data.sensordata``.
 """
 
@@ -38,6 +43,7 @@ from legnav_jax.control import kinematics
 from legnav_jax.control.base import JointCommand
 from legnav_jax.envs.factors import Factors, Randomization
 from legnav_jax.robot_model import external
+from legnav_jax.scenes.types import BOX_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +65,10 @@ class PhysicsConfig:
       terrain_size: side of the square height field, m; it covers [0, size]^2, where
         the scenes lie.
       terrain_max_height: the largest terrain scale, m (MuJoCo's height-field z size).
-      walls: False leaves the wall slots out of collision (open ground).
+      walls: False leaves the wall and pillar slots out of collision (open ground).
+      pillar_slots: P, the pillar slots that carry the scene's cylinders nearest the
+        robot (:data:`legnav_jax.robot_model.PILLAR_SLOTS` says why 4); 0: cylinders
+        collide with nothing.
       timestep: the physics step, s (None: the model's own; a walking policy trained
         at another one sets its own).
       model_file: a user's MJCF of the robot to simulate instead of the project's
@@ -84,6 +93,7 @@ class PhysicsConfig:
     terrain_size: float = 12.0
     terrain_max_height: float = 0.1
     walls: bool = True
+    pillar_slots: int = robot_model.PILLAR_SLOTS
     timestep: float | None = None
     model_file: str | None = None
     model_mapping: str | None = None
@@ -169,13 +179,15 @@ class MjxRobot:
       mj_model: the C MuJoCo model (host side).
       standing_qpos: [19] standing qpos at the origin on flat ground, yaw 0.
       leg: the leg dimensions (from the model).
-      wall_ids: [K] geom ids of the wall slots.
+      wall_ids: [K] geom ids of the wall slots (boxes).
+      pillar_ids: [P] geom ids of the pillar slots (upright capsules).
       robot_ids: geom ids of the robot's wall colliders.
       friction_ids: geom ids whose friction :attr:`Factors.friction` scales.
       trunk_id: body id of the trunk.
       trunk_path: body ids of the trunk and its ancestors, up to the world.
       torque_limit: [12, 2] actuator torque range, Nm.
       wall_sensors: [K] sensordata addresses of the wall-slot contact counts.
+      pillar_sensors: [P] sensordata addresses of the pillar-slot contact counts.
       foot_sensors: [4] sensordata addresses of the foot-floor contact counts.
     """
 
@@ -185,12 +197,14 @@ class MjxRobot:
     standing_qpos: np.ndarray
     leg: robot_model.LegGeometry
     wall_ids: np.ndarray
+    pillar_ids: np.ndarray
     robot_ids: np.ndarray
     friction_ids: np.ndarray
     trunk_id: int
     trunk_path: tuple[int, ...]
     torque_limit: np.ndarray
     wall_sensors: np.ndarray
+    pillar_sensors: np.ndarray
     foot_sensors: np.ndarray
 
     @property
@@ -250,12 +264,26 @@ def add_terrain(spec: mujoco.MjSpec, config: PhysicsConfig) -> None:
     floor.pos = [half, half, 0.0]
 
 
+def slot_ids(mj_model: mujoco.MjModel, walls: bool) -> tuple[np.ndarray, np.ndarray]:
+    """([K] wall, [P] pillar) slot geom ids of a compiled model; without ``walls`` the
+    slots' contype and conaffinity are cleared in ``mj_model``, so they collide with
+    nothing (and MJX traces no robot-slot collision functions)."""
+    wall_ids = robot_model.wall_geom_ids(mj_model)
+    pillar_ids = robot_model.pillar_geom_ids(mj_model)
+    if not walls:
+        slots = np.concatenate([wall_ids, pillar_ids])
+        mj_model.geom_contype[slots] = 0
+        mj_model.geom_conaffinity[slots] = 0
+    return wall_ids, pillar_ids
+
+
 def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
     """The MJX model of robot ``name`` prepared for batched simulation.
 
     Sets MJX's broadphase limits and solver iterations, the height-field floor when the
-    config has terrain cells, the wall slots' collisions (off without walls) and the
-    contact sensors; reads the leg geometry and the standing pose.
+    config has terrain cells, the pillar slots, the wall and pillar slots' collisions
+    (off without walls) and the contact sensors; reads the leg geometry and the standing
+    pose.
 
     Raises:
       ValueError: an unknown robot, a model without the names the project's models
@@ -274,12 +302,10 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         add_terrain(spec, config)
     set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
     set_numeric(spec, "max_contact_points", config.max_wall_contacts)
+    robot_model.add_pillar_slots(spec, config.pillar_slots)
     robot_model.add_contact_sensors(spec)
     mj_model = spec.compile()
-    wall_ids = robot_model.wall_geom_ids(mj_model)
-    if not config.walls:
-        mj_model.geom_contype[wall_ids] = 0
-        mj_model.geom_conaffinity[wall_ids] = 0
+    wall_ids, pillar_ids = slot_ids(mj_model, config.walls)
     if not config.model_file:  # a measured model keeps its own solver, as it keeps its physics
         mj_model.opt.iterations = config.solver_iterations
         mj_model.opt.ls_iterations = config.ls_iterations
@@ -334,12 +360,14 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
         standing_qpos=standing,
         leg=leg,
         wall_ids=wall_ids,
+        pillar_ids=pillar_ids,
         robot_ids=parts,
         friction_ids=np.concatenate([floor, feet]),
         trunk_id=trunk,
         trunk_path=tuple(path),
         torque_limit=np.asarray(mj_model.actuator_ctrlrange, np.float32),
         wall_sensors=robot_model.wall_sensor_addresses(mj_model),
+        pillar_sensors=robot_model.pillar_sensor_addresses(mj_model),
         foot_sensors=robot_model.foot_sensor_addresses(mj_model),
     )
 
@@ -417,10 +445,14 @@ def torque(robot: MjxRobot, factors: Factors, desired: jax.Array) -> jax.Array:
 
 
 def check_boxes(boxes: jax.Array) -> None:
-    """Raises ValueError unless ``boxes`` is [N, 4] (x_min, y_min, x_max, y_max), the
-    scene walls a backend's ``init`` places."""
-    if boxes.ndim != 2 or boxes.shape[-1] != 4:
-        raise ValueError(f"boxes must be [N, 4] (x_min, y_min, x_max, y_max), got {boxes.shape}")
+    """Raises ValueError unless ``boxes`` is [N, 6] obstacle rows (x_min, y_min, x_max,
+    y_max, yaw, kind; :mod:`legnav_jax.scenes.types`) or [N, 4] axis-aligned boxes, the
+    scene a backend's ``init`` places."""
+    if boxes.ndim != 2 or boxes.shape[-1] not in (4, BOX_COLUMNS):
+        raise ValueError(
+            "boxes must be [N, 6] rows (x_min, y_min, x_max, y_max, yaw, kind) or [N, 4] "
+            f"axis-aligned boxes (x_min, y_min, x_max, y_max), got {boxes.shape}"
+        )
 
 
 def hold_command(
@@ -436,7 +468,7 @@ def hold_command(
 
     Returns:
       (data, touched): the state after them, and [] bool whether any step ended with a
-      wall slot in contact (:func:`wall_contact`).
+      wall or pillar slot in contact (:func:`wall_contact`).
     """
 
     def physics_step(data, _):
@@ -503,10 +535,12 @@ def contact_counts(data: mjx.Data, addresses: np.ndarray) -> jax.Array:
 
 
 def wall_contact(robot: MjxRobot, data: mjx.Data) -> jax.Array:
-    """[] bool: some wall slot penetrates some geom."""
+    """[] bool: some wall or pillar slot penetrates some geom (``robot``: anything with
+    ``config.walls``, ``wall_sensors`` and ``pillar_sensors``)."""
     if not robot.config.walls:
         return jnp.zeros((), bool)
-    return jnp.any(contact_counts(data, robot.wall_sensors) > 0)
+    sensors = np.concatenate([robot.wall_sensors, robot.pillar_sensors])
+    return jnp.any(contact_counts(data, sensors) > 0)
 
 
 def foot_contacts(robot: MjxRobot, data: mjx.Data) -> jax.Array:

@@ -43,12 +43,13 @@ from mujoco import mjx
 
 from legnav_jax import robot_model, robots
 from legnav_jax.control import kinematics
-from legnav_jax.envs import dynamic, mjx_robot
+from legnav_jax.envs import dynamic, mjx_robot, slots
 from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs.factors import Factors
 from legnav_jax.envs.mjx_robot import PhysicsParams
 from legnav_jax.envs.types import Motion, MotionOptions
 from legnav_jax.robots import Robot
+from legnav_jax.scenes.types import as_rows
 
 WHEEL_JOINTS = ("wheel_left", "wheel_right")
 """The wheel hinges in qpos / ctrl order (each turns about the body's +y: forward)."""
@@ -111,7 +112,9 @@ class WheeledConfig:
       solver_iterations, ls_iterations: MJX constraint-solver and line-search iterations.
       terrain_cells, terrain_size, terrain_max_height: a height-field floor, as
         :class:`.dynamic.DynamicConfig` (0 cells: the flat plane).
-      walls: False leaves the wall slots out of collision (open ground).
+      pillar_slots: P, the slots for the scene's cylinders nearest the robot, as
+        :class:`.dynamic.DynamicConfig`.
+      walls: False leaves the wall and pillar slots out of collision (open ground).
       max_accel: rate limit of the command the wheels track, per axis (m/s^2, m/s^2,
         rad/s^2), as the legged backend's, with a faster yaw (a wheeled base turns at
         up to 3 rad/s).
@@ -127,6 +130,7 @@ class WheeledConfig:
     terrain_cells: int = 0
     terrain_size: float = 12.0
     terrain_max_height: float = 0.1
+    pillar_slots: int = robot_model.PILLAR_SLOTS
     walls: bool = True
     max_accel: tuple[float, float, float] = (1.0, 1.0, 2.0)
 
@@ -143,8 +147,10 @@ class WheeledRobot:
       config: static settings.
       mj_model: the C MuJoCo model (host side).
       wheels: the wheels and their PD gains.
-      wall_ids: [K] geom ids of the wall slots.
+      wall_ids: [K] geom ids of the wall slots (boxes).
+      pillar_ids: [P] geom ids of the pillar slots (upright capsules).
       wall_sensors: [K] sensordata addresses of the wall slots' contact counts.
+      pillar_sensors: [P] sensordata addresses of the pillar slots' contact counts.
       friction_ids: geom ids whose friction the friction factor scales (floor, wheels).
       trunk_id: body id of the base.
       trunk_path: body ids of the base and its ancestors, up to the world.
@@ -157,7 +163,9 @@ class WheeledRobot:
     mj_model: mujoco.MjModel
     wheels: WheelParams
     wall_ids: np.ndarray
+    pillar_ids: np.ndarray
     wall_sensors: np.ndarray
+    pillar_sensors: np.ndarray
     friction_ids: np.ndarray
     trunk_id: int
     trunk_path: tuple[int, ...]
@@ -185,14 +193,12 @@ def make_robot(name: str, config: WheeledConfig | None = None) -> WheeledRobot:
         mjx_robot.add_terrain(spec, config)
     mjx_robot.set_numeric(spec, "max_geom_pairs", config.max_wall_pairs)
     mjx_robot.set_numeric(spec, "max_contact_points", config.max_wall_contacts)
+    robot_model.add_pillar_slots(spec, config.pillar_slots)
     robot_model.add_contact_sensors(spec, feet=False)
     mj_model = spec.compile()
     mj_model.opt.iterations = config.solver_iterations
     mj_model.opt.ls_iterations = config.ls_iterations
-    wall_ids = robot_model.wall_geom_ids(mj_model)
-    if not config.walls:
-        mj_model.geom_contype[wall_ids] = 0
-        mj_model.geom_conaffinity[wall_ids] = 0
+    wall_ids, pillar_ids = mjx_robot.slot_ids(mj_model, config.walls)
     joints = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in WHEEL_JOINTS]
     if (
         mj_model.nq != ROOT_QPOS + len(WHEEL_JOINTS)
@@ -219,7 +225,9 @@ def make_robot(name: str, config: WheeledConfig | None = None) -> WheeledRobot:
         mj_model=mj_model,
         wheels=wheels,
         wall_ids=wall_ids,
+        pillar_ids=pillar_ids,
         wall_sensors=robot_model.wall_sensor_addresses(mj_model),
+        pillar_sensors=robot_model.pillar_sensor_addresses(mj_model),
         friction_ids=np.concatenate([floor, contacts[: len(WHEEL_JOINTS)]]),
         trunk_id=trunk,
         trunk_path=tuple(path),
@@ -235,7 +243,8 @@ class WheeledState:
     Attributes:
       data: the mjx.Data.
       target: [2] the wheels' target angles, rad.
-      boxes: [N, 4] the scene's boxes, m.
+      boxes: [N, 6] the scene's obstacle rows (x_min, y_min, x_max, y_max, yaw, kind), m
+        and rad (:mod:`legnav_jax.scenes.types`).
       factors: the environment factors of this episode (the first two motor strengths
         are the wheels').
       last_pose: [3] last finite (x, y, yaw).
@@ -300,16 +309,14 @@ class WheeledBackend:
     def _model(
         self, params: PhysicsParams, factors: Factors, boxes: jax.Array, centre: jax.Array
     ) -> mjx.Model:
-        """The model of this env for one step: factors applied, wall slots placed."""
+        """The model of this env for one step: factors applied, wall and pillar slots
+        placed on the obstacles ([N, 6] rows) nearest ``centre`` ([2] m)."""
         model = mjx_robot.apply_factors(self.robot, params, factors)
         if not self.config.walls:
             return model
-        wall_ids = self.robot.wall_ids
-        pos, size = dynamic.nearest_walls(boxes, centre, self.config.wall_window, len(wall_ids))
-        return model.replace(
-            geom_pos=model.geom_pos.at[wall_ids].set(pos),
-            geom_size=model.geom_size.at[wall_ids].set(size),
-            geom_rbound=model.geom_rbound.at[wall_ids].set(jnp.linalg.norm(size, axis=-1)),
+        robot = self.robot
+        return slots.place_slots(
+            model, robot.wall_ids, robot.pillar_ids, boxes, centre, self.config.wall_window
         )
 
     def _rest_qpos(self, params: PhysicsParams, factors: Factors, pose: jax.Array) -> jax.Array:
@@ -324,8 +331,8 @@ class WheeledBackend:
     def init(
         self, params: PhysicsParams, key: jax.Array, boxes: jax.Array, pose: jax.Array
     ) -> WheeledState:
-        """A robot at rest at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 4]), with
-        environment factors drawn from ``key``."""
+        """A robot at rest at ``pose`` ([3] x, y, yaw) among ``boxes`` ([N, 6] obstacle
+        rows, or [N, 4] axis-aligned boxes), with environment factors drawn from ``key``."""
         return self.init_with(params, mjx_robot.randomize(params, key), boxes, pose)
 
     def init_with(
@@ -333,6 +340,7 @@ class WheeledBackend:
     ) -> WheeledState:
         """:meth:`init` with the given environment factors."""
         mjx_robot.check_boxes(boxes)
+        boxes = as_rows(jnp.asarray(boxes))
         pose = jnp.asarray(pose, jnp.float32)
         model = self._model(params, factors, boxes, pose[:2])
         data = mjx.make_data(model).replace(qpos=self._rest_qpos(params, factors, pose))

@@ -28,7 +28,7 @@ from legnav_jax.agents.policy import Act, Agent, PolicyCarry, PolicyStep, memory
 from legnav_jax.envs.kinematic import integrate_twist
 from legnav_jax.scenes import geodesic, grid
 from legnav_jax.scenes.geometry import swept_overlaps
-from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE
+from legnav_jax.scenes.types import UNREACHABLE, is_padding
 from legnav_jax.tasks.pointnav import NavMetrics, NavObs, NavParams, PointNav
 
 _LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)
@@ -63,7 +63,7 @@ def guide_fields(params: NavParams, radius: float) -> np.ndarray:
     extents = np.asarray(params.scenes.extent)
     res = params.scenes.resolution
     for s in np.unique(eps.scene):
-        boxes = boxes_all[s][~np.all(boxes_all[s] == PAD_BOX, axis=1)]
+        boxes = boxes_all[s][~is_padding(boxes_all[s])]
         free = grid.inflated_free(boxes, tuple(extents[s]), radius, res)
         members = np.nonzero(eps.scene == s)[0]
         cells = grid.point_to_cell(eps.goal[members], res)

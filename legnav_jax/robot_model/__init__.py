@@ -43,13 +43,28 @@ JOINT_QVEL = slice(6, 6 + NUM_JOINTS)
 TRUNK_BODY = "trunk"
 FLOOR_GEOM = "floor"
 WALL_GEOM_PREFIX = "wall"
+PILLAR_GEOM_PREFIX = "pillar"
 FOOT_GEOMS = tuple(f"{leg}_foot" for leg in LEG_NAMES)
 
 WALL_SENSOR_PREFIX = "wall_contact_"
 FOOT_SENSOR_PREFIX = "foot_contact_"
 
 PARK_DISTANCE = 1.0e4
-"""Where unused wall slots wait, m from the origin: beyond any scene (like PAD_BOX)."""
+"""Where unused wall and pillar slots wait, m from the origin: beyond any scene (like
+PAD_BOX)."""
+PARK_SPACING = 10.0
+"""Distance between neighbouring parked slots, m (no two parked slots touch)."""
+
+PILLAR_SLOTS = 4
+"""Pillar slots (upright capsules that carry a scene's cylinders) a simulated robot gets
+by default: as many as its wall slots. Only cylinders within the robot's reach plus one
+navigation step (about 1 m) can touch it in a step, and columns a robot can walk between
+stand at least its width apart, so more than four within that reach is a thicket it cannot
+enter. Any pillar slot brings MJX's capsule collision functions (for the project's legged
+robots sphere-capsule and capsule-capsule: about 11% more operations in a navigation
+step, some 5% more compile and run time on a CPU); more slots than that cost only
+broadphase candidates, as MJX collides ``max_wall_pairs`` pairs per function whatever
+their number."""
 
 
 def model_path(name: str) -> Path:
@@ -107,35 +122,107 @@ def robot_collision_geoms(mj_model: mujoco.MjModel, trunk: int) -> np.ndarray:
     return np.flatnonzero(colliding & on_robot).astype(np.int32)
 
 
-def is_wall_slot(name: str) -> bool:
-    """The geom name ``name`` is a wall slot (``wall0``, ``wall1``, ...)."""
-    suffix = name.removeprefix(WALL_GEOM_PREFIX)
-    return suffix != name and suffix.isdigit()
+def _slot_number(name: str, prefix: str) -> int | None:
+    """The number of slot geom ``name`` (``<prefix>0``, ``<prefix>1``, ...), or None."""
+    suffix = name.removeprefix(prefix)
+    return int(suffix) if suffix != name and suffix.isdigit() else None
 
 
-def wall_slot_index(name: str) -> int:
-    """The slot number of wall-slot geom ``name``."""
-    return int(name.removeprefix(WALL_GEOM_PREFIX))
+def _slot_names(names, prefix: str) -> list[str]:
+    """The slot names among ``names`` in slot order."""
+    slots = [n for n in names if _slot_number(n, prefix) is not None]
+    return sorted(slots, key=lambda n: _slot_number(n, prefix))
 
 
 def wall_geom_ids(mj_model: mujoco.MjModel) -> np.ndarray:
     """[K] geom ids of the wall slots ``wall0 .. wall{K-1}`` in slot order."""
     names = [mj_model.geom(i).name for i in range(mj_model.ngeom)]
-    walls = sorted((n for n in names if is_wall_slot(n)), key=wall_slot_index)
+    walls = _slot_names(names, WALL_GEOM_PREFIX)
     if not walls:
         raise ValueError("the model has no wall slots; add box geoms named wall0, wall1, ...")
     return geom_ids(mj_model, tuple(walls))
 
 
+def pillar_geom_ids(mj_model: mujoco.MjModel) -> np.ndarray:
+    """[P] geom ids of the pillar slots ``pillar0 .. pillar{P-1}`` in slot order (P may be
+    0: :func:`add_pillar_slots`)."""
+    names = [mj_model.geom(i).name for i in range(mj_model.ngeom)]
+    return geom_ids(mj_model, tuple(_slot_names(names, PILLAR_GEOM_PREFIX)))
+
+
+def parked_xy(num_slots: int, row: int) -> np.ndarray:
+    """[num_slots, 2] float32 (x, y) where slots wait unused, m: a row of points
+    :data:`PARK_SPACING` apart, beyond every scene; row 0 for wall slots, 1 for pillars."""
+    x = PARK_DISTANCE + PARK_SPACING * np.arange(num_slots, dtype=np.float32)
+    return np.stack([x, np.full_like(x, PARK_DISTANCE + PARK_SPACING * row)], -1)
+
+
+PARKED_PILLAR_RADIUS = 0.1
+"""Radius of a parked pillar slot, m (the parked wall slots' half-width)."""
+WALL_CONTACT_ATTRS = (
+    "contype",
+    "conaffinity",
+    "condim",
+    "priority",
+    "friction",
+    "solmix",
+    "solref",
+    "solimp",
+    "margin",
+    "gap",
+    "rgba",
+)
+"""The contact settings (and colour) a pillar slot copies from wall slot 0."""
+
+
+def add_pillar_slots(spec: mujoco.MjSpec, count: int) -> None:
+    """Adds ``count`` pillar slots ``pillar0 ..``: upright capsules in the world body whose
+    segment runs from the floor (z = 0) to the top of wall slot 0 (the scenes' wall
+    height, twice its half-height), so that their part between the floor and the top of
+    the walls is a cylinder of their radius (the backend writes a
+    scene's cylinders into them; MJX has no box-cylinder collision, but collides capsules
+    with every geom type a wall collides with). They collide as wall slot 0 does (its
+    contact settings are copied) and wait parked, like unused wall slots, in row 1 of
+    :func:`parked_xy`.
+
+    Raises:
+      ValueError: a negative count, a model without wall slots or one that already has
+        pillar slots.
+    """
+    if count < 0:
+        raise ValueError(f"pillar_slots must be >= 0, got {count}")
+    names = [g.name for g in spec.geoms]
+    if _slot_names(names, PILLAR_GEOM_PREFIX):
+        raise ValueError("the model already has pillar slots (geoms named pillar0, ...)")
+    walls = _slot_names(names, WALL_GEOM_PREFIX)
+    if not walls:
+        raise ValueError("the model has no wall slots; add box geoms named wall0, wall1, ...")
+    wall = spec.geom(walls[0])
+    half_height = float(wall.size[2])
+    for k, (x, y) in enumerate(parked_xy(count, row=1)):
+        pillar = spec.worldbody.add_geom(
+            name=f"{PILLAR_GEOM_PREFIX}{k}",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            pos=[float(x), float(y), half_height],
+            size=[PARKED_PILLAR_RADIUS, half_height, 0.0],
+        )
+        for attr in WALL_CONTACT_ATTRS:
+            setattr(pillar, attr, getattr(wall, attr))
+
+
 def add_contact_sensors(spec: mujoco.MjSpec, feet: bool = True) -> None:
     """Adds a contact-count sensor (``data="found"``, one slot) per wall slot, touching
-    any geom, and (``feet``) per foot, touching the floor: how the simulated robot and the
-    walking policy's foot contacts are read from ``mjx.Data.sensordata`` (MJX's public
-    API). A robot without feet (a wheeled base) passes ``feet=False``."""
-    walls = sorted((g.name for g in spec.geoms if is_wall_slot(g.name)), key=wall_slot_index)
+    any geom, (``feet``) per foot, touching the floor, and per pillar slot, touching any
+    geom: how the simulated robot and the walking policy's foot contacts are read from
+    ``mjx.Data.sensordata`` (MJX's public API). The pillars' come last, so the feet's
+    addresses do not depend on the number of pillar slots. A robot without feet (a
+    wheeled base) passes ``feet=False``."""
+    names = [g.name for g in spec.geoms]
+    walls = _slot_names(names, WALL_GEOM_PREFIX)
     pairs = [(WALL_SENSOR_PREFIX + w, w, None) for w in walls]
     if feet:
         pairs += [(FOOT_SENSOR_PREFIX + f, f, FLOOR_GEOM) for f in FOOT_GEOMS]
+    pairs += [(WALL_SENSOR_PREFIX + p, p, None) for p in _slot_names(names, PILLAR_GEOM_PREFIX)]
     for name, geom, other in pairs:
         sensor = spec.add_sensor(
             name=name,
@@ -164,15 +251,23 @@ def wall_sensor_addresses(mj_model: mujoco.MjModel) -> np.ndarray:
     return _sensor_addresses(mj_model, [WALL_SENSOR_PREFIX + n for n in names])
 
 
+def pillar_sensor_addresses(mj_model: mujoco.MjModel) -> np.ndarray:
+    """[P] ``sensordata`` addresses of the pillar slots' contact counts, in slot order."""
+    names = [mj_model.geom(int(i)).name for i in pillar_geom_ids(mj_model)]
+    return _sensor_addresses(mj_model, [WALL_SENSOR_PREFIX + n for n in names])
+
+
 def foot_sensor_addresses(mj_model: mujoco.MjModel) -> np.ndarray:
     """[4] ``sensordata`` addresses of the feet's floor-contact counts (FR, FL, RR, RL)."""
     return _sensor_addresses(mj_model, [FOOT_SENSOR_PREFIX + f for f in FOOT_GEOMS])
 
 
 def load_sensed_model(name: str) -> mujoco.MjModel:
-    """Robot ``name``'s model with its contact sensors (:func:`add_contact_sensors`): the
-    sensor layout of the simulated robot, for code that reads its ``sensordata``."""
+    """Robot ``name``'s model with its :data:`PILLAR_SLOTS` pillar slots and its contact
+    sensors (:func:`add_contact_sensors`): the sensor layout of the simulated robot, for
+    code that reads its ``sensordata``."""
     spec = mujoco.MjSpec.from_file(str(model_path(name)))
+    add_pillar_slots(spec, PILLAR_SLOTS)
     add_contact_sensors(spec)
     return spec.compile()
 

@@ -30,8 +30,10 @@ MJX backend, the controllers and the task code run on it unchanged:
   either alike) and collide with the robot's geoms through a contype bit that the model
   does not use (its cylinders and ellipsoids excepted: MJX has no box collision for
   them, so walls cannot touch them; and with elliptic cones, where MJX has no frictionless
-  contact, the walls get a friction of :data:`WALL_FRICTION`); keyframes and the model's
-  own sensors go (their layout no longer holds).
+  contact, the walls get a friction of :data:`WALL_FRICTION`); the pillar slots that
+  :func:`legnav_jax.envs.mjx_robot.make_robot` adds copy wall slot 0's contact settings,
+  so they touch the same geoms; keyframes and the model's own sensors go (their layout
+  no longer holds).
 
 The standing pose is the model's keyframe (``home`` or the only one), per joint kind,
 unless the mapping gives ``standing_joints``.

@@ -349,7 +349,8 @@ class Collector:
         )
 
     def model(self, params: CollectParams, cond: Condition) -> mjx.Model:
-        """The episode's model: factors applied, the obstacles in the wall slots."""
+        """The episode's model: factors applied, the obstacles in the wall slots (the
+        pillar slots stay parked where the model has them: the obstacles are boxes)."""
         model = mjx_robot.apply_factors(self.robot, params.physics, cond.factors)
         ids = self.robot.wall_ids
         pos, size = cond.obstacles[:, :3], cond.obstacles[:, 3:]

@@ -33,7 +33,7 @@ from legnav_jax.robots import Robot
 from legnav_jax.scenes import families, grid, io, layout
 from legnav_jax.scenes.episodes import EpisodeConfig, sample_episodes
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
-from legnav_jax.scenes.types import UNREACHABLE, EpisodeSet, SceneBank
+from legnav_jax.scenes.types import UNREACHABLE, EpisodeSet, SceneBank, compact
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Folder of the shipped split files."""
@@ -101,7 +101,9 @@ def build_bank(
       config: episode filters.
 
     Returns:
-      (bank, episodes): ``bank.geodesic`` is [G, 256, 256] with
+      (bank, episodes): ``bank.boxes`` is [S, MAX_BOXES, 4] when every obstacle is an
+      axis-aligned box, else [S, MAX_BOXES, 6] rows (:func:`~legnav_jax.scenes.types.
+      compact`); ``bank.geodesic`` is [G, 256, 256] with
       ``G = S * ceil(episodes_per_scene / episodes_per_goal)``; episodes are ordered scene
       by scene, [S * episodes_per_scene].
 
@@ -133,7 +135,7 @@ def build_bank(
         start_geo.append(eps.start_geodesic[keep])
         offset += num_goals
     bank = SceneBank(
-        boxes=jnp.asarray(np.stack([lay.padded(MAX_BOXES) for lay in layouts])),
+        boxes=jnp.asarray(compact(np.stack([lay.padded(MAX_BOXES) for lay in layouts]))),
         extent=jnp.asarray(np.asarray([lay.extent for lay in layouts], np.float32)),
         geodesic=jnp.asarray(np.concatenate(fields)),
         field_scene=jnp.asarray(np.concatenate(field_scene)),
@@ -178,7 +180,7 @@ def hand_made_bank(
     if unreachable.size:
         raise ValueError(f"start {starts[unreachable[0]].tolist()} has no path to the goal")
     bank = SceneBank(
-        boxes=jnp.asarray(lay.padded(MAX_BOXES))[None],
+        boxes=jnp.asarray(compact(lay.padded(MAX_BOXES)))[None],
         extent=jnp.asarray([lay.extent], jnp.float32),
         geodesic=jnp.asarray(field),
         field_scene=jnp.zeros(1, jnp.int32),

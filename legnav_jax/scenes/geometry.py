@@ -2,10 +2,12 @@
 
 All functions work on one robot; ``jax.vmap`` batches them. Obstacles are [N, 6] rows
 (x_min, y_min, x_max, y_max, yaw, kind) of :mod:`legnav_jax.scenes.types` (turned boxes
-and upright cylinders, extruded from the floor to ``WALL_HEIGHT``); [N, 4] axis-aligned
-boxes are accepted too. Every test runs in the obstacle's own frame, where a turned box is
-axis-aligned and centred at the origin, so each shape costs a rotation more than an
-axis-aligned box and no approximation.
+and upright cylinders, extruded from the floor to ``WALL_HEIGHT``), or [N, 4] axis-aligned
+boxes. The static last dimension picks the path: [N, 4] boxes are tested directly in the
+world frame (the fast path of every axis-aligned scene, :func:`~legnav_jax.scenes.types.
+compact`); [N, 6] rows are tested in each obstacle's own frame, where a turned box is
+axis-aligned and centred at the origin: a rotation and a division per ray and obstacle
+more, and no approximation.
 """
 
 from __future__ import annotations
@@ -17,17 +19,30 @@ from legnav_jax.robots import Camera, Footprint
 from legnav_jax.scenes.types import KIND_CYLINDER, WALL_HEIGHT, as_rows
 
 
-def _frames(boxes: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
-    """(centre [N, 2], half [N, 2], cos yaw [N], sin yaw [N], is_cylinder [N]) of the rows."""
+def _frames(boxes: jax.Array):
+    """(cx, cy, hx, hy, cos yaw, sin yaw, is_cylinder), each [N], of obstacle rows: centre,
+    half-sizes along the obstacle's own axes, its yaw's cosine and sine. Separate arrays
+    rather than trailing axes of 2, which vectorise poorly."""
     rows = as_rows(jnp.asarray(boxes))
-    centre = 0.5 * (rows[:, 0:2] + rows[:, 2:4])
-    half = 0.5 * (rows[:, 2:4] - rows[:, 0:2])
-    return centre, half, jnp.cos(rows[:, 4]), jnp.sin(rows[:, 4]), rows[:, 5] == KIND_CYLINDER
+    cx, cy = 0.5 * (rows[:, 0] + rows[:, 2]), 0.5 * (rows[:, 1] + rows[:, 3])
+    hx, hy = 0.5 * (rows[:, 2] - rows[:, 0]), 0.5 * (rows[:, 3] - rows[:, 1])
+    return cx, cy, hx, hy, jnp.cos(rows[:, 4]), jnp.sin(rows[:, 4]), rows[:, 5] == KIND_CYLINDER
 
 
-def _to_frame(v: jax.Array, c: jax.Array, s: jax.Array) -> jax.Array:
-    """[N, 2] world vectors ``v`` ([N, 2] or [2]) in the frames turned by (c, s) ([N])."""
-    return jnp.stack([v[..., 0] * c + v[..., 1] * s, -v[..., 0] * s + v[..., 1] * c], -1)
+def _footprint_overlaps_boxes(boxes: jax.Array, pose: jax.Array, footprint: Footprint) -> jax.Array:
+    """:func:`footprint_overlaps` for [N, 4] axis-aligned boxes (world-frame separating
+    axes)."""
+    half_len, half_wid = 0.5 * footprint.length, 0.5 * footprint.width
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    ac, as_ = jnp.abs(c), jnp.abs(s)
+    centre = 0.5 * (boxes[:, :2] + boxes[:, 2:])
+    half = 0.5 * (boxes[:, 2:] - boxes[:, :2])
+    d = centre - pose[:2]
+    sep_x = jnp.abs(d[:, 0]) >= half[:, 0] + half_len * ac + half_wid * as_
+    sep_y = jnp.abs(d[:, 1]) >= half[:, 1] + half_len * as_ + half_wid * ac
+    sep_u = jnp.abs(d[:, 0] * c + d[:, 1] * s) >= half_len + half[:, 0] * ac + half[:, 1] * as_
+    sep_v = jnp.abs(-d[:, 0] * s + d[:, 1] * c) >= half_wid + half[:, 0] * as_ + half[:, 1] * ac
+    return jnp.any(~(sep_x | sep_y | sep_u | sep_v))
 
 
 def footprint_overlaps(boxes: jax.Array, pose: jax.Array, footprint: Footprint) -> jax.Array:
@@ -44,25 +59,26 @@ def footprint_overlaps(boxes: jax.Array, pose: jax.Array, footprint: Footprint) 
     Returns:
       [] bool, True when the interiors intersect (touching edges do not count).
     """
+    if boxes.shape[-1] == 4:
+        return _footprint_overlaps_boxes(boxes, pose, footprint)
     half_len, half_wid = 0.5 * footprint.length, 0.5 * footprint.width
-    centre, half, cb, sb, round_ = _frames(boxes)
-    # The body relative to each box: its centre offset and yaw in the box's frame.
-    d = _to_frame(centre - pose[:2], cb, sb)
-    c = jnp.cos(pose[2]) * cb + jnp.sin(pose[2]) * sb  # cos(yaw - box yaw)
-    s = jnp.sin(pose[2]) * cb - jnp.cos(pose[2]) * sb  # sin(yaw - box yaw)
+    cx, cy, hx, hy, cb, sb, round_ = _frames(boxes)
+    cp, sp = jnp.cos(pose[2]), jnp.sin(pose[2])
+    px, py = cx - pose[0], cy - pose[1]  # each obstacle's centre from the body's
+    # Box: the offset and the body's yaw in the box's frame, then separating axes.
+    dx, dy = px * cb + py * sb, py * cb - px * sb
+    c, s = cp * cb + sp * sb, sp * cb - cp * sb  # cos and sin of (yaw - box yaw)
     ac, as_ = jnp.abs(c), jnp.abs(s)
-    # Projections on the box's axes ...
-    sep_x = jnp.abs(d[:, 0]) >= half[:, 0] + half_len * ac + half_wid * as_
-    sep_y = jnp.abs(d[:, 1]) >= half[:, 1] + half_len * as_ + half_wid * ac
-    # ... and on the body's axes.
-    sep_u = jnp.abs(d[:, 0] * c + d[:, 1] * s) >= half_len + half[:, 0] * ac + half[:, 1] * as_
-    sep_v = jnp.abs(-d[:, 0] * s + d[:, 1] * c) >= half_wid + half[:, 0] * as_ + half[:, 1] * ac
+    sep_x = jnp.abs(dx) >= hx + half_len * ac + half_wid * as_  # the box's axes ...
+    sep_y = jnp.abs(dy) >= hy + half_len * as_ + half_wid * ac
+    sep_u = jnp.abs(dx * c + dy * s) >= half_len + hx * ac + hy * as_  # ... the body's
+    sep_v = jnp.abs(dy * c - dx * s) >= half_wid + hx * as_ + hy * ac
     box_hit = ~(sep_x | sep_y | sep_u | sep_v)
-    # A cylinder's axis in the body frame, and its gap to the rectangle.
-    axis = _to_frame(centre - pose[:2], jnp.cos(pose[2]), jnp.sin(pose[2]))
-    body_half = jnp.array([half_len, half_wid])
-    gap = jnp.sum((axis - jnp.clip(axis, -body_half, body_half)) ** 2, axis=-1)
-    cylinder_hit = gap < half[:, 0] ** 2
+    # Cylinder: its axis in the body frame, and the gap to the rectangle.
+    ux, uy = px * cp + py * sp, py * cp - px * sp
+    gx = jnp.maximum(jnp.abs(ux) - half_len, 0.0)
+    gy = jnp.maximum(jnp.abs(uy) - half_wid, 0.0)
+    cylinder_hit = gx**2 + gy**2 < hx**2
     return jnp.any(jnp.where(round_, cylinder_hit, box_hit))
 
 
@@ -80,11 +96,16 @@ def disc_overlaps(boxes: jax.Array, pose: jax.Array, footprint: Footprint) -> ja
     Returns:
       [] bool, True when the disc's interior meets an obstacle's interior.
     """
-    centre, half, cb, sb, round_ = _frames(boxes)
     radius = footprint.inscribed_radius
-    local = _to_frame(pose[:2] - centre, cb, sb)
-    box_hit = jnp.sum((local - jnp.clip(local, -half, half)) ** 2, axis=-1) < radius**2
-    cylinder_hit = jnp.sum((pose[:2] - centre) ** 2, axis=-1) < (radius + half[:, 0]) ** 2
+    if boxes.shape[-1] == 4:
+        nearest = jnp.clip(pose[None, :2], boxes[:, :2], boxes[:, 2:])
+        return jnp.any(jnp.sum((nearest - pose[None, :2]) ** 2, axis=-1) < radius**2)
+    cx, cy, hx, hy, cb, sb, round_ = _frames(boxes)
+    px, py = pose[0] - cx, pose[1] - cy
+    lx, ly = px * cb + py * sb, py * cb - px * sb  # the body's centre in each frame
+    gx, gy = jnp.maximum(jnp.abs(lx) - hx, 0.0), jnp.maximum(jnp.abs(ly) - hy, 0.0)
+    box_hit = gx**2 + gy**2 < radius**2
+    cylinder_hit = px**2 + py**2 < (radius + hx) ** 2
     return jnp.any(jnp.where(round_, cylinder_hit, box_hit))
 
 
@@ -121,6 +142,25 @@ def row_tangents(height: int, width: int, hfov_deg: float) -> jax.Array:
     return (1.0 - 2.0 * (jnp.arange(height) + 0.5) / height) * tan_half_v
 
 
+def _wall_depth_boxes(boxes: jax.Array, cam: jax.Array, tan_cols: jax.Array) -> jax.Array:
+    """:func:`wall_depth` for [N, 4] axis-aligned boxes: world-frame slabs, one division
+    per ray."""
+    c, s = jnp.cos(cam[2]), jnp.sin(cam[2])
+    dx = c + tan_cols * s  # image right is the body's -y
+    dy = s - tan_cols * c
+    tiny = 1e-9
+    inv_dx = 1.0 / jnp.where(jnp.abs(dx) < tiny, tiny, dx)
+    inv_dy = 1.0 / jnp.where(jnp.abs(dy) < tiny, tiny, dy)
+    tx0 = (boxes[None, :, 0] - cam[0]) * inv_dx[:, None]
+    tx1 = (boxes[None, :, 2] - cam[0]) * inv_dx[:, None]
+    ty0 = (boxes[None, :, 1] - cam[1]) * inv_dy[:, None]
+    ty1 = (boxes[None, :, 3] - cam[1]) * inv_dy[:, None]
+    t_enter = jnp.maximum(jnp.minimum(tx0, tx1), jnp.minimum(ty0, ty1))
+    t_exit = jnp.minimum(jnp.maximum(tx0, tx1), jnp.maximum(ty0, ty1))
+    hit = t_exit >= jnp.maximum(t_enter, 0.0)
+    return jnp.min(jnp.where(hit, jnp.maximum(t_enter, 0.0), jnp.inf), axis=-1)
+
+
 def wall_depth(boxes: jax.Array, cam: jax.Array, tan_cols: jax.Array) -> jax.Array:
     """Planar (z-buffer) depth to the nearest obstacle along each column, m.
 
@@ -136,33 +176,36 @@ def wall_depth(boxes: jax.Array, cam: jax.Array, tan_cols: jax.Array) -> jax.Arr
     Returns:
       [W] forward distance to the first obstacle hit; inf where none is hit, 0 inside one.
     """
-    centre, half, cb, sb, round_ = _frames(boxes)
+    if boxes.shape[-1] == 4:
+        return _wall_depth_boxes(boxes, cam, tan_cols)
+    cx, cy, hx, hy, cb, sb, round_ = _frames(boxes)
     c, s = jnp.cos(cam[2]), jnp.sin(cam[2])
-    ray = jnp.stack([c + tan_cols * s, s - tan_cols * c], -1)  # [W, 2]; image right is -y
-    # Box: origin and directions in each box's frame, [N, 2] and [W, N, 2].
-    origin = _to_frame(cam[:2] - centre, cb, sb)
-    direction = _to_frame(ray[:, None, :], cb, sb)
+    # Ray directions [W] (image right is -y), then in each obstacle's frame [W, N]; the
+    # x and y parts stay separate arrays (a trailing axis of 2 vectorises poorly).
+    rx, ry = (c + tan_cols * s)[:, None], (s - tan_cols * c)[:, None]
+    dx, dy = rx * cb + ry * sb, ry * cb - rx * sb
+    px, py = cam[0] - cx, cam[1] - cy
+    ox, oy = px * cb + py * sb, py * cb - px * sb  # the camera in each frame, [N]
+    # Box: slabs [-h, h] in its frame.
     tiny = 1e-9
-    inv = 1.0 / jnp.where(jnp.abs(direction) < tiny, tiny, direction)
-    t0 = (-half - origin) * inv
-    t1 = (half - origin) * inv
-    t_enter = jnp.max(jnp.minimum(t0, t1), axis=-1)
-    t_exit = jnp.min(jnp.maximum(t0, t1), axis=-1)
+    inv_x = 1.0 / jnp.where(jnp.abs(dx) < tiny, tiny, dx)
+    inv_y = 1.0 / jnp.where(jnp.abs(dy) < tiny, tiny, dy)
+    tx0, tx1 = (-hx - ox) * inv_x, (hx - ox) * inv_x
+    ty0, ty1 = (-hy - oy) * inv_y, (hy - oy) * inv_y
+    t_enter = jnp.maximum(jnp.minimum(tx0, tx1), jnp.minimum(ty0, ty1))
+    t_exit = jnp.minimum(jnp.maximum(tx0, tx1), jnp.maximum(ty0, ty1))
     box_hit = t_exit >= jnp.maximum(t_enter, 0.0)
-    box_t = jnp.maximum(t_enter, 0.0)
-    # Cylinder: |o + t d|^2 = r^2 with o the camera relative to the axis.
-    rel = cam[:2] - centre  # [N, 2]
-    a = jnp.sum(ray**2, axis=-1)[:, None]  # [W, 1]
-    b = ray @ rel.T  # [W, N]
-    cc = jnp.sum(rel**2, axis=-1) - half[:, 0] ** 2  # [N]
-    disc = b**2 - a * cc
+    # Cylinder: |o + t d|^2 = r^2 (a rotation keeps lengths, so the frame's o and d do).
+    a = rx**2 + ry**2  # [W, 1]
+    b = ox * dx + oy * dy
+    disc = b**2 - a * (ox**2 + oy**2 - hx**2)
     root = jnp.sqrt(jnp.maximum(disc, 0.0))
-    cyl_enter, cyl_exit = (-b - root) / a, (-b + root) / a
+    inv_a = 1.0 / a
+    cyl_enter, cyl_exit = (-b - root) * inv_a, (-b + root) * inv_a
     cyl_hit = (disc >= 0.0) & (cyl_exit >= 0.0)
-    cyl_t = jnp.maximum(cyl_enter, 0.0)
     hit = jnp.where(round_, cyl_hit, box_hit)
-    t = jnp.where(hit, jnp.where(round_, cyl_t, box_t), jnp.inf)
-    return jnp.min(t, axis=-1)
+    t = jnp.maximum(jnp.where(round_, cyl_enter, t_enter), 0.0)
+    return jnp.min(jnp.where(hit, t, jnp.inf), axis=-1)
 
 
 def plane_depth(tan_rows: jax.Array, camera_height: float) -> jax.Array:

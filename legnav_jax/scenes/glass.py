@@ -24,7 +24,14 @@ import numpy as np
 
 from legnav_jax.robots import Robot
 from legnav_jax.scenes import geodesic, grid
-from legnav_jax.scenes.types import PAD_BOX, UNREACHABLE, EpisodeSet, SceneBank, as_rows
+from legnav_jax.scenes.types import (
+    UNREACHABLE,
+    EpisodeSet,
+    SceneBank,
+    as_rows,
+    compact,
+    is_padding,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,7 +133,7 @@ def add_glass_panes(
       fields and ``transparent`` marking the panes; the episodes pointing at them, with
       start geodesics on the new fields; [E] bool, which episodes got a pane.
     """
-    boxes = np.asarray(bank.boxes)
+    boxes = as_rows(np.asarray(bank.boxes))
     extent = np.asarray(bank.extent)
     fields = np.asarray(bank.geodesic)
     seen = None if bank.transparent is None else np.asarray(bank.transparent)
@@ -144,7 +151,7 @@ def add_glass_panes(
     new_fields = fields[field].copy()
     has_pane = np.zeros(num, bool)
     for e in range(num):
-        real = ~np.all(new_boxes[e] == PAD_BOX, axis=-1)
+        real = ~is_padding(new_boxes[e])
         if real.all():  # no slot left for the pane
             continue
         found = path_point(fields[field[e]], start[e, :2], config.distance, res)
@@ -166,7 +173,7 @@ def add_glass_panes(
         start_geo[e] = geo
         has_pane[e] = True
     out_bank = SceneBank(
-        boxes=jnp.asarray(new_boxes),
+        boxes=jnp.asarray(compact(new_boxes)),
         extent=jnp.asarray(extent[scene]),
         geodesic=jnp.asarray(new_fields),
         field_scene=jnp.arange(num, dtype=jnp.int32),

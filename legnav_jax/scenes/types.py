@@ -11,9 +11,14 @@ the rectangle ``[x_min, x_max] x [y_min, y_max]`` (m, world frame) turned by ``y
 counter-clockwise) about its centre; ``kind`` :data:`KIND_BOX` is that rectangle, and
 :data:`KIND_CYLINDER` the disc inscribed in it (a square: its side is the diameter). An
 axis-aligned box therefore keeps the four numbers it always had, followed by (0, 0), and
-:func:`as_rows` widens a ``[..., 4]`` array of axis-aligned boxes. Scenes with fewer
-obstacles are padded with :data:`PAD_BOX`, which lies far outside every scene and so
-never collides and is never seen.
+:func:`as_rows` widens a ``[..., 4]`` array of axis-aligned boxes.
+
+A set of obstacles that holds axis-aligned boxes only travels as ``[..., 4]``
+(:func:`compact`): the geometry reads the static last dimension and takes its
+axis-aligned path, about ten times cheaper per ray and per collision test than the general
+one (no rotation, and one division per ray instead of one per ray and obstacle). Scenes
+with fewer obstacles are padded with :data:`PAD_BOX`, which lies far outside every scene
+and so never collides and is never seen.
 """
 
 from __future__ import annotations
@@ -48,6 +53,16 @@ def as_rows(boxes):
             f"[..., 6] rows (x_min, y_min, x_max, y_max, yaw, kind); got shape {boxes.shape}"
         )
     return xp.concatenate([boxes, xp.zeros(boxes.shape[:-1] + (2,), xp.float32)], -1)
+
+
+def compact(rows):
+    """``rows`` as ``[..., 4]`` when every row is an axis-aligned box (yaw 0, kind box),
+    else as ``[..., 6]`` rows (see the module docstring); numpy in, numpy out."""
+    xp = jnp if isinstance(rows, jax.Array) else np
+    rows = as_rows(rows)
+    if bool(xp.all(rows[..., 4:] == 0.0)):
+        return rows[..., :4]
+    return rows
 
 
 def cylinder(x: float, y: float, radius: float) -> np.ndarray:
@@ -89,7 +104,7 @@ def check_rows(rows: np.ndarray) -> np.ndarray:
 
 
 def is_padding(rows) -> np.ndarray:
-    """[...] bool: the rows that are :data:`PAD_BOX`."""
+    """[...] bool: the rows (``[..., 4]`` or ``[..., 6]``) that are :data:`PAD_BOX`."""
     return np.all(np.asarray(as_rows(np.asarray(rows))) == PAD_BOX, axis=-1)
 
 
@@ -111,8 +126,8 @@ class SceneBank:
 
     Attributes:
       boxes: [S, N, 6] float32 obstacle rows (x_min, y_min, x_max, y_max, yaw, kind), m
-        and rad, world frame (the module's format); rows past a scene's real obstacles are
-        PAD_BOX.
+        and rad, world frame (the module's format), or [S, N, 4] when every row is an
+        axis-aligned box (:func:`compact`); rows past a scene's real obstacles are PAD_BOX.
       extent: [S, 2] float32, the scene's (width along x, depth along y), m; the scene lies
         in [0, extent] and the grid covers [0, grid_shape * resolution].
       geodesic: [G, H, W] float32, geodesic distance in m from each cell centre to goal g on
@@ -131,12 +146,13 @@ class SceneBank:
     transparent: jax.Array | None = None
 
     def seen_boxes(self, scene: jax.Array) -> jax.Array:
-        """[N, 6] the obstacles of scene ``scene`` that the depth camera sees: transparent
-        ones replaced by :data:`PAD_BOX`."""
+        """[N, 6] (or [N, 4]) the obstacles of scene ``scene`` that the depth camera
+        sees: transparent ones replaced by :data:`PAD_BOX`."""
         boxes = self.boxes[scene]
         if self.transparent is None:
             return boxes
-        return jnp.where(self.transparent[scene][:, None], jnp.asarray(PAD_BOX), boxes)
+        pad = jnp.asarray(PAD_BOX[: boxes.shape[-1]])
+        return jnp.where(self.transparent[scene][:, None], pad, boxes)
 
     @property
     def num_scenes(self) -> int:

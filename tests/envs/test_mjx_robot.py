@@ -110,8 +110,9 @@ def test_motor_strength_scales_each_torque_before_the_limits_clip(a1):
 
 
 def test_contact_sensors_count_the_contacts_that_mjx_and_mujoco_find():
-    """Standing A1 with wall slot 0 moved into its trunk: every foot touches the floor and
-    the slot touches the robot, in MJX's sensors and in C MuJoCo's alike."""
+    """Standing A1 with wall slot 0 moved into its front legs and pillar slot 0 (an upright
+    capsule) into its trunk's rear: every foot touches the floor and both slots touch the
+    robot, in MJX's sensors and in C MuJoCo's alike."""
     robot = mjx_robot.make_robot(ROBOT)
     m = robot.mj_model
     slot = int(robot.wall_ids[0])
@@ -119,6 +120,12 @@ def test_contact_sensors_count_the_contacts_that_mjx_and_mujoco_find():
     m.geom_size[slot] = (0.1, 0.5, 0.3)
     m.geom_rbound[slot] = np.linalg.norm(m.geom_size[slot])
     m.geom_aabb[slot] = (0.0, 0.0, 0.0, *m.geom_size[slot])  # C MuJoCo's broadphase box
+    # The pillar (its parked radius, 0.1 m) 7 cm into the trunk's capsules, which reach
+    # x = -0.1335. C MuJoCo's midphase keeps the world body's bounding-volume tree of
+    # compile time, which has the pillar parked (MJX has no midphase).
+    pillar = int(robot.pillar_ids[0])
+    m.geom_pos[pillar] = (-0.15, 0.0, 1.25)
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
     d = mujoco.MjData(m)
     d.qpos[:] = robot.standing_qpos
     d.qpos[2] -= 1e-3  # the feet 1 mm into the floor (standing, they only touch it)
@@ -132,8 +139,12 @@ def test_contact_sensors_count_the_contacts_that_mjx_and_mujoco_find():
     contact = data._impl.contact
     mine = np.any(np.asarray(contact.geom) == slot, axis=-1) & (np.asarray(contact.dist) < 0)
     assert counts[0] == mine.sum() > 0 and not counts[1:].any()
+    pillars = np.asarray(mjx_robot.contact_counts(data, robot.pillar_sensors))
+    mine = np.any(np.asarray(contact.geom) == pillar, axis=-1) & (np.asarray(contact.dist) < 0)
+    assert pillars[0] == mine.sum() > 0 and not pillars[1:].any()
     # C MuJoCo finds the same contacts (its box-capsule routine makes fewer points).
     np.testing.assert_array_equal(counts > 0, d.sensordata[robot.wall_sensors] > 0)
+    np.testing.assert_array_equal(pillars > 0, d.sensordata[robot.pillar_sensors] > 0)
     np.testing.assert_array_equal(d.sensordata[robot.foot_sensors] > 0, [True] * 4)
     # Lifted off the floor, no foot touches it.
     d.qpos[2] += 0.2

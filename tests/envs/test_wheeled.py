@@ -10,27 +10,38 @@ import numpy as np
 import pytest
 
 from legnav_jax import robots
+from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs import registry, wheeled
 from legnav_jax.robot_model import PARK_DISTANCE
+from legnav_jax.scenes.types import as_rows, cylinder
 from legnav_jax.tasks.pointnav import PointNavConfig
 
 NAV_DT = 0.5
 PARKED = [PARK_DISTANCE, PARK_DISTANCE, PARK_DISTANCE + 0.1, PARK_DISTANCE + 0.1]
 WALL_X = 2.0
 BOXES = jnp.asarray([[WALL_X, -2.0, WALL_X + 0.5, 2.0]] + [PARKED] * 5, jnp.float32)
+"""[6, 4] axis-aligned boxes: a wall across the way at x = 2 m, the rest parked."""
+ROWS = as_rows(BOXES)
+"""[6, 6] the same as obstacle rows, the shape ``init`` is compiled for."""
 
 
 @pytest.fixture(scope="module")
 def drive():
+    """The backend, and its jitted init (of a pose and [6, 6] rows, ROWS by default) and
+    move."""
     backend = wheeled.make("locobot", wheeled.WheeledConfig(nav_dt=NAV_DT))
     params = backend.default_params()
-    init = jax.jit(lambda pose: backend.init(params, jax.random.key(0), BOXES, pose))
+
+    @jax.jit
+    def init(pose, rows=ROWS):
+        return backend.init(params, jax.random.key(0), rows, pose)
+
     move = jax.jit(lambda s, v: backend.move(params, s, v, jax.random.key(1)))
     return backend, init, move
 
 
-def _run(init, move, pose, commands):
-    state = init(jnp.asarray(pose, jnp.float32))
+def _run(init, move, pose, commands, rows=ROWS):
+    state = init(jnp.asarray(pose, jnp.float32), rows)
     motions = []
     for v in commands:
         state, motion = move(state, jnp.asarray(v, jnp.float32))
@@ -93,6 +104,28 @@ def test_a_wall_stops_it_and_is_reported(drive):
     radius = 0.5 * robots.load("locobot").footprint.width
     assert float(motions[-1].pose[0]) == pytest.approx(WALL_X - radius, abs=0.02)
     assert not any(bool(m.fell | m.invalid) for m in motions)
+
+
+def test_a_cylinder_stops_it_and_is_reported(drive):
+    backend, init, move = drive
+    # A pillar of radius 0.15 m ahead: the base's 12-sided prism (a mesh; radius 0.178 m)
+    # meets it as a capsule, which MJX collides with meshes.
+    # 3 s at 0.6 m/s would reach x = 2.2; the pillar's face is at x = 1.85. (Pushed on,
+    # the base slides off the frictionless pillar, turning.)
+    rows = ROWS.at[0].set(cylinder(WALL_X, 0.0, 0.15))
+    _, motions = _run(init, move, [0.5, 0.0, 0.0], [[0.6, 0.0, 0.0]] * 6, rows)
+    collided = [bool(m.collided) for m in motions]
+    assert collided[-1] and not collided[0]
+    radius = 0.5 * robots.load("locobot").footprint.width
+    gap = min(float(np.linalg.norm(np.asarray(m.pose[:2]) - [WALL_X, 0.0])) for m in motions)
+    assert gap > 0.15 + radius - 0.02, "drove into the pillar"
+    assert not any(bool(m.fell | m.invalid) for m in motions)
+    # Within 1.5 m (the window) of the robot, the pillar slot carries the cylinder.
+    params, nominal = backend.default_params(), factors_lib.nominal_factors()
+    model = backend._model(params, nominal, rows, jnp.array([1.0, 0.0]))
+    pillar = backend.robot.pillar_ids[0]
+    np.testing.assert_allclose(model.geom_pos[pillar], [WALL_X, 0.0, 1.25], atol=1e-6)
+    np.testing.assert_allclose(model.geom_size[pillar], [0.15, 1.25, 0.0], atol=1e-6)
 
 
 def test_a_diverged_state_is_flagged_and_restarts_at_its_last_pose(drive):

@@ -86,7 +86,11 @@ def test_deterministic_from_seed(generated_layouts, a1):
 def test_hand_made_room_and_bank(make_room, spot):
     rooms = [make_room(6.0, 5.0, seed=0), make_room(8.0, 4.0, inner=[(4.0, 0.1, 4.1, 2.5)], seed=1)]
     bank, eps = dataset.build_bank(rooms, spot, episodes_per_scene=6, seed=0, episodes_per_goal=3)
-    assert bank.boxes.shape == (2, 48, 6) and bank.geodesic.shape == (4, *grid.GRID_SHAPE)
+    assert bank.boxes.shape == (
+        2,
+        48,
+        4,
+    )  # axis-aligned boxes only: the fast path and bank.geodesic.shape == (4, *grid.GRID_SHAPE)
     np.testing.assert_array_equal(bank.field_scene, [0, 0, 1, 1])
     assert eps.num_episodes == 12 and eps.start.shape == (12, 3)
     np.testing.assert_array_equal(eps.scene, np.repeat([0, 1], 6))

@@ -89,7 +89,8 @@ def test_no_pane_where_it_would_block_the_way_or_no_slot_is_left():
     assert not has_pane[0] and not np.asarray(out.transparent).any()
     np.testing.assert_allclose(eps.start_geodesic, episodes.start_geodesic)
     # Every slot taken: no room for a pane.
-    full = bank.replace(boxes=jnp.where(bank.boxes == jnp.asarray(PAD_BOX), 0.0, bank.boxes))
+    pad = jnp.asarray(PAD_BOX[: bank.boxes.shape[-1]])
+    full = bank.replace(boxes=jnp.where(bank.boxes == pad, 0.0, bank.boxes))
     _, _, has_pane = glass.add_glass_panes(full, episodes, SPOT)
     assert not has_pane[0]
     with pytest.raises(ValueError, match="width must be > 0"):
