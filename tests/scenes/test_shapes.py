@@ -24,6 +24,7 @@ from legnav_jax.scenes.types import (
     as_rows,
     bounds,
     check_rows,
+    compact,
     cylinder,
     turned_box,
 )
@@ -216,3 +217,27 @@ def test_json_shapes_and_version_1_files_load(tmp_path):
     (again,) = io.load_scenes(tmp_path / "v2.npz")
     np.testing.assert_array_equal(again.boxes, lay.boxes)
     assert isinstance(again, Layout)
+
+
+def test_axis_aligned_boxes_give_the_same_answers_on_both_paths():
+    """[N, 4] boxes (the fast path) and the same boxes as [N, 6] rows (the general path)."""
+    rng = np.random.default_rng(5)
+    lo = rng.uniform(0.0, 8.0, (24, 2))
+    boxes = np.concatenate([lo, lo + rng.uniform(0.1, 1.5, (24, 2))], -1).astype(np.float32)
+    rows = as_rows(boxes)
+    poses = jnp.asarray(rng.uniform([0, 0, -3], [9, 9, 3], (64, 3)), jnp.float32)
+    body = Footprint(length=0.8, width=0.4)
+    tan = geometry.column_tangents(33, 70.0)
+    for shape in ("box", "disc"):
+        check = jax.vmap(geometry.FOOTPRINT_SHAPES[shape], (None, 0, None))
+        fast, general = (
+            check(jnp.asarray(boxes), poses, body),
+            check(jnp.asarray(rows), poses, body),
+        )
+        np.testing.assert_array_equal(fast, general)
+        assert 5 < int(fast.sum()) < 59
+    depth = jax.vmap(geometry.wall_depth, (None, 0, None))
+    np.testing.assert_allclose(
+        depth(jnp.asarray(boxes), poses, tan), depth(jnp.asarray(rows), poses, tan), rtol=1e-5
+    )
+    assert compact(rows).shape == (24, 4) and compact(np.stack([rows[0], DISC])).shape == (2, 6)
