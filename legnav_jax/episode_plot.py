@@ -75,6 +75,17 @@ def trace_episodes(
         return acting.trace(env, env_params, act, carry, episodes, key, _record, deterministic)
 
     records, running = jax.device_get(run(env_params, agent.params, jax.random.PRNGKey(seed)))
+    return traces_from(records, running, np.asarray(episodes))
+
+
+def record_step(state: Any) -> dict[str, jax.Array]:
+    """What a trace keeps of each step's env state (for :func:`traces_from`)."""
+    return _record(state)
+
+
+def traces_from(records: Any, running: np.ndarray, episodes: np.ndarray) -> list[EpisodeTrace]:
+    """Each episode's :class:`EpisodeTrace` from ``acting.trace``'s host records of
+    :func:`record_step` ([T + 1, E, ...] leaves) and its running mask ([T + 1, E])."""
     traces = []
     for i, episode in enumerate(np.asarray(episodes)):
         steps = int(running[1:, i].sum())  # records after a step taken while running

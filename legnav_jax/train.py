@@ -469,8 +469,12 @@ def add_network_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--encoder",
         choices=networks.ENCODERS,
-        help="depth CNN (cnn, the default) or the raw flattened observation "
+        help="depth CNN (cnn, the default), a ResNet-style depth encoder (resnet, as the "
+        "authors' ResNet-18; --resnet-blocks per stage) or the raw flattened observation "
         "(flat; needs --core mlp)",
+    )
+    p.add_argument(
+        "--resnet-blocks", type=int, help="residual blocks per stage of --encoder resnet"
     )
     p.add_argument(
         "--separate-value",
@@ -518,6 +522,7 @@ def network_from_args(network: Any, args: argparse.Namespace) -> Any:
             "core_layers": args.core_layers,
             "core": args.core,
             "encoder": args.encoder,
+            "resnet_blocks": getattr(args, "resnet_blocks", None),
             "separate_value": args.separate_value,
             "precision": getattr(args, "precision", None),
         },

@@ -14,10 +14,15 @@ nested loops of small programs (a [3, 3, 8, 8] truncated-normal initialiser: 2.1
 A1 MPC walk, 5 x 20 s: compile 37.7 s -> 27.9 s, run 26.3 s -> 21.9 s). Without fast-math
 the arithmetic is the same up to rounding: initial parameters are bitwise equal, and a
 20 s MJX walk's poses differ by 4e-6 m. An opt level already in ``XLA_FLAGS`` is kept.
+
+MuJoCo renders off screen through EGL (``MUJOCO_GL``, read when mujoco is first imported):
+the videos' tests draw on a machine without a display.
 """
 
 import os
 from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):

@@ -43,6 +43,7 @@ FLOORS = {
     "tracking": 6,
     "episode_plot": 6,
     "eval": 7,
+    "video": 7,
     "rma": 8,
     "render": 8,
     "study": 8,

@@ -49,7 +49,7 @@ from jax import lax
 
 from legnav_jax.agents.policy import PolicyOutput
 
-ENCODERS = ("cnn", "flat")
+ENCODERS = ("cnn", "resnet", "flat")
 CORES = ("lstm", "mlp")
 PRECISIONS = ("float32", "tf32", "bf16")
 """Choices of ``NetworkConfig.precision``."""
@@ -84,8 +84,12 @@ class NetworkConfig:
       core_size: LSTM hidden size (``core="mlp"``: width of each dense layer).
       core_layers: number of stacked LSTM layers (``core="mlp"``: dense layers).
       init_log_std: initial log standard deviation of the Gaussian policy.
-      encoder: ``"cnn"`` (the CNN and embeddings above) or ``"flat"`` (no encoder: the
+      encoder: ``"cnn"`` (the CNN and embeddings above), ``"resnet"`` (a ResNet-style
+        depth encoder, as the authors' ResNet-18: each of the ``cnn_*`` layers becomes a
+        stage of a strided convolution followed by ``resnet_blocks`` residual blocks of
+        two 3x3 convolutions with group normalisation) or ``"flat"`` (no encoder: the
         flattened depth, goal and previous action, concatenated; needs ``core="mlp"``).
+      resnet_blocks: residual blocks per stage of the ``resnet`` encoder.
       core: ``"lstm"`` (recurrent) or ``"mlp"`` (feedforward).
       separate_value: ``core="mlp"`` only: the value head gets a dense stack of its own,
         the same size as the policy's, instead of sharing it (brax's and rsl_rl's layout;
@@ -107,6 +111,7 @@ class NetworkConfig:
     core_layers: int = 1
     init_log_std: float = -0.5
     encoder: str = "cnn"
+    resnet_blocks: int = 1
     core: str = "lstm"
     separate_value: bool = False
     precision: str = "tf32"
@@ -145,6 +150,8 @@ class NetworkConfig:
                 "NetworkConfig cnn_features, cnn_kernels and cnn_strides need the same length, "
                 f"got {self.cnn_features}, {self.cnn_kernels}, {self.cnn_strides}"
             )
+        if self.resnet_blocks < 1:
+            raise ValueError(f"NetworkConfig resnet_blocks must be >= 1, got {self.resnet_blocks}")
         if self.core_size < 1 or self.core_layers < 1:
             raise ValueError(
                 f"NetworkConfig needs core_size >= 1 and core_layers >= 1, got "
@@ -221,6 +228,65 @@ class DepthEncoder(nn.Module):
         return nn.relu(_dense(cfg, cfg.visual_size)(x))
 
 
+def _conv(config: NetworkConfig, features: int, kernel: int, stride: int = 1, **kw) -> nn.Conv:
+    """A square convolution in ``config``'s precision, with float32 parameters."""
+    return nn.Conv(
+        features,
+        (kernel, kernel),
+        strides=(stride, stride),
+        dtype=config.dtype,
+        param_dtype=jnp.float32,
+        precision=config.matmul_precision,
+        **kw,
+    )
+
+
+def _groups(features: int) -> int:
+    """Groups of a GroupNorm over ``features`` channels: 8 channels each where they
+    divide, else one group (layer norm over channels)."""
+    return features // 8 if features % 8 == 0 else 1
+
+
+class ResidualBlock(nn.Module):
+    """x + conv(relu(norm(conv(relu(norm(x)))))), two 3x3 convolutions (pre-activation
+    ResNet); the last convolution starts at zero, so each block starts as the identity."""
+
+    config: NetworkConfig
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        cfg, features = self.config, x.shape[-1]
+        norm = lambda: nn.GroupNorm(_groups(features), dtype=cfg.dtype, param_dtype=jnp.float32)  # noqa: E731
+        y = _conv(cfg, features, 3)(nn.relu(norm()(x)))
+        y = _conv(cfg, features, 3, kernel_init=nn.initializers.zeros)(nn.relu(norm()(y)))
+        return x + y
+
+
+class ResidualDepthEncoder(nn.Module):
+    """[B, H, W] depth in [0, 1] -> [B, visual_size] features: per stage of
+    ``cnn_features`` / ``cnn_kernels`` / ``cnn_strides`` a strided convolution and
+    ``resnet_blocks`` :class:`ResidualBlock` s (in ``config.dtype``)."""
+
+    config: NetworkConfig
+
+    @nn.compact
+    def __call__(self, depth: jax.Array) -> jax.Array:
+        cfg = self.config
+        x = depth[..., None]
+        for features, kernel, stride in zip(
+            cfg.cnn_features, cfg.cnn_kernels, cfg.cnn_strides, strict=True
+        ):
+            x = _conv(cfg, features, kernel, stride)(x)
+            for _ in range(cfg.resnet_blocks):
+                x = ResidualBlock(cfg)(x)
+        x = nn.relu(x).reshape(x.shape[0], -1)
+        return nn.relu(_dense(cfg, cfg.visual_size)(x))
+
+
+DEPTH_ENCODERS = {"cnn": DepthEncoder, "resnet": ResidualDepthEncoder}
+"""The depth encoder of each ``NetworkConfig.encoder`` that has one."""
+
+
 def flatten_observation(obs: Any) -> jax.Array:
     """[..., H W + 6] the depth pixels, goal and previous action of ``obs`` (``depth``
     [..., H, W], ``goal`` and ``prev_action`` [..., 3]), flattened and concatenated: the
@@ -240,7 +306,7 @@ class ObsEncoder(nn.Module):
         cfg = self.config
         if cfg.encoder == "flat":
             return flatten_observation(obs)
-        visual = DepthEncoder(cfg)(obs.depth)
+        visual = DEPTH_ENCODERS[cfg.encoder](cfg)(obs.depth)
         goal = nn.relu(_dense(cfg, cfg.embed_size)(obs.goal))
         prev = nn.relu(_dense(cfg, cfg.embed_size)(obs.prev_action))
         return jnp.concatenate([visual, goal, prev], axis=-1)

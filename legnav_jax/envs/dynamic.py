@@ -94,6 +94,9 @@ class DynamicConfig:
         :class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`).
       timestep_scale: the physics step is ``timestep`` (or the model's) times this; a
         named implementation of :mod:`legnav_jax.envs.physics` sets it.
+      frames_per_move: joint configurations kept from each navigation step, evenly spaced
+        over its controller ticks and ending with its last (a video of the episode,
+        :mod:`legnav_jax.video`); 0 keeps none and costs nothing.
     """
 
     nav_dt: float = 1.0
@@ -115,6 +118,7 @@ class DynamicConfig:
     model_mapping: str | None = None
     self_collisions: bool = True
     timestep_scale: float = 1.0
+    frames_per_move: int = 0
 
     @property
     def physics(self) -> PhysicsConfig:
@@ -149,6 +153,8 @@ class DynamicState:
       start_clearance: [] trunk height over the floor at ``init``, m (the fall reference).
       last_pose: [3] last finite (x, y, yaw).
       command: [3] the rate-limited command the controller tracks now (m/s, m/s, rad/s).
+      frames: [F, nq] qpos at F evenly spaced ticks of the last move (F =
+        ``frames_per_move``, 0 by default; after ``init``, the standing pose).
     """
 
     data: mjx.Data
@@ -158,6 +164,7 @@ class DynamicState:
     start_clearance: jax.Array
     last_pose: jax.Array
     command: jax.Array
+    frames: jax.Array
 
 
 def ramp_command(v_now: jax.Array, v_cmd: jax.Array, max_change: jax.Array) -> jax.Array:
@@ -284,6 +291,7 @@ class DynamicBackend:
             start_clearance=mjx_robot.clearance(self.robot, params.physics, factors, data.qpos),
             last_pose=pose,
             command=jnp.zeros(3, jnp.float32),
+            frames=jnp.tile(data.qpos, (self.config.frames_per_move, 1)),
         )
 
     def pose(self, bstate: DynamicState) -> jax.Array:
@@ -319,10 +327,11 @@ class DynamicBackend:
             )
             height = mjx_robot.clearance(robot, params.physics, factors, data.qpos)
             fell = fell | mjx_robot.fallen(robot, data, height, bstate.start_clearance)
-            return (data, cstate, v_now, collided | touched, fell), None
+            frame = data.qpos if self.config.frames_per_move else None
+            return (data, cstate, v_now, collided | touched, fell), frame
 
         false = jnp.zeros((), bool)
-        (data, cstate, v_now, collided, fell), _ = jax.lax.scan(
+        (data, cstate, v_now, collided, fell), qpos_ticks = jax.lax.scan(
             control_tick,
             (bstate.data, bstate.controller, bstate.command, false, false),
             None,
@@ -338,7 +347,14 @@ class DynamicBackend:
         )
         pose = jnp.where(invalid, bstate.last_pose, mjx_robot.base_pose(data.qpos))
         v_now = jnp.where(invalid, 0.0, v_now)
-        state = bstate.replace(data=data, controller=cstate, last_pose=pose, command=v_now)
+        frames = bstate.frames
+        if self.config.frames_per_move:
+            count = self.config.frames_per_move
+            kept = (jnp.arange(1, count + 1) * self.ticks) // count - 1
+            frames = jnp.where(invalid, jnp.tile(data.qpos, (count, 1)), qpos_ticks[kept])
+        state = bstate.replace(
+            data=data, controller=cstate, last_pose=pose, command=v_now, frames=frames
+        )
         return state, Motion(
             pose=pose, collided=collided & ~invalid, fell=fell & ~invalid, invalid=invalid
         )
@@ -379,6 +395,11 @@ def make(
         raise ValueError(
             f"nav_dt={config.nav_dt} s is not a whole number of controller ticks "
             f"({controller.control_dt} s)"
+        )
+    if not 0 <= config.frames_per_move <= ticks:
+        raise ValueError(
+            f"frames_per_move must be in [0, {ticks}] (the controller ticks of one "
+            f"navigation step), got {config.frames_per_move}"
         )
     return DynamicBackend(
         robot=sim, controller=controller, config=config, substeps=substeps, ticks=ticks

@@ -167,7 +167,8 @@ def test_flat_encoder_feeds_the_raw_observation_to_the_mlp(tiny_network):
 @pytest.mark.parametrize(
     ("fields", "message"),
     [
-        ({"encoder": "resnet"}, "encoder 'resnet' is unknown; use one of cnn, flat"),
+        ({"encoder": "vit"}, "encoder 'vit' is unknown; use one of cnn, resnet, flat"),
+        ({"encoder": "resnet", "resnet_blocks": 0}, "resnet_blocks must be >= 1"),
         ({"core": "gru"}, "core 'gru' is unknown; use one of lstm, mlp"),
         ({"encoder": "flat", "core": "lstm"}, "needs core='mlp'"),
     ],
@@ -175,6 +176,47 @@ def test_flat_encoder_feeds_the_raw_observation_to_the_mlp(tiny_network):
 def test_unknown_or_unsupported_architectures_are_refused(fields, message):
     with pytest.raises(ValueError, match=message):
         networks.NetworkConfig(**fields)
+
+
+def test_resnet_encoder_stages_start_as_identity_blocks(tiny_network):
+    """Each stage is a strided convolution and residual blocks whose last convolution
+    starts at zero: at initialisation the residual encoder equals its plain convolutions;
+    once a block's weights move, so does the output."""
+    network = dataclasses.replace(tiny_network.config, encoder="resnet", resnet_blocks=2)
+    model, params = _model_and_params(network)
+    encoder = params["params"]["encoder"]["ResidualDepthEncoder_0"]
+    stages = len(network.cnn_features)
+    assert sum(k.startswith("ResidualBlock_") for k in encoder) == 2 * stages
+    assert sum(k.startswith("Conv_") for k in encoder) == stages
+    block = encoder["ResidualBlock_0"]
+    assert not np.any(block["Conv_1"]["kernel"]) and np.any(block["Conv_0"]["kernel"])
+    obs = jax.tree_util.tree_map(lambda x: x[0], _obs(jax.random.PRNGKey(10), 1, 2))
+    features = model.apply(params, obs, method=networks.ActorCritic.encode)
+    assert features.shape == (2, network.visual_size + 2 * network.embed_size)
+
+    def plain(depth):  # the stages' strided convolutions alone
+        x = depth[..., None]
+        for k in range(stages):
+            conv = encoder[f"Conv_{k}"]
+            stride = network.cnn_strides[k]
+            x = (
+                jax.lax.conv_general_dilated(
+                    x,
+                    conv["kernel"],
+                    (stride, stride),
+                    "SAME",
+                    dimension_numbers=("NHWC", "HWIO", "NHWC"),
+                )
+                + conv["bias"]
+            )
+        dense = encoder["Dense_0"]
+        return jax.nn.relu(jax.nn.relu(x).reshape(2, -1) @ dense["kernel"] + dense["bias"])
+
+    np.testing.assert_allclose(features[:, : network.visual_size], plain(obs.depth), atol=1e-5)
+    moved = jax.tree_util.tree_map(lambda x: x, params)
+    conv = moved["params"]["encoder"]["ResidualDepthEncoder_0"]["ResidualBlock_0"]["Conv_1"]
+    conv["kernel"] = conv["kernel"] + 0.1
+    assert not np.allclose(model.apply(moved, obs, method=networks.ActorCritic.encode), features)
 
 
 def test_separate_value_stack_leaves_the_policy_alone(tiny_network):
