@@ -277,7 +277,7 @@ class DynamicBackend:
         self, params: DynamicParams, factors: Factors, boxes: jax.Array, pose: jax.Array
     ) -> DynamicState:
         """:meth:`init` with the given environment factors (benchmarks fix them)."""
-        mjx_robot.check_boxes(boxes)
+        mjx_robot.check_boxes(boxes, self.config.pillar_slots)
         boxes = as_rows(jnp.asarray(boxes))
         pose = jnp.asarray(pose, jnp.float32)
         model = self._model(params, factors, boxes, pose[:2])
@@ -411,7 +411,9 @@ TERRAIN_CELLS = 128
 none: 128 x 128 over the 12 m square, about 9 cm per cell."""
 
 
-def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, DynamicParams]:
+def make_backend(
+    robot: Robot, options: MotionOptions, cylinders: bool = True
+) -> tuple[DynamicBackend, DynamicParams]:
     """The MJX backend of ``robot`` and its params (registry factory).
 
     Reads ``options.controller`` (a registered low-level controller),
@@ -420,6 +422,7 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, 
     ``options.measured_model`` / ``model_mapping`` (a user's MJCF instead of the
     project's model) and ``options.randomization`` (a named factor randomisation; one
     with rough ground gives the floor a height field of :data:`TERRAIN_CELLS` cells).
+    Without ``cylinders`` in the scenes the model has no pillar slots.
     """
     randomization = factors_lib.get_randomization(options.randomization)
     config = DynamicConfig(
@@ -427,6 +430,7 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[DynamicBackend, 
         model_file=options.measured_model or None,
         model_mapping=options.model_mapping or None,
         self_collisions=options.self_collisions,
+        pillar_slots=robot_model.PILLAR_SLOTS if cylinders else 0,
     )
     variant = physics_variants.get(options.physics)
     config = dataclasses.replace(

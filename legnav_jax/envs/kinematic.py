@@ -192,7 +192,9 @@ class KinematicBackend:
         return bstate.replace(pose=pose, actuation=actuation), motion
 
 
-def make_backend(robot: Robot, options: MotionOptions) -> tuple[KinematicBackend, None]:
+def make_backend(
+    robot: Robot, options: MotionOptions, cylinders: bool = True
+) -> tuple[KinematicBackend, None]:
     """The kinematic backend of ``robot`` (registry factory; it has no params pytree).
 
     Reads ``options.noise``, ``control_dt``, ``collision_response``,

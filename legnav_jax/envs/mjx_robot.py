@@ -43,7 +43,7 @@ from legnav_jax.control import kinematics
 from legnav_jax.control.base import JointCommand
 from legnav_jax.envs.factors import Factors, Randomization
 from legnav_jax.robot_model import external
-from legnav_jax.scenes.types import BOX_COLUMNS
+from legnav_jax.scenes.types import BOX_COLUMNS, KIND_CYLINDER
 
 
 @dataclasses.dataclass(frozen=True)
@@ -444,15 +444,26 @@ def torque(robot: MjxRobot, factors: Factors, desired: jax.Array) -> jax.Array:
     return jnp.clip(factors.motor_strength * desired, lo, hi)
 
 
-def check_boxes(boxes: jax.Array) -> None:
+def check_boxes(boxes: jax.Array, pillar_slots: int | None = None) -> None:
     """Raises ValueError unless ``boxes`` is [N, 6] obstacle rows (x_min, y_min, x_max,
     y_max, yaw, kind; :mod:`legnav_jax.scenes.types`) or [N, 4] axis-aligned boxes, the
-    scene a backend's ``init`` places."""
+    scene a backend's ``init`` places; or when concrete rows (not traced) hold a cylinder
+    and the model has no pillar slots (``pillar_slots`` 0) to carry it."""
     if boxes.ndim != 2 or boxes.shape[-1] not in (4, BOX_COLUMNS):
         raise ValueError(
             "boxes must be [N, 6] rows (x_min, y_min, x_max, y_max, yaw, kind) or [N, 4] "
             f"axis-aligned boxes (x_min, y_min, x_max, y_max), got {boxes.shape}"
         )
+    if (
+        pillar_slots == 0
+        and boxes.shape[-1] == BOX_COLUMNS
+        and not isinstance(boxes, jax.core.Tracer)
+    ):
+        if bool(jnp.any(jnp.asarray(boxes)[:, 5] == KIND_CYLINDER)):
+            raise ValueError(
+                "the scene holds cylinders but the model has no pillar slots to simulate "
+                "them; build the backend with pillar_slots > 0"
+            )
 
 
 def hold_command(

@@ -1,6 +1,7 @@
 """Motion backends by name: ``make_backend(name, robot, options) -> (backend, params)``.
 
-A backend module provides ``make_backend(robot: Robot, options: MotionOptions) ->
+A backend module provides ``make_backend(robot: Robot, options: MotionOptions, cylinders)
+->
 (backend, params)``. Registering one is one line in :data:`FACTORIES`; modules are
 imported only when asked for, so the MJX backend's dependencies load only when used.
 """
@@ -26,8 +27,12 @@ def names() -> tuple[str, ...]:
     return tuple(sorted(FACTORIES))
 
 
-def make_backend(name: str, robot: Robot, options: MotionOptions) -> tuple[MotionBackend, Any]:
-    """The backend ``name`` of ``robot`` and its params pytree.
+def make_backend(
+    name: str, robot: Robot, options: MotionOptions, cylinders: bool = True
+) -> tuple[MotionBackend, Any]:
+    """The backend ``name`` of ``robot`` and its params pytree; ``cylinders``: whether the
+    scenes it will walk in hold cylinders (False lets a physics backend leave out the
+    pillar slots that carry them, about 5-10% of its compile and run time).
 
     Raises:
       ValueError: the backend is not registered (the message lists the known ones), or
@@ -39,4 +44,4 @@ def make_backend(name: str, robot: Robot, options: MotionOptions) -> tuple[Motio
             "Register one in legnav_jax.envs.registry.FACTORIES."
         )
     module, factory = FACTORIES[name].split(":")
-    return getattr(importlib.import_module(module), factory)(robot, options)
+    return getattr(importlib.import_module(module), factory)(robot, options, cylinders)

@@ -339,7 +339,7 @@ class WheeledBackend:
         self, params: PhysicsParams, factors: Factors, boxes: jax.Array, pose: jax.Array
     ) -> WheeledState:
         """:meth:`init` with the given environment factors."""
-        mjx_robot.check_boxes(boxes)
+        mjx_robot.check_boxes(boxes, self.config.pillar_slots)
         boxes = as_rows(jnp.asarray(boxes))
         pose = jnp.asarray(pose, jnp.float32)
         model = self._model(params, factors, boxes, pose[:2])
@@ -452,12 +452,15 @@ def make(robot: str, config: WheeledConfig | None = None) -> WheeledBackend:
     return WheeledBackend(robot=sim, config=config, substeps=substeps, ticks=ticks)
 
 
-def make_backend(robot: Robot, options: MotionOptions) -> tuple[WheeledBackend, PhysicsParams]:
+def make_backend(
+    robot: Robot, options: MotionOptions, cylinders: bool = True
+) -> tuple[WheeledBackend, PhysicsParams]:
     """The wheeled backend of ``robot`` and its params (registry factory).
 
     Reads ``options.control_dt`` and ``options.randomization`` (rough ground gives the
     floor a height field of :data:`.dynamic.TERRAIN_CELLS` cells). The wheels have their
-    own PD, so ``options.controller`` (a legged robot's controller) is not read.
+    own PD, so ``options.controller`` (a legged robot's controller) is not read. Without
+    ``cylinders`` in the scenes the model has no pillar slots.
 
     Raises:
       ValueError: a measured model (only legged robots can be mapped from a user's MJCF).
@@ -469,7 +472,9 @@ def make_backend(robot: Robot, options: MotionOptions) -> tuple[WheeledBackend, 
             "legged MJCF"
         )
     ranges = factors_lib.get_randomization(options.randomization)
-    config = WheeledConfig(nav_dt=options.control_dt)
+    config = WheeledConfig(
+        nav_dt=options.control_dt, pillar_slots=robot_model.PILLAR_SLOTS if cylinders else 0
+    )
     if ranges.rough:
         config = dataclasses.replace(
             config,

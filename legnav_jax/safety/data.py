@@ -471,6 +471,7 @@ def make(config: CollectConfig = CollectConfig(), controller: Any = None) -> Col
     size = config.terrain_size(speed)
     physics = PhysicsConfig(
         walls=True,
+        pillar_slots=0,  # its obstacles are boxes
         timestep=physics_dt,
         terrain_cells=math.ceil(size / config.terrain_resolution) + 1,
         terrain_size=size,

@@ -399,7 +399,10 @@ def make_env(config: PointNavConfig, scenes=None, episodes=None):
     )
     randomization = factors_lib.get_randomization(config.randomization)
     dyn = dynamic.DynamicConfig(
-        nav_dt=data.SAMPLE_DT, timestep=physics_dt, self_collisions=config.self_collisions
+        nav_dt=data.SAMPLE_DT,
+        timestep=physics_dt,
+        self_collisions=config.self_collisions,
+        pillar_slots=env.backend.config.pillar_slots,  # as PointNav chose for its scenes
     )
     if randomization.rough:
         dyn = dataclasses.replace(

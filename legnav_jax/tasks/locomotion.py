@@ -514,6 +514,7 @@ def make_env(config: LocomotionConfig = LocomotionConfig()) -> tuple[Locomotion,
     cells = math.ceil(size / config.terrain_resolution) + 1 if randomization.rough else 0
     physics = PhysicsConfig(
         walls=False,
+        pillar_slots=0,
         timestep=config.physics_dt,
         terrain_cells=cells,
         terrain_size=size,

@@ -21,7 +21,7 @@ from legnav_jax.envs.types import MotionBackend, State
 from legnav_jax.robots import Robot
 from legnav_jax.scenes import geodesic
 from legnav_jax.scenes.geometry import render_depth
-from legnav_jax.scenes.types import UNREACHABLE, EpisodeSet, SceneBank
+from legnav_jax.scenes.types import KIND_CYLINDER, UNREACHABLE, EpisodeSet, SceneBank
 
 
 @dataclasses.dataclass(frozen=True)
@@ -460,9 +460,17 @@ def make_env(
         from legnav_jax.scenes import glass
 
         scenes, episodes, _ = glass.add_glass_panes(scenes, episodes, robot)
-    backend, backend_params = backend_registry.make_backend(config.sim, robot, config)
+    backend, backend_params = backend_registry.make_backend(
+        config.sim, robot, config, cylinders=has_cylinders(scenes)
+    )
     env = PointNav(robot=robot, backend=backend, config=config)
     return env, NavParams(scenes=scenes, episodes=episodes, backend=backend_params)
+
+
+def has_cylinders(scenes: SceneBank) -> bool:
+    """Whether any obstacle of ``scenes`` is a cylinder (a [.., 4] bank holds boxes only)."""
+    boxes = scenes.boxes
+    return boxes.shape[-1] != 4 and bool(jnp.any(boxes[..., 5] == KIND_CYLINDER))
 
 
 def make_for_run(
