@@ -91,11 +91,17 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 
 def write_videos(
-    s: eval_lib.Setup, episodes: np.ndarray, fps: int, out: Path, deterministic: bool = False
+    s: eval_lib.Setup,
+    episodes: np.ndarray,
+    fps: int,
+    out: Path,
+    deterministic: bool = False,
+    size: tuple[int, int] = (480, 360),
 ) -> tuple[list[episode_plot.EpisodeTrace], list[np.ndarray], list[Path]]:
     """Runs the episodes of the MJX setup ``s`` once (:func:`legnav_jax.video.
     record_episodes`) and writes each as ``out/episode_<k>.gif`` at ``fps`` frames per
-    second of motion; returns their traces, their [T, nq] frames and the GIFs' paths."""
+    second of motion, ``size`` (width, height) pixels; returns their traces, their [T, nq]
+    frames and the GIFs' paths."""
     from legnav_jax import video
 
     env = video.with_frames(s.env, fps)
@@ -106,7 +112,7 @@ def write_videos(
     paths = []
     for episode, q in zip(episodes, qpos, strict=True):
         boxes = np.asarray(s.env_params.scenes.boxes[scenes[episode]])
-        frames = video.render_qpos(video.scene_model(s.config.robot, boxes), q)
+        frames = video.render_qpos(video.scene_model(s.config.robot, boxes), q, *size)
         paths.append(video.write_gif(frames, out / f"episode_{episode}.gif", fps))
     return traces, qpos, paths
 

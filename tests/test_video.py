@@ -60,17 +60,19 @@ def test_a_video_needs_the_mjx_backend(tmp_path):
 
 @pytest.mark.slow
 def test_render_writes_a_video_of_the_walk_that_eval_runs(tmp_path):
-    """One compiled run gives the episode's trace and its frames: 5 per second of motion,
+    """One compiled run gives the episode's trace and its frames: 2 per second of motion,
     the last of each step at that step's pose; the GIF holds every frame."""
     argv = ["--planner", "oracle", "--robot", "spot", "--sim", "dynamic", "--num-scenes", "1"]
     setup = eval_lib.setup(eval_lib._parser().parse_args([*argv, "--seeds", "1"]))
-    (trace,), (qpos,), (path,) = render.write_videos(setup, np.array([0]), 5, tmp_path)
+    (trace,), (qpos,), (path,) = render.write_videos(
+        setup, np.array([0]), 2, tmp_path, size=(64, 48)
+    )
     steps = len(trace.poses) - 1
-    assert qpos.shape == (1 + 5 * steps, setup.env.backend.mj_model.nq) and steps > 3
-    np.testing.assert_allclose(qpos[5::5, :2], trace.poses[1:, :2], atol=1e-4)
+    assert qpos.shape == (1 + 2 * steps, setup.env.backend.mj_model.nq) and steps > 3
+    np.testing.assert_allclose(qpos[2::2, :2], trace.poses[1:, :2], atol=1e-4)
     np.testing.assert_allclose(qpos[0, :2], trace.poses[0, :2], atol=1e-4)
     assert np.linalg.norm(qpos[-1, :2] - qpos[0, :2]) > 0.5  # it walked
     with Image.open(path) as gif:
-        assert gif.n_frames == qpos.shape[0] and gif.size == (480, 360)
+        assert gif.n_frames == qpos.shape[0] and gif.size == (64, 48)
     with pytest.raises(ValueError, match="frames per second must be in"):
         video.with_frames(setup.env, 1000)

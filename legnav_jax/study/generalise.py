@@ -180,7 +180,10 @@ def run_study(
         return report
 
     try:
-        for family in options.families:
+        # The oracle where a policy is evaluated: every family held out, and every family
+        # when a baseline runs (it is evaluated on each).
+        judged = options.families if options.baselines else options.held_out
+        for family in judged:
             evaluate(f"oracle__{family}", oracle_flags(family, options))
         for seed in seeds:
             for train_set in options.training_sets():
