@@ -43,7 +43,8 @@ class EpisodeTrace:
     metrics: dict[str, float]
 
 
-def _record(state: Any) -> dict[str, jax.Array]:
+def record_step(state: Any) -> dict[str, jax.Array]:
+    """What a trace keeps of each step's env state (for :func:`traces_from`)."""
     m = state.metrics
     return {
         "pose": state.obs.privileged.pose,
@@ -56,6 +57,30 @@ def _record(state: Any) -> dict[str, jax.Array]:
     }
 
 
+def run_trace(
+    env: Any,
+    env_params: Any,
+    agent: Agent,
+    episodes: np.ndarray,
+    record: Any,
+    seed: int = 0,
+    deterministic: bool = False,
+) -> tuple[Any, np.ndarray]:
+    """Runs ``episodes`` with ``agent`` as ``eval`` runs them with ``PRNGKey(seed)``
+    (:func:`legnav_jax.agents.acting.trace`, one compiled program) and returns on the host
+    ``record(state)`` of every step ([T + 1, E, ...] leaves) and the running mask
+    ([T + 1, E])."""
+    episodes = jnp.asarray(episodes, jnp.int32)
+
+    @jax.jit
+    def run(env_params, agent_params, key):
+        act = agent.make_policy(env_params, agent_params)
+        carry = agent.initial_carry(episodes.shape[0])
+        return acting.trace(env, env_params, act, carry, episodes, key, record, deterministic)
+
+    return jax.device_get(run(env_params, agent.params, jax.random.PRNGKey(seed)))
+
+
 def trace_episodes(
     env: Any,
     env_params: Any,
@@ -66,21 +91,8 @@ def trace_episodes(
 ) -> list[EpisodeTrace]:
     """Runs ``episodes`` of a PointNav env with ``agent`` (what ``eval`` runs with
     ``PRNGKey(seed)``) and returns each one's trace."""
-    episodes = jnp.asarray(episodes, jnp.int32)
-
-    @jax.jit
-    def run(env_params, agent_params, key):
-        act = agent.make_policy(env_params, agent_params)
-        carry = agent.initial_carry(episodes.shape[0])
-        return acting.trace(env, env_params, act, carry, episodes, key, _record, deterministic)
-
-    records, running = jax.device_get(run(env_params, agent.params, jax.random.PRNGKey(seed)))
+    records, running = run_trace(env, env_params, agent, episodes, record_step, seed, deterministic)
     return traces_from(records, running, np.asarray(episodes))
-
-
-def record_step(state: Any) -> dict[str, jax.Array]:
-    """What a trace keeps of each step's env state (for :func:`traces_from`)."""
-    return _record(state)
 
 
 def traces_from(records: Any, running: np.ndarray, episodes: np.ndarray) -> list[EpisodeTrace]:

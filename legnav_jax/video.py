@@ -19,13 +19,10 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 
 from legnav_jax import episode_plot, robot_model
-from legnav_jax.agents import acting
 from legnav_jax.agents.policy import Agent
 from legnav_jax.envs.dynamic import DynamicBackend
 from legnav_jax.scenes.types import KIND_CYLINDER, WALL_HEIGHT, as_rows, is_padding
@@ -71,19 +68,12 @@ def record_episodes(
     (``seed``: its PRNG seed), in one compiled program: each episode's trace (what
     :func:`legnav_jax.episode_plot.trace_episodes` returns) and its qpos over time,
     [1 + K * F, nq] (the start, then F frames of each of its K steps)."""
-    episodes = jnp.asarray(episodes, jnp.int32)
 
     def record(state):
         return episode_plot.record_step(state), state.sim.backend.frames
 
-    @jax.jit
-    def run(env_params, agent_params, key):
-        act = agent.make_policy(env_params, agent_params)
-        carry = agent.initial_carry(episodes.shape[0])
-        return acting.trace(env, env_params, act, carry, episodes, key, record, deterministic)
-
-    (steps, frames), running = jax.device_get(
-        run(env_params, agent.params, jax.random.PRNGKey(seed))
+    (steps, frames), running = episode_plot.run_trace(
+        env, env_params, agent, episodes, record, seed, deterministic
     )
     traces = episode_plot.traces_from(steps, running, np.asarray(episodes))
     qpos = []

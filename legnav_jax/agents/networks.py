@@ -203,6 +203,19 @@ def _dense(config: NetworkConfig, features: int, **kwargs: Any) -> nn.Dense:
     )
 
 
+def _conv(config: NetworkConfig, features: int, kernel: int, stride: int = 1, **kw) -> nn.Conv:
+    """A square convolution in ``config``'s precision, with float32 parameters."""
+    return nn.Conv(
+        features,
+        (kernel, kernel),
+        strides=(stride, stride),
+        dtype=config.dtype,
+        param_dtype=jnp.float32,
+        precision=config.matmul_precision,
+        **kw,
+    )
+
+
 class DepthEncoder(nn.Module):
     """[B, H, W] depth in [0, 1] -> [B, visual_size] features (in ``config.dtype``)."""
 
@@ -215,30 +228,9 @@ class DepthEncoder(nn.Module):
         for features, kernel, stride in zip(
             cfg.cnn_features, cfg.cnn_kernels, cfg.cnn_strides, strict=True
         ):
-            conv = nn.Conv(
-                features,
-                (kernel, kernel),
-                strides=(stride, stride),
-                dtype=cfg.dtype,
-                param_dtype=jnp.float32,
-                precision=cfg.matmul_precision,
-            )
-            x = nn.relu(conv(x))
+            x = nn.relu(_conv(cfg, features, kernel, stride)(x))
         x = x.reshape(x.shape[0], -1)
         return nn.relu(_dense(cfg, cfg.visual_size)(x))
-
-
-def _conv(config: NetworkConfig, features: int, kernel: int, stride: int = 1, **kw) -> nn.Conv:
-    """A square convolution in ``config``'s precision, with float32 parameters."""
-    return nn.Conv(
-        features,
-        (kernel, kernel),
-        strides=(stride, stride),
-        dtype=config.dtype,
-        param_dtype=jnp.float32,
-        precision=config.matmul_precision,
-        **kw,
-    )
 
 
 def _groups(features: int) -> int:

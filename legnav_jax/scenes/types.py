@@ -93,10 +93,11 @@ def check_rows(rows: np.ndarray) -> np.ndarray:
     kinds = rows[:, 5]
     if not np.all(np.isin(kinds, list(KINDS.values()))):
         raise ValueError(f"obstacle kinds must be {KINDS}, got {sorted(set(kinds.tolist()))}")
-    cyl = kinds == KIND_CYLINDER
     side = rows[:, 2:4] - rows[:, 0:2]
-    if np.any(cyl & ~np.isclose(side[:, 0], side[:, 1], rtol=1e-4, atol=1e-5)):
-        bad = int(np.flatnonzero(cyl & ~np.isclose(side[:, 0], side[:, 1], rtol=1e-4))[0])
+    close = np.isclose(side[:, 0], side[:, 1], rtol=1e-4, atol=1e-5)
+    unequal = (kinds == KIND_CYLINDER) & ~close
+    if np.any(unequal):
+        bad = int(np.flatnonzero(unequal)[0])
         raise ValueError(
             f"cylinder {bad} is not inscribed in a square ({side[bad]} m); give equal sides"
         )

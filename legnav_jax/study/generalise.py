@@ -85,14 +85,15 @@ class FamilyStudyOptions:
     def eval_targets(self, train_set: str) -> dict[str, str]:
         """Evaluation name -> its ``--scenes`` value for one training set."""
         sets = self.training_sets()
-        own = "families:" + ",".join(sets[train_set])
+        own = scenes_value(sets[train_set])
         if train_set.startswith("without_"):
             held = train_set.removeprefix("without_")
-            return {held: f"families:{held}", "indist": own}
-        return {f: f"families:{f}" for f in self.families}
+            return {held: scenes_value([held]), "indist": own}
+        return {f: scenes_value([f]) for f in self.families}
 
 
 def scenes_value(names: Sequence[str]) -> str:
+    """The ``--scenes`` value of the layout families ``names`` (``families:a,b``)."""
     return dataset.FAMILY_PREFIX + ",".join(names)
 
 
@@ -139,7 +140,7 @@ def oracle_flags(family: str, options: FamilyStudyOptions) -> list[str]:
         "oracle",
         "--robot",
         options.robot,
-        *_eval_tail(f"families:{family}", options),
+        *_eval_tail(scenes_value([family]), options),
     ]
 
 
