@@ -1,7 +1,10 @@
 """Scene loading: a split's load cold and warm, per geodesic field, and the device lookup.
 
-``python -m legnav_jax.bench scenes [--split val --robot spot --num-scenes N]`` writes
-``experiments/results/bench_scenes_<split>_<robot>_<device>.json``.
+``python -m legnav_jax.bench scenes [--split val --robot spot --num-scenes N]
+[--scenes families:rooms,maze --workers W --tag T]`` writes
+``experiments/results/bench_scenes_<split>_<robot>[_<tag>]_<device>.json``: thousands of
+generated training scenes are host work (layouts, episodes, Dijkstra fields) spread over
+``--workers`` CPU processes (default: one per core), then one bank on the device.
 """
 
 from __future__ import annotations
@@ -16,13 +19,18 @@ import numpy as np
 
 from legnav_jax import robots
 from legnav_jax.bench.common import time_compiled, write_result
-from legnav_jax.scenes import dataset, geodesic, grid, io
+from legnav_jax.scenes import dataset, geodesic, grid, io, workers
 
 
 def run(args: argparse.Namespace) -> None:
     """Times a split's load cold and warm, per field, and the device lookup."""
     robot = robots.load(args.robot)
-    kwargs = dict(num_scenes=args.num_scenes, episodes_per_scene=args.episodes_per_scene)
+    kwargs = dict(
+        scenes=args.scenes,
+        num_scenes=args.num_scenes,
+        episodes_per_scene=args.episodes_per_scene,
+        workers=args.workers,
+    )
     previous = os.environ.get("LEGNAV_CACHE")
     with tempfile.TemporaryDirectory() as cache:
         os.environ["LEGNAV_CACHE"] = cache
@@ -55,6 +63,9 @@ def run(args: argparse.Namespace) -> None:
     payload = {
         "split": args.split,
         "robot": args.robot,
+        "scenes": args.scenes or "shipped",
+        "workers": args.workers or workers.default_workers(bank.num_scenes),
+        "cores": workers.available_cores(),
         "num_scenes": bank.num_scenes,
         "num_fields": bank.num_fields,
         "num_episodes": episodes.num_episodes,
@@ -67,7 +78,8 @@ def run(args: argparse.Namespace) -> None:
         "lookups_per_s": args.lookup_batch / run_s,
     }
     print(payload)
-    print(f"wrote {write_result(f'scenes_{args.split}_{args.robot}', payload)}")
+    name = f"scenes_{args.split}_{args.robot}" + (f"_{args.tag}" if args.tag else "")
+    print(f"wrote {write_result(name, payload)}")
 
 
 def main(argv: list[str]) -> None:
@@ -75,6 +87,9 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--split", default="val", choices=list(dataset.SPLITS))
     parser.add_argument("--robot", default="spot")
     parser.add_argument("--num-scenes", type=int, default=None)
+    parser.add_argument("--scenes", default=None, help="e.g. families:rooms,maze or a path")
+    parser.add_argument("--workers", type=int, default=None, help="CPU processes (default: auto)")
+    parser.add_argument("--tag", default="", help="suffix of the result's name")
     parser.add_argument("--episodes-per-scene", type=int, default=None)
     parser.add_argument("--fields-per-timing", type=int, default=10)
     parser.add_argument("--lookup-batch", type=int, default=4096)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import math
 import zlib
 from collections.abc import Sequence
@@ -31,6 +32,7 @@ import numpy as np
 
 from legnav_jax.robots import Robot
 from legnav_jax.scenes import families, grid, io, layout
+from legnav_jax.scenes import workers as workers_lib
 from legnav_jax.scenes.episodes import EpisodeConfig, sample_episodes
 from legnav_jax.scenes.layout import MAX_BOXES, Layout
 from legnav_jax.scenes.types import UNREACHABLE, EpisodeSet, SceneBank, compact
@@ -81,6 +83,18 @@ def _spec(split: str) -> SplitSpec:
     return SPLITS[split]
 
 
+def _sample_scene(
+    job: tuple[Layout, tuple[int, ...]],
+    robot: Robot,
+    num_goals: int,
+    episodes_per_goal: int,
+    config: EpisodeConfig,
+):
+    """Episodes of one (layout, seed) job (a worker's unit of :func:`build_bank`)."""
+    lay, scene_seed = job
+    return sample_episodes(lay, robot, num_goals, episodes_per_goal, scene_seed, config)
+
+
 def build_bank(
     layouts: Sequence[Layout],
     robot: Robot,
@@ -89,8 +103,14 @@ def build_bank(
     *,
     episodes_per_goal: int = 1,
     config: EpisodeConfig = DEFAULT_EPISODES,
+    workers: int | None = None,
 ) -> tuple[SceneBank, EpisodeSet]:
     """Samples episodes for ``robot`` in ``layouts`` and stacks everything for the device.
+
+    Scenes are sampled on ``workers`` CPU processes
+    (:func:`legnav_jax.scenes.workers.map_scenes`; None: one per core for large sets);
+    each scene's episodes depend only on its own seed, so the bank is the same for any
+    worker count.
 
     Args:
       layouts: the scenes (generated, loaded or hand-made).
@@ -99,6 +119,7 @@ def build_bank(
       seed: episode seed; scene ``k`` uses ``(seed, robot, layouts[k].seed, k)``.
       episodes_per_goal: starts sharing one goal (and one geodesic field).
       config: episode filters.
+      workers: worker processes (None: :func:`~legnav_jax.scenes.workers.default_workers`).
 
     Returns:
       (bank, episodes): ``bank.boxes`` is [S, MAX_BOXES, 4] when every obstacle is an
@@ -119,12 +140,18 @@ def build_bank(
         )
     num_goals = math.ceil(episodes_per_scene / episodes_per_goal)
     robot_id = zlib.crc32(robot.name.encode())
+    sample = functools.partial(
+        _sample_scene,
+        robot=robot,
+        num_goals=num_goals,
+        episodes_per_goal=episodes_per_goal,
+        config=config,
+    )
+    jobs = [(lay, (seed, robot_id, lay.seed, k)) for k, lay in enumerate(layouts)]
+    sampled = workers_lib.map_scenes(sample, jobs, workers)
     fields, field_scene, scene, field, start, goal, start_geo = [], [], [], [], [], [], []
     offset = 0
-    for k, lay in enumerate(layouts):
-        eps = sample_episodes(
-            lay, robot, num_goals, episodes_per_goal, (seed, robot_id, lay.seed, k), config
-        )
+    for k, eps in enumerate(sampled):
         keep = slice(0, episodes_per_scene)
         fields.append(eps.fields)
         field_scene.append(np.full(num_goals, k, np.int32))
@@ -205,6 +232,7 @@ def load_split(
     num_scenes: int | None = None,
     episodes_per_scene: int | None = None,
     seed: int = 0,
+    workers: int | None = None,
 ) -> tuple[SceneBank, EpisodeSet]:
     """Loads a shipped split, or a user's scenes, with episodes for ``robot``.
 
@@ -219,6 +247,8 @@ def load_split(
       num_scenes: use only the first scenes (tiny CPU runs); all when None.
       episodes_per_scene: override the split's default (val/test 10, train 100).
       seed: episode seed.
+      workers: CPU processes that generate layouts and sample episodes (None:
+        :func:`~legnav_jax.scenes.workers.default_workers`); results do not depend on it.
 
     Returns:
       (bank, episodes) as :func:`build_bank`.
@@ -232,7 +262,7 @@ def load_split(
     spec = _spec(split)
     named = family_names(scenes)
     if named:
-        layouts = family_split(named, split, num_scenes)
+        layouts = family_split(named, split, num_scenes, workers)
     elif scenes:
         from legnav_jax.scenes import user_maps
 
@@ -249,7 +279,12 @@ def load_split(
     eps = spec.episodes_per_scene if episodes_per_scene is None else episodes_per_scene
     try:
         return build_bank(
-            layouts, robot, eps, seed, episodes_per_goal=min(spec.episodes_per_goal, eps)
+            layouts,
+            robot,
+            eps,
+            seed,
+            episodes_per_goal=min(spec.episodes_per_goal, eps),
+            workers=workers,
         )
     except (ValueError, RuntimeError) as err:
         if not scenes or named:
@@ -286,15 +321,18 @@ def family_names(scenes: str | Path | None) -> list[str] | None:
     return names
 
 
-def family_split(names: Sequence[str], split: str, num_scenes: int | None = None) -> list[Layout]:
+def family_split(
+    names: Sequence[str], split: str, num_scenes: int | None = None, workers: int | None = None
+) -> list[Layout]:
     """``num_scenes`` (default: the split's) layouts of ``split`` from the families
-    ``names``, round-robin (:func:`legnav_jax.scenes.families.mixture_split`)."""
+    ``names``, round-robin (:func:`legnav_jax.scenes.families.mixture_split`), generated
+    on ``workers`` CPU processes."""
     from legnav_jax.scenes import families
 
     count = _spec(split).num_scenes if num_scenes is None else num_scenes
     if count < 1:
         raise ValueError(f"num_scenes must be >= 1, got {count}")
-    return families.mixture_split(names, split, count)
+    return families.mixture_split(names, split, count, workers)
 
 
 def generate_split(split: str, num_scenes: int | None = None) -> list[Layout]:

@@ -43,6 +43,7 @@ of that split.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -51,6 +52,7 @@ import numpy as np
 from scipy import ndimage
 
 from legnav_jax.scenes import grid, layout
+from legnav_jax.scenes import workers as workers_lib
 from legnav_jax.scenes.layout import MAX_BOXES, Layout, LayoutConfig
 from legnav_jax.scenes.types import KIND_CYLINDER, as_rows, bounds, cylinder, turned_box
 
@@ -872,8 +874,16 @@ def mixture(seed: int, families: Sequence[str]) -> Layout:
     return generate(name, FAMILIES[name].seed_offset + int(seed) - k + k // len(families))
 
 
-def mixture_split(families: Sequence[str], split: str, num_scenes: int) -> list[Layout]:
-    """The first ``num_scenes`` layouts of ``split`` of the mixture of ``families``."""
+def mixture_split(
+    families: Sequence[str], split: str, num_scenes: int, workers: int | None = None
+) -> list[Layout]:
+    """The first ``num_scenes`` layouts of ``split`` of the mixture of ``families``,
+    generated on ``workers`` CPU processes (:func:`legnav_jax.scenes.workers.map_scenes`;
+    the same layouts for any count)."""
     if split not in SPLIT_FIRST_SEEDS:
         raise ValueError(f"unknown split {split!r}; known splits: {', '.join(SPLIT_FIRST_SEEDS)}")
-    return [mixture(SPLIT_FIRST_SEEDS[split] + k, families) for k in range(num_scenes)]
+    for name in families:  # named errors here rather than from a worker
+        get_family(name)
+    seeds = [SPLIT_FIRST_SEEDS[split] + k for k in range(num_scenes)]
+    make = functools.partial(mixture, families=tuple(families))
+    return workers_lib.map_scenes(make, seeds, workers)
