@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from legnav_jax.study import generalise, system, transfer
+from legnav_jax.study import generalise, knobs, system, transfer
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -14,12 +14,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="study", required=True)
     system.add_parser(sub)
     generalise.add_parser(sub)
+    knobs.add_parser(sub)
     transfer.add_parser(sub)
     args = parser.parse_args(argv)
     try:
-        {"system": system.main, "transfer": transfer.main, "families": generalise.main}[args.study](
-            args
-        )
+        commands = {
+            "system": system.main,
+            "transfer": transfer.main,
+            "families": generalise.main,
+            "knobs": knobs.main,
+        }
+        commands[args.study](args)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
 
