@@ -42,11 +42,11 @@ def _study(folder, extra, held, indist, oracle, speed, budget=30_000_000):
 def test_knobs_are_named_by_their_flags_and_keep_their_numbers(tmp_path, capsys):
     base, wide = tmp_path / "base", tmp_path / "wide"
     _study(base, [], held=(0.3, 0.5), indist=0.9, oracle=0.8, speed=(1e6, 1.2e6))
-    wide_flags = ["--depth-width", "64", "--depth-height", "48"]
+    wide_flags = ["--depth", "64x48"]
     _study(wide, wide_flags, held=(0.7, 0.74), indist=0.95, oracle=0.8, speed=(5e5, 5e5))
     comparison = knobs.compare([base, wide])
     labels = [s["label"] for s in comparison["studies"]]
-    assert labels == ["default @ 30M", "--depth-width 64 --depth-height 48 @ 30M"]
+    assert labels == ["default @ 30M", "--depth 64x48 @ 30M"]
     assert comparison["families"] == ["maze"]
     first, second = comparison["studies"]
     assert first["rows"]["maze"]["held_out_success"]["mean"] == pytest.approx(0.4)
@@ -77,3 +77,13 @@ def test_a_folder_of_mixed_knobs_or_no_runs_is_refused(tmp_path):
     _study(tmp_path / "a", [], (0.3, 0.5), 0.9, 0.8, (1.0, 1.0))
     with pytest.raises(ValueError, match="same knob and budget"):
         knobs.compare([tmp_path / "a", tmp_path / "a"])
+
+
+def test_train_args_the_train_command_would_refuse_are_named_before_any_cell():
+    from legnav_jax.study import generalise
+
+    generalise.check_train_args(["--depth", "64x48", "--encoder", "resnet"])
+    with pytest.raises(ValueError, match="not flags of python -m legnav_jax.train"):
+        generalise.check_train_args(["--depth-width", "64"])
+    with pytest.raises(ValueError, match="the study sets these itself"):
+        generalise.check_train_args(["--seed", "3"])

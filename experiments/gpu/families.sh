@@ -5,7 +5,7 @@
 #
 #   ROBOT (spot), FAMILIES (every family), HELD_OUT (each), SEEDS (2), BUDGET (30M),
 #   PRESET (auto: the GPU preset), EVAL_SCENES (40 val scenes = 400 episodes per family),
-#   BASELINES (all,rooms), TRAIN_ARGS (a knob, e.g. '--depth-width 64 --depth-height 48'),
+#   BASELINES (all,rooms), TRAIN_ARGS (a knob, e.g. '--depth 64x48'),
 #   DEADLINE (8.5 minutes), MIN_TRAIN (1.5: a training run starts only with this many
 #   minutes left, since a run cut short does not travel back).
 #   STATE: a study.tgz of an earlier call (e.g. .study/families_spot.tgz), or a study

@@ -22,7 +22,8 @@ rebuilt from the cells on every call; the goal of the study is every held-out fa
 >= 95% of the oracle's success.
 
 A knob of the policy (depth resolution, encoder, scene count) is one more study folder:
-the same command with ``--train-args``, e.g. ``'--depth-width 64 --depth-height 48'``.
+the same command with ``--train-args``, e.g. ``'--depth 64x48'``, ``'--encoder resnet'`` or
+``'--num-scenes 2000'``; :mod:`legnav_jax.study.knobs` puts such folders side by side.
 """
 
 from __future__ import annotations
@@ -402,6 +403,26 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--summary-only", action="store_true")
 
 
+def check_train_args(train_args: Sequence[str]) -> None:
+    """Refuses ``--train-args`` that ``train`` would not take, before any cell runs.
+
+    Raises:
+      ValueError: a flag ``train`` does not know (the message names it), or one the
+        study sets itself.
+    """
+    from legnav_jax import train
+
+    own = {"--robot", "--preset", "--seed", "--scenes", "--total-steps"}
+    if clash := sorted(own & set(train_args)):
+        raise ValueError(f"--train-args {clash}: the study sets these itself")
+    _, unknown = train._parser().parse_known_args(["--robot", "spot", *train_args])
+    if unknown:
+        raise ValueError(
+            f"--train-args {unknown}: not flags of python -m legnav_jax.train "
+            "(see its --help; depth is e.g. --depth 64x48)"
+        )
+
+
 def main(args: argparse.Namespace) -> None:
     names = [f for f in args.families.split(",") if f]
     dataset.family_names(scenes_value(names))  # checks every name
@@ -415,6 +436,7 @@ def main(args: argparse.Namespace) -> None:
         raise ValueError(f"--baselines {baselines} must be among {BASELINES}")
     if args.train_seeds < 1 or args.eval_scenes < 1:
         raise ValueError("--train-seeds and --eval-scenes must be >= 1")
+    check_train_args(args.train_args.split())
     options = FamilyStudyOptions(
         robot=args.robot,
         families=tuple(names),

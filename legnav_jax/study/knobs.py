@@ -9,7 +9,8 @@ the ``train`` flags its runs had beyond the study's own (``default`` for none), 
 from the training cells, so the table cannot mislabel a folder. For every held-out
 family the table gives each knob's held-out success (Student-t interval over training
 seeds), its ratio to the oracle's success on the same episodes, the in-distribution
-success, and the knob's training speed (env steps/s). Writes ``knobs.json``,
+success, and the knob's training speed (env steps/s); the families shown are those
+every folder held out. Writes ``knobs.json``,
 ``knobs.txt`` and ``knobs.png``.
 """
 
@@ -68,12 +69,15 @@ def read_study(folder: Path) -> dict[str, Any]:
 
 
 def compare(folders: Sequence[Path]) -> dict[str, Any]:
-    """Every study of ``folders``, and the families held out in any of them."""
+    """Every study of ``folders``, and the families held out in all of them (in any of
+    them when they share none)."""
     studies = [read_study(f) for f in folders]
     labels = [f"{s['knob']} @ {s['budget'] / 1e6:g}M" for s in studies]
     if len(set(labels)) != len(labels):
         raise ValueError(f"two folders hold the same knob and budget: {labels}")
-    families = sorted({f for s in studies for f in s["rows"]})
+    # The families every study held out (comparable); all of them when none is shared.
+    shared = set.intersection(*(set(s["rows"]) for s in studies))
+    families = sorted(shared or {f for s in studies for f in s["rows"]})
     return {
         "goal_ratio": generalise.GOAL_RATIO,
         "families": families,
@@ -124,7 +128,8 @@ def table(comparison: dict[str, Any]) -> str:
 
 
 def plot(comparison: dict[str, Any], path: Path) -> Path | None:
-    """Grouped bars: per held-out family, each knob's held-out success, oracle marked."""
+    """Grouped bars: per held-out family, each knob's held-out success (dots: its
+    training seeds), oracle and goal marked."""
     fams, studies = comparison["families"], comparison["studies"]
     if not fams:
         return None
@@ -146,7 +151,11 @@ def plot(comparison: dict[str, Any], path: Path) -> Path | None:
             lo.append(0.0 if not ci else 100 * (stat["mean"] - ci[0]))
             hi.append(0.0 if not ci else 100 * (ci[1] - stat["mean"]))
         offset = (k - (len(studies) - 1) / 2) * width
-        ax.bar(x + offset, means, width, yerr=[lo, hi], capsize=2, label=s["label"])
+        ax.bar(x + offset, means, width, yerr=[lo, hi], capsize=2, label=s["label"], alpha=0.8)
+        for j, f in enumerate(fams):  # each training seed's own score
+            stat = (s["rows"].get(f) or {}).get("held_out_success") or {}
+            seeds = [100 * v for v in stat.get("values", [])]
+            ax.plot([x[j] + offset] * len(seeds), seeds, "k.", ms=4)
     for j, f in enumerate(fams):
         rows = [s["rows"][f] for s in studies if f in s["rows"]]
         oracle = next((r["oracle_success"] for r in rows if r["oracle_success"]), None)
@@ -157,7 +166,9 @@ def plot(comparison: dict[str, Any], path: Path) -> Path | None:
     ax.set_xticks(x, [f"{f} held out" for f in fams])
     ax.set_ylabel("success on the held-out family, %")
     ax.set_ylim(0, 105)
-    ax.set_title("dashed: geodesic oracle; dotted: goal (95% of it)", fontsize=8)
+    ax.set_title(
+        "dots: training seeds; dashed: geodesic oracle; dotted: goal (95% of it)", fontsize=8
+    )
     ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
