@@ -302,11 +302,13 @@ def test_a_tiny_real_study_trains_evaluates_and_summarizes(tmp_path, capsys):
         "--train-seeds",
         "2",
         "--budgets",
-        "128",
+        "64",
         "--preset",
         "cpu",
         "--train-args",
-        "--num-envs 8 --rollout-length 8 --num-epochs 2 --core-size 16 --num-scenes 1",
+        # 4 x 8 steps an iteration, one gradient step each: the budget is two iterations.
+        "--num-envs 4 --rollout-length 8 --num-epochs 1 --num-minibatches 1 --core-size 16 "
+        "--num-scenes 1",
         "--num-episodes",
         "2",
         "--num-scenes",
@@ -317,10 +319,10 @@ def test_a_tiny_real_study_trains_evaluates_and_summarizes(tmp_path, capsys):
     assert len(summary["matrix"]) == 4 and all(r["success"]["n"] == 2 for r in summary["matrix"])
     for r in summary["matrix"]:
         assert 0.0 <= r["success"]["mean"] <= 1.0 and r["episodes"] == 4
-    train_cell = json.loads((tmp_path / "train__kinematic_navmesh__s1__128.json").read_text())
-    assert train_cell["config"]["footprint_shape"] == "disc" and train_cell["steps"] == 128
+    train_cell = json.loads((tmp_path / "train__kinematic_navmesh__s1__64.json").read_text())
+    assert train_cell["config"]["footprint_shape"] == "disc" and train_cell["steps"] == 64
     report = json.loads(
-        (tmp_path / "eval__kinematic_navmesh__s1__128__kinematic__none.json").read_text()
+        (tmp_path / "eval__kinematic_navmesh__s1__64__kinematic__none.json").read_text()
     )
     assert report["trained_in"]["footprint_shape"] == "disc"
     assert report["evaluated_in"]["footprint_shape"] == "box"

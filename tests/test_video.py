@@ -5,6 +5,7 @@ set by the conftest)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -64,11 +65,18 @@ def test_render_writes_a_video_of_the_walk_that_eval_runs(tmp_path):
     the last of each step at that step's pose; the GIF holds every frame."""
     argv = ["--planner", "oracle", "--robot", "spot", "--sim", "dynamic", "--num-scenes", "1"]
     setup = eval_lib.setup(eval_lib._parser().parse_args([*argv, "--seeds", "1"]))
+    # The run steps the env's whole step limit (Spot's 150 s of MJX walking), however soon
+    # the episode ends (12 steps): a limit of 20 steps runs the same episode to its end.
+    robot = setup.env.robot
+    short = dataclasses.replace(robot, nav=dataclasses.replace(robot.nav, max_steps=20))
+    setup = dataclasses.replace(setup, env=dataclasses.replace(setup.env, robot=short))
+    assert setup.env.max_steps == 20
     (trace,), (qpos,), (path,) = render.write_videos(
         setup, np.array([0]), 2, tmp_path, size=(64, 48)
     )
     steps = len(trace.poses) - 1
-    assert qpos.shape == (1 + 2 * steps, setup.env.backend.mj_model.nq) and steps > 3
+    assert qpos.shape == (1 + 2 * steps, setup.env.backend.mj_model.nq) and 3 < steps < 20
+    assert trace.metrics["success"] == 1.0  # it ended by reaching the goal, not the limit
     np.testing.assert_allclose(qpos[2::2, :2], trace.poses[1:, :2], atol=1e-4)
     np.testing.assert_allclose(qpos[0, :2], trace.poses[0, :2], atol=1e-4)
     assert np.linalg.norm(qpos[-1, :2] - qpos[0, :2]) > 0.5  # it walked

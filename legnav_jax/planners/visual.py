@@ -185,7 +185,9 @@ def safe_twist(
     twist = jnp.where(stuck > 0, recovery, checked)
     own = (stuck == 0) & (first < 2) & jnp.any(free)
     kept = jnp.where(twist[2] < 0, -1.0, 1.0)
-    return twist, jnp.where(own, 0.0, kept)
+    # The carry's dtype, not a weak float: a jitted step fed its own carry back (a Python
+    # loop over actions) would otherwise see a new input type and compile a second time.
+    return twist, jnp.where(own, 0.0, kept).astype(turn_sign.dtype)
 
 
 def initial_carry(env: PointNav, config: VisualPlannerConfig, batch_size: int) -> PolicyCarry:

@@ -27,13 +27,15 @@ ROWS = as_rows(BOXES)
 
 @pytest.fixture(scope="module")
 def drive():
-    """The backend, and its jitted init (of a pose and [6, 6] rows, ROWS by default) and
-    move."""
+    """The backend, and its jitted init (of a pose and [6, 6] rows) and move.
+
+    The rows are an argument of init, never a default: a default would be a constant of
+    its own compiled program, a second compilation of the MJX forward pass."""
     backend = wheeled.make("locobot", wheeled.WheeledConfig(nav_dt=NAV_DT))
     params = backend.default_params()
 
     @jax.jit
-    def init(pose, rows=ROWS):
+    def init(pose, rows):
         return backend.init(params, jax.random.key(0), rows, pose)
 
     move = jax.jit(lambda s, v: backend.move(params, s, v, jax.random.key(1)))
@@ -130,7 +132,7 @@ def test_a_cylinder_stops_it_and_is_reported(drive):
 
 def test_a_diverged_state_is_flagged_and_restarts_at_its_last_pose(drive):
     _, init, move = drive
-    state = init(jnp.asarray([1.0, 0.5, 0.2], jnp.float32))
+    state = init(jnp.asarray([1.0, 0.5, 0.2], jnp.float32), ROWS)
     state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[0].set(jnp.nan)))
     state, motion = move(state, jnp.asarray([0.5, 0.0, 0.0]))
     assert bool(motion.invalid) and not bool(motion.collided)

@@ -1,8 +1,9 @@
 """The task is solvable: a geodesic-following oracle reaches the goal of val episodes.
 
-The oracle runs the first episode of every val scene (110 of the 1,100, picked by
-``eval.episode_subset``): every scene layout is covered, at a tenth of the work of the
-whole split, which ``python experiments/oracle.py --robot ROBOT`` runs (results in
+The oracle runs one episode in every val scene: the split sampled with one episode per
+scene instead of ten, so every scene layout is covered at a tenth of the work of the whole
+split (the episodes' geodesic fields, one goal per scene, are most of it on a cold cache),
+which ``python experiments/oracle.py --robot ROBOT`` runs (results in
 ``experiments/results/oracle_val_*_cpu.json``).
 """
 
@@ -14,7 +15,6 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from legnav_jax.eval import episode_subset
 from legnav_jax.planners.oracle import guide_fields, run_episodes
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
@@ -24,12 +24,12 @@ NUM_EPISODES = 110
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ["a1", "aliengo", "spot"])
 def test_oracle_solves_val(robot):
-    # One episode of each of the 110 val scenes (10 each), no actuation noise.
-    env, params = make_env(PointNavConfig(robot=robot, split="val"))
-    assert params.episodes.num_episodes == 1100
-    episodes = episode_subset(1100, NUM_EPISODES)
+    # One episode in each of the 110 val scenes, no actuation noise.
+    env, params = make_env(PointNavConfig(robot=robot, split="val", episodes_per_scene=1))
+    assert params.episodes.num_episodes == NUM_EPISODES
+    episodes = jnp.arange(NUM_EPISODES, dtype=jnp.int32)
     scenes = params.episodes.scene[episodes]
-    assert jnp.unique(scenes).shape[0] == params.scenes.boxes.shape[0] == 110
+    assert jnp.unique(scenes).shape[0] == params.scenes.boxes.shape[0] == NUM_EPISODES
     # Spot's 1.1 m body cannot turn in gaps that its 0.25 m inscribed radius fits through:
     # its oracle follows a field with 0.1 m more clearance where one exists.
     guide = None

@@ -46,9 +46,11 @@ def advisor_files(tmp_path_factory):
     }
 
 
-def _walk(setup, agent_params, steps: int):
-    """The first val episode over ``steps`` actions (batch 1): the last state, the
-    distance walked, the speed limits and the forward actions."""
+def _walker(setup):
+    """``walk(agent_params, steps)``: the first val episode over ``steps`` actions (batch
+    1), returning the last state, the distance walked, the speed limits and the forward
+    actions. Every walk of one setup shares the jitted reset and step, so they compile
+    once (agent params of the same structure: another advisor's heads, say)."""
     env, env_params, agent = setup.env, setup.env_params, setup.agent
 
     @jax.jit
@@ -58,16 +60,23 @@ def _walk(setup, agent_params, steps: int):
         carry, step = act(obs, carry, key[None], True)
         return env.step(env_params, state, step.action[0]), carry, step.action[0, 0]
 
-    state = jax.jit(env.reset_to)(env_params, jax.random.key(0), jnp.int32(0))
-    start = np.asarray(state.obs.nav.privileged.pose)
-    carry = agent.initial_carry(1)
-    limits, forwards = [], []
-    for i in range(steps):
-        state, carry, forward = one(state, carry, agent_params, jax.random.key(i))
-        limits.append(float(carry.core.speed_limit[0]))
-        forwards.append(float(forward))
-    moved = np.linalg.norm(np.asarray(state.obs.nav.privileged.pose)[:2] - start[:2])
-    return state, moved, np.array(limits), np.array(forwards)
+    reset = jax.jit(env.reset_to)
+
+    def walk(agent_params, steps: int):
+        state = reset(env_params, jax.random.key(0), jnp.int32(0))
+        start = np.asarray(state.obs.nav.privileged.pose)
+        # On the device, as the step's own carry is: an uncommitted first carry would make
+        # the second call compile the step again.
+        carry = jax.device_put(agent.initial_carry(1), jax.devices()[0])
+        limits, forwards = [], []
+        for i in range(steps):
+            state, carry, forward = one(state, carry, agent_params, jax.random.key(i))
+            limits.append(float(carry.core.speed_limit[0]))
+            forwards.append(float(forward))
+        moved = np.linalg.norm(np.asarray(state.obs.nav.privileged.pose)[:2] - start[:2])
+        return state, moved, np.array(limits), np.array(forwards)
+
+    return walk
 
 
 def test_the_advisor_flag_slows_the_planner_only_when_it_predicts_falls(advisor_files, capsys):
@@ -76,7 +85,8 @@ def test_the_advisor_flag_slows_the_planner_only_when_it_predicts_falls(advisor_
     assert "warning" not in capsys.readouterr().err  # the file names no controller
     vmax = float(robots.load("a1").velocity_limits[0])
 
-    state, stopped, limits, forwards = _walk(setup, setup.agent.params, 8)
+    walk = _walker(setup)
+    state, stopped, limits, forwards = walk(setup.agent.params, 8)
     # The heads run every other 0.1 s action (5 Hz); each predicted fall takes 0.2 m/s off.
     np.testing.assert_allclose(limits, np.maximum(0.0, vmax - 0.2 * (np.arange(8) // 2 + 1)))
     assert np.all(forwards <= limits / vmax + 1e-6)
@@ -85,7 +95,7 @@ def test_the_advisor_flag_slows_the_planner_only_when_it_predicts_falls(advisor_
     assert history.shape == (50, heads.PAIR_SIZE) and np.abs(history).sum() > 0
 
     never = runtime.load_advisor(advisor_files["never"], robot="a1")
-    _, walked, limits, forwards = _walk(setup, (setup.agent.params[0], never), 8)
+    _, walked, limits, forwards = walk((setup.agent.params[0], never), 8)
     np.testing.assert_allclose(limits, vmax)
     assert forwards.max() > 0.25 and walked > 2 * stopped
 

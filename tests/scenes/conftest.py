@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
@@ -32,17 +30,18 @@ def make_room():
     return _room
 
 
-@pytest.fixture(scope="session", autouse=True)
-def private_cache(tmp_path_factory):
-    """Points the geodesic cache at a temporary folder for the whole session."""
-    previous = os.environ.get("LEGNAV_CACHE")
-    path = tmp_path_factory.mktemp("legnav_cache")
-    os.environ["LEGNAV_CACHE"] = str(path)
-    yield path
-    if previous is None:
-        os.environ.pop("LEGNAV_CACHE", None)
-    else:
-        os.environ["LEGNAV_CACHE"] = previous
+@pytest.fixture(scope="session")
+def private_cache_dir(tmp_path_factory):
+    """One temporary geodesic cache folder for every scene test of the session."""
+    return tmp_path_factory.mktemp("legnav_cache")
+
+
+@pytest.fixture(autouse=True)
+def private_cache(private_cache_dir, monkeypatch):
+    """Points the geodesic cache at :func:`private_cache_dir` during each scene test only,
+    so the tests that run after them in the same worker keep the shared cache."""
+    monkeypatch.setenv("LEGNAV_CACHE", str(private_cache_dir))
+    return private_cache_dir
 
 
 @pytest.fixture(scope="session")

@@ -67,7 +67,7 @@ def test_every_reset_draws_new_factors_that_the_simulator_applies_and_reports(co
     # The observation is what the simulator of that episode applies.
     backend = env.backend
     factors = jax.tree_util.tree_map(lambda x: x[0], state.sim.backend.factors)
-    model = backend._model(params.backend, factors, bank.boxes[0], jnp.zeros(2))
+    model = jax.jit(backend._model)(params.backend, factors, bank.boxes[0], jnp.zeros(2))
     base = params.backend.physics.model
     trunk, feet = backend.robot.trunk_id, backend.robot.friction_ids
     e = seen[-1, 0]
