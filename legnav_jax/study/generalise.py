@@ -98,22 +98,18 @@ def scenes_value(names: Sequence[str]) -> str:
     return dataset.FAMILY_PREFIX + ",".join(names)
 
 
+STUDY_TRAIN_FLAGS = ("--robot", "--preset", "--seed", "--print-every", "--scenes")
+"""The ``train`` flags the study sets for every run, one value each, in this order ahead
+of ``--train-args``."""
+
+
 def train_flags(train_set: str, seed: int, options: FamilyStudyOptions) -> list[str]:
-    """The ``train`` flags of one training set and seed."""
+    """The ``train`` flags of one training set and seed: :data:`STUDY_TRAIN_FLAGS` with
+    their values, then the knob's ``train_args``."""
     names = options.training_sets()[train_set]
-    return [
-        "--robot",
-        options.robot,
-        "--preset",
-        options.preset,
-        "--seed",
-        str(seed),
-        "--print-every",
-        "50",
-        "--scenes",
-        scenes_value(names),
-        *options.train_args,
-    ]
+    values = (options.robot, options.preset, str(seed), "50", scenes_value(names))
+    own = [text for pair in zip(STUDY_TRAIN_FLAGS, values, strict=True) for text in pair]
+    return [*own, *options.train_args]
 
 
 def _eval_tail(scenes: str, options: FamilyStudyOptions) -> list[str]:
@@ -285,7 +281,8 @@ def summarize(out: Path) -> dict[str, Any]:
     }
 
 
-def _pct(stat: dict[str, Any] | None) -> str:
+def percent(stat: dict[str, Any] | None) -> str:
+    """A seed statistic as ``mean [lo,hi]`` in %, ``-`` when missing."""
     if stat is None:
         return "-"
     text = f"{100 * stat['mean']:.1f}"
@@ -306,9 +303,9 @@ def table(summary: dict[str, Any]) -> str:
         oracle = "-" if r["oracle_success"] is None else f"{100 * r['oracle_success']:.1f}"
         ratio = "-" if r["ratio_to_oracle"] is None else f"{r['ratio_to_oracle']:.3f}"
         lines.append(
-            f"{r['family']:<10} {_pct(r['held_out_success']):>20} {oracle:>7} {ratio:>6} "
-            f"{_pct(r['indist_success']):>20} {_pct(r['all_families_success']):>20} "
-            f"{_pct(r['rooms_only_success']):>20}"
+            f"{r['family']:<10} {percent(r['held_out_success']):>20} {oracle:>7} {ratio:>6} "
+            f"{percent(r['indist_success']):>20} {percent(r['all_families_success']):>20} "
+            f"{percent(r['rooms_only_success']):>20}"
         )
     lines.append(f"goal: held-out success >= {GOAL_RATIO:.0%} of the oracle's")
     return "\n".join(lines)
@@ -412,7 +409,7 @@ def check_train_args(train_args: Sequence[str]) -> None:
     """
     from legnav_jax import train
 
-    own = {"--robot", "--preset", "--seed", "--scenes", "--total-steps"}
+    own = {*STUDY_TRAIN_FLAGS, "--total-steps"}  # the budget: transfer.train_segment's
     if clash := sorted(own & set(train_args)):
         raise ValueError(f"--train-args {clash}: the study sets these itself")
     _, unknown = train._parser().parse_known_args(["--robot", "spot", *train_args])

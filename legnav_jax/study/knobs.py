@@ -24,19 +24,11 @@ from typing import Any
 
 from legnav_jax.study import cells, generalise, transfer
 
-_STUDY_FLAGS = ("--robot", "--preset", "--seed", "--print-every", "--scenes")
-"""Flags every training run of a families study has (each takes one value)."""
-
 
 def knob_of(train_cell: dict[str, Any]) -> str:
-    """The ``train`` flags of a training cell beyond the study's own, as one string."""
-    flags, extra, k = list(train_cell["flags"]), [], 0
-    while k < len(flags):
-        if flags[k] in _STUDY_FLAGS:
-            k += 2
-            continue
-        extra.append(flags[k])
-        k += 1
+    """The ``train`` flags of a training cell beyond the study's own, as one string
+    (:func:`legnav_jax.study.generalise.train_flags` puts those first)."""
+    extra = train_cell["flags"][2 * len(generalise.STUDY_TRAIN_FLAGS) :]
     return " ".join(extra) or "default"
 
 
@@ -101,12 +93,13 @@ def table(comparison: dict[str, Any]) -> str:
         cols = []
         for f in fams:
             row = s["rows"].get(f)
-            cell = "-" if row is None else generalise._pct(row["held_out_success"])
+            cell = "-" if row is None else generalise.percent(row["held_out_success"])
             cols.append(f"{cell + ' (' + _ratio(row) + ')':>{width}}")
         speed = f"{s['steps_per_second']['mean'] / 1e6:.2f}M"
         lines.append(f"{s['label']:<34}" + "".join(cols) + f"{speed:>10}")
         indist = [
-            generalise._pct(s["rows"][f]["indist_success"]) if f in s["rows"] else "-" for f in fams
+            generalise.percent(s["rows"][f]["indist_success"]) if f in s["rows"] else "-"
+            for f in fams
         ]
         lines.append(
             f"{'  in-dist (other families)':<34}" + "".join(f"{c:>{width}}" for c in indist)
