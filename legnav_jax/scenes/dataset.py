@@ -327,8 +327,6 @@ def family_split(
     """``num_scenes`` (default: the split's) layouts of ``split`` from the families
     ``names``, round-robin (:func:`legnav_jax.scenes.families.mixture_split`), generated
     on ``workers`` CPU processes."""
-    from legnav_jax.scenes import families
-
     count = _spec(split).num_scenes if num_scenes is None else num_scenes
     if count < 1:
         raise ValueError(f"num_scenes must be >= 1, got {count}")
