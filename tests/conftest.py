@@ -13,7 +13,10 @@ nested loops of small programs (a [3, 3, 8, 8] truncated-normal initialiser: 2.1
 0.5 s; the tiny network's ``init``, jitted: 8.7 s -> 2.4 s) and runs no faster here (an
 A1 MPC walk, 5 x 20 s: compile 37.7 s -> 27.9 s, run 26.3 s -> 21.9 s). Without fast-math
 the arithmetic is the same up to rounding: initial parameters are bitwise equal, and a
-20 s MJX walk's poses differ by 4e-6 m. An opt level already in ``XLA_FLAGS`` is kept.
+20 s MJX walk's poses differ by 4e-6 m. XLA:CPU's MLIR fusion emitters are off: the older
+emitters compile an MJX program in half the time and run it as fast (an A1 Raibert walk,
+4 x 20 s, one process on this 2-core CPU: compile 7.1-7.2 s against 13.8-15.9 s, in two
+runs each). A setting of either flag already in ``XLA_FLAGS`` is kept.
 
 MuJoCo renders off screen through EGL (``MUJOCO_GL``, read when mujoco is first imported):
 the videos' tests draw on a machine without a display.
@@ -25,10 +28,12 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=1"
-    ).strip()
+for flag, value in (
+    ("xla_backend_optimization_level", "1"),
+    ("xla_cpu_use_fusion_emitters", "false"),
+):
+    if flag not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --{flag}={value}").strip()
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax")
 )

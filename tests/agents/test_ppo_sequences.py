@@ -68,7 +68,8 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(
     for chunk in (8, 4, 2):
         config = dataclasses.replace(micro_config, rollout_length=8, sequence_length=chunk)
         network = micro_network
-        state = ppo.init_train_state(config, env, network, params, jax.random.PRNGKey(0))
+        init = functools.partial(ppo.init_train_state, config, env, network)
+        state = jax.jit(init)(params, jax.random.PRNGKey(0))
         collect = functools.partial(ppo.collect_experience, config, env, network)
         _, experience = jax.jit(collect)(params, state, jax.random.PRNGKey(1))
         tr, chunk_core = experience.transitions, experience.chunk_core
@@ -78,9 +79,15 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(
         indices = minibatch.minibatch_indices(
             jax.random.PRNGKey(2), config.num_envs, config.num_minibatches, None
         )
-        mb = minibatch.make_minibatches(experience, indices)
-        first = jax.tree_util.tree_map(lambda x: x[0], mb)
-        total, info = ppo.ppo_loss(state.params, config, network, state.obs_stats, first, None)
+
+        # One program per chunk length: the loss op by op would compile each op apart.
+        @jax.jit
+        def first_loss(state, experience, indices, config=config):
+            mb = minibatch.make_minibatches(experience, indices)
+            first = jax.tree_util.tree_map(lambda x: x[0], mb)
+            return ppo.ppo_loss(state.params, config, network, state.obs_stats, first, None)
+
+        total, info = first_loss(state, experience, indices)
         results.append((tr, (float(total), float(info.value), float(info.approx_kl))))
     (tr0, loss0), rest = results[0], results[1:]
     for tr, loss in rest:

@@ -11,7 +11,6 @@ import pytest
 from legnav_jax import robots, train
 from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs import kinematic
-from legnav_jax.envs.wrappers import AutoReset, VmapEnv
 from legnav_jax.tasks.pointnav import PointNavConfig, make_env
 
 RANGES = factors_lib.Randomization(
@@ -40,42 +39,42 @@ def _one_step_episodes(corridor_env):
 
 @pytest.mark.slow
 def test_every_reset_draws_new_factors_that_the_simulator_applies_and_reports(corridor_env):
+    """Four resets with four keys (``AutoReset`` resets with a fresh key of the stepped
+    state, tested in ``test_pointnav``): each draws its own factors within the ranges, the
+    privileged observation reports them and the simulator's model applies them. Reset
+    alone compiles: the step's program would add half a minute on a CPU and nothing here."""
     bank, episodes = _one_step_episodes(corridor_env)
     env, params = make_env(PointNavConfig(robot="spot", sim="dynamic"), bank, episodes)
     physics = params.backend.physics.replace(randomization=RANGES)
     params = params.replace(backend=params.backend.replace(physics=physics))
-    batch = VmapEnv(AutoReset(env))
-    state = jax.jit(batch.reset)(params, jax.random.split(jax.random.key(0), 2))
-    step = jax.jit(batch.step)
-    seen, done = [np.asarray(state.obs.privileged.factors)], []
-    for _ in range(3):
-        state = step(params, state, jnp.zeros((2, 3)))
-        done.append(np.asarray(state.done))
-        seen.append(np.asarray(state.obs.privileged.factors))
-    assert np.all(done), "the one-step episodes did not end"
-    seen = np.stack(seen)  # [4 episodes, 2 slots, 17]
-    # A new episode in a slot gets new factors, and the two slots differ.
-    for t in range(3):
-        assert np.all(np.abs(seen[t + 1, :, 15] - seen[t, :, 15]) > 1e-4)  # friction
-        assert np.all(np.abs(seen[t + 1, :, 0] - seen[t, :, 0]) > 1e-4)  # payload
-    assert np.all(np.abs(seen[:, 0, 3:15] - seen[:, 1, 3:15]) > 0)
+    state = jax.jit(jax.vmap(env.reset, (None, 0)))(params, jax.random.split(jax.random.key(0), 4))
+    seen = np.asarray(state.obs.privileged.factors)  # [4 episodes, 17]
+    for a in range(4):
+        for b in range(a):
+            assert abs(seen[a, 15] - seen[b, 15]) > 1e-4  # friction
+            assert abs(seen[a, 0] - seen[b, 0]) > 1e-4  # payload
+            assert np.all(np.abs(seen[a, 3:15] - seen[b, 3:15]) > 0)  # every motor
     for name, column in (("friction", 15), ("payload", 0), ("payload_x", 1)):
         low, high = getattr(RANGES, name)
-        assert seen[..., column].min() >= low and seen[..., column].max() <= high
-    np.testing.assert_array_equal(seen[..., 2], 0.0)  # payload_y fixed at 0
-    np.testing.assert_array_equal(seen[..., 16], 0.0)  # flat floor
+        assert seen[:, column].min() >= low and seen[:, column].max() <= high
+    low, high = RANGES.motor_strength
+    assert seen[:, 3:15].min() >= low and seen[:, 3:15].max() <= high
+    np.testing.assert_array_equal(seen[:, 2], 0.0)  # payload_y fixed at 0
+    np.testing.assert_array_equal(seen[:, 16], 0.0)  # flat floor
     # The observation is what the simulator of that episode applies.
     backend = env.backend
-    factors = jax.tree_util.tree_map(lambda x: x[0], state.sim.backend.factors)
-    model = jax.jit(backend._model)(params.backend, factors, bank.boxes[0], jnp.zeros(2))
+    model_of = jax.jit(backend._model)
     base = params.backend.physics.model
     trunk, feet = backend.robot.trunk_id, backend.robot.friction_ids
-    e = seen[-1, 0]
-    np.testing.assert_allclose(model.body_mass[trunk] - base.body_mass[trunk], e[0], rtol=1e-5)
-    np.testing.assert_allclose(
-        model.geom_friction[feet, 0] / base.geom_friction[feet, 0], e[15], rtol=1e-5
-    )
-    np.testing.assert_array_equal(np.asarray(factors.motor_strength), e[3:15])
+    for i in (0, 3):
+        factors = jax.tree_util.tree_map(lambda x, i=i: x[i], state.sim.backend.factors)
+        model = model_of(params.backend, factors, bank.boxes[0], jnp.zeros(2))
+        e = seen[i]
+        np.testing.assert_allclose(model.body_mass[trunk] - base.body_mass[trunk], e[0], rtol=1e-5)
+        np.testing.assert_allclose(
+            model.geom_friction[feet, 0] / base.geom_friction[feet, 0], e[15], rtol=1e-5
+        )
+        np.testing.assert_array_equal(np.asarray(factors.motor_strength), e[3:15])
 
 
 def test_the_kinematic_backend_reports_nominal_factors_and_refuses_randomization(corridor_env):
