@@ -23,7 +23,7 @@ def _study(folder, extra, held, indist, oracle, speed, budget=30_000_000):
                 "iteration": 5,
                 "steps": budget,
                 "steps_per_second": speed[seed],
-                "config": {"total_steps": budget},
+                "config": {"total_steps": budget, "seed": seed},
             },
         )
         for target, value in (("maze", held[seed]), ("indist", indist)):
@@ -46,7 +46,7 @@ def test_knobs_are_named_by_their_flags_and_keep_their_numbers(tmp_path, capsys)
     _study(wide, wide_flags, held=(0.7, 0.74), indist=0.95, oracle=0.8, speed=(5e5, 5e5))
     comparison = knobs.compare([base, wide])
     labels = [s["label"] for s in comparison["studies"]]
-    assert labels == ["default @ 30M", "--depth 64x48 @ 30M"]
+    assert labels == ["default @ 30M, 2 seeds", "--depth 64x48 @ 30M, 2 seeds"]
     assert comparison["families"] == ["maze"]
     first, second = comparison["studies"]
     assert first["rows"]["maze"]["held_out_success"]["mean"] == pytest.approx(0.4)
@@ -60,7 +60,7 @@ def test_knobs_are_named_by_their_flags_and_keep_their_numbers(tmp_path, capsys)
     study_main.main(["knobs", "--out", str(out), str(base), str(wide)])
     assert (out / "knobs.json").exists() and (out / "knobs.png").stat().st_size > 0
     assert (out / "knobs.txt").read_text().strip() == text
-    assert "default @ 30M" in capsys.readouterr().out
+    assert "default @ 30M, 2 seeds" in capsys.readouterr().out
 
 
 def test_a_folder_of_mixed_knobs_or_no_runs_is_refused(tmp_path):

@@ -55,6 +55,7 @@ def read_study(folder: Path) -> dict[str, Any]:
         "folder": str(folder),
         "knob": knobs.pop(),
         "budget": budgets.pop(),
+        "seeds": len({t["config"]["seed"] for t in trains}),
         "steps_per_second": speed,
         "rows": {r["family"]: r for r in generalise.summarize(folder)["rows"]},
     }
@@ -64,7 +65,10 @@ def compare(folders: Sequence[Path]) -> dict[str, Any]:
     """Every study of ``folders``, and the families held out in all of them (in any of
     them when they share none)."""
     studies = [read_study(f) for f in folders]
-    labels = [f"{s['knob']} @ {s['budget'] / 1e6:g}M" for s in studies]
+    labels = [
+        f"{s['knob']} @ {s['budget'] / 1e6:g}M, {s['seeds']} seed{'s' * (s['seeds'] > 1)}"
+        for s in studies
+    ]
     if len(set(labels)) != len(labels):
         raise ValueError(f"two folders hold the same knob and budget: {labels}")
     # The families every study held out (comparable); all of them when none is shared.
