@@ -62,7 +62,8 @@ for cell in $CELLS; do
         [ -f "$noise_arg" ] || { summary+=("$name: no $noise_arg (run the logs cell first)"); continue; } ;;
       *) summary+=("$name: noise must be base or fitted"); continue ;;
     esac
-    run=$OUT/runs/$name; mkdir -p "$dest/$name"
+    run=${RUNS:-$OUT/runs}/$name; mkdir -p "$dest/$name"
+    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$dest/$name/card.txt" 2>&1
     start=$(date +%s)
     $py -m legnav_jax.train --robot "$robot" --noise "$noise_arg" --seed "$seed" \
       --max-minutes "$MINUTES" --run-dir "$run" > "$dest/$name/train.log" 2>&1
@@ -78,6 +79,7 @@ for cell in $CELLS; do
       --measured-model "$(model_of "$robot")" --no-self-collisions \
       --num-episodes "$EVAL_EPISODES" --seeds 1 \
       --out "$dest/$name/eval_external.json" >> "$dest/$name/eval.log" 2>&1
+    echo "trained_s=$trained total_s=$(( $(date +%s) - start ))" > "$dest/$name/time.txt"
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
   else
     summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED)")
