@@ -65,9 +65,9 @@ def test_chunked_rollout_is_the_same_and_its_first_gradient_step_too(
     starts from the state the whole sequence reaches there."""
     env, params = toy_env
     results = []
+    network = micro_network
     for chunk in (8, 4, 2):
         config = dataclasses.replace(micro_config, rollout_length=8, sequence_length=chunk)
-        network = micro_network
         init = functools.partial(ppo.init_train_state, config, env, network)
         state = jax.jit(init)(params, jax.random.PRNGKey(0))
         collect = functools.partial(ppo.collect_experience, config, env, network)
