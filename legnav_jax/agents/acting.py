@@ -76,11 +76,13 @@ class EvalCarry:
       actor: the environments and the policy's carry.
       finished: [E] bool, the episode has ended.
       result: the metrics pytree recorded when each episode ended ([E] leaves).
+      episode: [E] int32 episode indices, from which each step's sampling key is folded.
     """
 
     actor: ActorCarry
     finished: jax.Array
     result: Any
+    episode: jax.Array
 
 
 def start_episodes(
@@ -88,8 +90,9 @@ def start_episodes(
 ) -> tuple[EvalCarry, jax.Array]:
     """The evaluation carry at the start of ``episodes`` ([E] int32), and the key of the steps.
 
-    Each episode's reset key is folded from its index, so an episode starts the same
-    whichever subset it is evaluated in.
+    Each episode's reset key is folded from its index, as are its steps' sampling keys
+    (:func:`episode_step`), so an episode runs the same whichever subset, and wherever in
+    the batch, it is evaluated.
 
     Args:
       policy: the policy's carry for E environments at an episode start.
@@ -102,6 +105,7 @@ def start_episodes(
         actor=ActorCarry(env_state=state, policy=policy),
         finished=jnp.zeros(num, bool),
         result=state.metrics,
+        episode=jnp.asarray(episodes, jnp.int32),
     )
     return carry, step_key
 
@@ -117,11 +121,12 @@ def episode_step(
     """One step of every episode; records the metrics of each episode at its end.
 
     Actions are the policy mean when ``deterministic``, else sampled with per-episode
-    keys split from ``key``. An episode that has ended keeps stepping (its recorded
-    result no longer changes).
+    keys folded from ``key`` and the episode's index. An episode that has ended keeps
+    stepping (its recorded result no longer changes).
     """
-    num = carry.finished.shape[0]
-    keys = None if deterministic else jax.random.split(key, num)
+    keys = None
+    if not deterministic:
+        keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(key, carry.episode)
     actor, _ = actor_step(VmapEnv(env), env_params, act, carry.actor, keys, deterministic)
     state = actor.env_state
     ends = state.done & ~carry.finished
@@ -134,6 +139,7 @@ def episode_step(
         actor=actor,
         finished=carry.finished | state.done,
         result=jax.tree_util.tree_map(keep_first, state.metrics, carry.result),
+        episode=carry.episode,
     )
 
 

@@ -88,6 +88,21 @@ def test_a_learned_policy_runs_in_the_same_loop_and_samples_only_when_asked(micr
     # The mean action does not depend on the key; sampled actions do.
     jax.tree_util.tree_map(np.testing.assert_array_equal, mean_a, mean_b)
     assert not np.array_equal(np.asarray(sampled.path_length), np.asarray(mean_a.path_length))
+    # An episode's sampled run does not depend on the batch it is evaluated in, nor on its
+    # place there: five of them, in reverse order, give their results in the full batch.
+    subset = EPISODES[jnp.array([9, 6, 4, 1, 0])]
+    alone = run(
+        params,
+        policy=policy.initial_carry(micro_network, 5),
+        episodes=subset,
+        key=jax.random.key(3),
+    )
+    for leaf_all, leaf_sub in zip(
+        jax.tree_util.tree_leaves(sampled), jax.tree_util.tree_leaves(alone), strict=True
+    ):
+        np.testing.assert_allclose(
+            np.asarray(leaf_all)[np.asarray(subset)], leaf_sub, rtol=1e-5, atol=1e-6
+        )
 
 
 def test_act_samples_around_the_mean_with_the_policys_std(micro_network):
