@@ -14,9 +14,11 @@ nested loops of small programs (a [3, 3, 8, 8] truncated-normal initialiser: 2.1
 A1 MPC walk, 5 x 20 s: compile 37.7 s -> 27.9 s, run 26.3 s -> 21.9 s). Without fast-math
 the arithmetic is the same up to rounding: initial parameters are bitwise equal, and a
 20 s MJX walk's poses differ by 4e-6 m. XLA:CPU's MLIR fusion emitters are off: the older
-emitters compile an MJX program in half the time and run it as fast (an A1 Raibert walk,
-4 x 20 s, one process on this 2-core CPU: compile 7.1-7.2 s against 13.8-15.9 s, in two
-runs each). A setting of either flag already in ``XLA_FLAGS`` is kept.
+emitters compile an MJX program in half the time and ran it no slower (an A1 Raibert walk,
+4 x 20 s, in one process on this 2-core CPU beside another test run: compile 7.1-7.2 s
+against 13.8-15.9 s, two runs each; the whole suite, 3 workers, cold cache: 1111 s ->
+683 s). XLA refuses flags it does not know, so a jax upgrade that drops this one must drop
+it here too. A setting of either flag already in ``XLA_FLAGS`` is kept.
 
 MuJoCo renders off screen through EGL (``MUJOCO_GL``, read when mujoco is first imported):
 the videos' tests draw on a machine without a display.
