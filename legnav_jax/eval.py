@@ -12,8 +12,9 @@ The recurrent core starts from zero. A registered planner (``--planner``) runs t
 the same loop (:func:`legnav_jax.agents.acting.evaluate`). The simulator may differ
 from the one trained in (``--sim``, ``--noise``, ``--controller``), which is how the
 sim2sim transfer numbers are measured. Seeds change the sampled actions and the
-simulator's randomness (actuation noise, the MJX backend). The report holds means with
-95% confidence intervals over all (episode, seed) pairs (Wilson score intervals for 0/1
+simulator's randomness (actuation noise, the MJX backend); an episode's keys are folded
+from its index, so its result does not depend on the episodes evaluated beside it. The
+report holds means with 95% confidence intervals over all (episode, seed) pairs (Wilson score intervals for 0/1
 metrics such as success, the normal approximation otherwise) and per-seed means; it is
 printed as a table and written as JSON.
 
