@@ -14,9 +14,9 @@ from the one trained in (``--sim``, ``--noise``, ``--controller``), which is how
 sim2sim transfer numbers are measured. Seeds change the sampled actions and the
 simulator's randomness (actuation noise, the MJX backend); an episode's keys are folded
 from its index, so its result does not depend on the episodes evaluated beside it. The
-report holds means with 95% confidence intervals over all (episode, seed) pairs (Wilson score intervals for 0/1
-metrics such as success, the normal approximation otherwise) and per-seed means; it is
-printed as a table and written as JSON.
+report holds means with 95% confidence intervals over all (episode, seed) pairs (Wilson
+score intervals for 0/1 metrics such as success, the normal approximation otherwise) and
+per-seed means; it is printed as a table and written as JSON.
 
 ``--advisor PATH`` puts the safety advisor (``legnav_jax.safety.runtime``) around the
 policy or planner, in the dynamic backend: its heads read the last 0.5 s of
