@@ -1,10 +1,13 @@
 """Summary of a kin2dyn study: base versus extended model, in both simulators.
 
-``python experiments/kin2dyn_summary.py OUT SEEDS [VARIANT ...]`` reads
-``OUT/<variant>_s{seed}/eval_{kinematic,dynamic}.json`` (written by
-``experiments/kin2dyn.sh``; variants default to base and extended), pools the episodes of
-all training seeds, and writes ``OUT/summary.json``, a table on the terminal and
-``OUT/summary.png``.
+``python experiments/kin2dyn_summary.py OUT SEEDS [VARIANT ...] [--sims A,B,...]`` reads
+``OUT/<variant>_s{seed}/eval_<sim>.json`` (written by ``experiments/kin2dyn.sh``, sims
+kinematic and dynamic, or by ``experiments/gpu/external_transfer.sh``, sims kinematic, ours
+and external; variants default to base and extended), pools the episodes of all training
+seeds, and writes ``OUT/summary.json``, a table on the terminal and ``OUT/summary.png``.
+Below the table: each variant's success gap from the first sim to every other, and the
+share of the first variant's gap that each other variant recovers,
+``(gap_first - gap_variant) / gap_first``.
 
 Success and fall rates get Wilson 95% intervals over the pooled episodes; ``seed_std`` is
 the spread of the per-training-seed means, the part of the variance a pooled interval
@@ -13,7 +16,9 @@ does not show.
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -43,10 +48,12 @@ def pooled(reports: list[dict], metric: str) -> dict:
     return entry
 
 
-def summarize(out: Path, seeds: int, models: tuple[str, ...] = MODELS) -> dict:
+def summarize(
+    out: Path, seeds: int, models: tuple[str, ...] = MODELS, sims: tuple[str, ...] = SIMS
+) -> dict:
     summary = {}
     for name in models:
-        for sim in SIMS:
+        for sim in sims:
             paths = [out / f"{name}_s{s}" / f"eval_{sim}.json" for s in range(seeds)]
             missing = [str(p) for p in paths if not p.exists()]
             if missing:
@@ -75,19 +82,39 @@ def table(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(summary: dict, path: Path, models: tuple[str, ...] = MODELS) -> None:
+def gaps(summary: dict, models: tuple[str, ...], sims: tuple[str, ...]) -> str:
+    """Success lost from ``sims[0]`` to each other sim, per model, and the share of the
+    first model's loss that each other model recovers."""
+    lines = []
+    for sim in sims[1:]:
+        loss = {
+            m: summary[f"{m}/{sims[0]}"]["success"]["mean"]
+            - summary[f"{m}/{sim}"]["success"]["mean"]
+            for m in models
+        }
+        text = ", ".join(f"{m} {loss[m]:+.3f}" for m in models)
+        for m in models[1:]:
+            share = (loss[models[0]] - loss[m]) / loss[models[0]] if loss[models[0]] else math.nan
+            text += f"; {m} recovers {share:.2f} of {models[0]}'s"
+        lines.append(f"success lost {sims[0]} -> {sim}: {text}")
+    return "\n".join(lines)
+
+
+def plot(
+    summary: dict, path: Path, models: tuple[str, ...] = MODELS, sims: tuple[str, ...] = SIMS
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
-    x = np.arange(len(SIMS))
+    x = np.arange(len(sims))
     for ax, metric in zip(axes, ("success", "spl", "fell"), strict=True):
         width = 0.76 / len(models)
         for i, name in enumerate(models):
             shift = (i - (len(models) - 1) / 2) * width
-            rows = [summary[f"{name}/{sim}"][metric] for sim in SIMS]
+            rows = [summary[f"{name}/{sim}"][metric] for sim in sims]
             mean = np.array([r["mean"] for r in rows])
             if metric == "spl":
                 err = np.array([r["seed_std"] for r in rows])
@@ -104,7 +131,7 @@ def plot(summary: dict, path: Path, models: tuple[str, ...] = MODELS) -> None:
                     "k.",
                     ms=4,
                 )
-        ax.set_xticks(x, [f"eval: {s}" for s in SIMS])
+        ax.set_xticks(x, [f"eval: {s}" for s in sims])
         ax.set_title(metric + (" (bars: seed std)" if metric == "spl" else " (Wilson 95%)"))
         ax.set_ylim(0, 1)
     axes[0].legend(title="trained with")
@@ -114,15 +141,22 @@ def plot(summary: dict, path: Path, models: tuple[str, ...] = MODELS) -> None:
 
 
 def main(argv: list[str]) -> None:
-    if len(argv) < 2:
-        raise SystemExit("usage: python experiments/kin2dyn_summary.py OUT SEEDS [VARIANT ...]")
-    out, seeds = Path(argv[0]), int(argv[1])
-    models = tuple(argv[2:]) or MODELS
-    summary = summarize(out, seeds, models)
+    parser = argparse.ArgumentParser(
+        prog="python experiments/kin2dyn_summary.py", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("out", type=Path)
+    parser.add_argument("seeds", type=int, help="training seeds 0 .. SEEDS-1")
+    parser.add_argument("variants", nargs="*", help=f"default: {' '.join(MODELS)}")
+    parser.add_argument("--sims", default=",".join(SIMS), help="comma-separated eval names")
+    args = parser.parse_args(argv)
+    out, models = args.out, tuple(args.variants) or MODELS
+    sims = tuple(args.sims.split(","))
+    summary = summarize(out, args.seeds, models, sims)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(table(summary))
+    print(gaps(summary, models, sims))
     try:
-        plot(summary, out / "summary.png", models)
+        plot(summary, out / "summary.png", models, sims)
         print(f"wrote {out / 'summary.json'} and {out / 'summary.png'}")
     except ImportError:
         print(f"wrote {out / 'summary.json'} (no matplotlib: no plot)")

@@ -74,6 +74,35 @@ def test_summary_takes_the_variants_named(tmp_path):
     assert (tmp_path / "summary.png").exists()
 
 
+def test_summary_takes_the_sims_named_and_reports_the_share_of_the_gap_recovered(tmp_path):
+    """The external-transfer layout: three evals per cell; base loses 0.4 to the lab's
+    robot, fitted 0.1, so fitted recovers 0.75 of base's loss (and 0.5 of 0.2 to ours)."""
+    success = {"base": (0.9, 0.7, 0.5), "fitted": (0.9, 0.8, 0.8)}
+    sims = ("kinematic", "ours", "external")
+    for name, rates in success.items():
+        run = tmp_path / f"a1_{name}_s0"
+        run.mkdir()
+        for sim, rate in zip(sims, rates, strict=True):
+            (run / f"eval_{sim}.json").write_text(json.dumps(_report(rate, 20, 0.0)))
+    argv = [str(tmp_path), "1", "a1_base", "a1_fitted", "--sims", ",".join(sims)]
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == {f"a1_{m}/{s}" for m in success for s in sims}
+    assert "kinematic -> ours: a1_base +0.200, a1_fitted +0.100; a1_fitted recovers 0.50" in (
+        out.stdout
+    )
+    assert "kinematic -> external: a1_base +0.400, a1_fitted +0.100; a1_fitted recovers 0.75" in (
+        out.stdout
+    )
+
+
 def test_summary_names_missing_reports(tmp_path):
     out = subprocess.run(
         [sys.executable, str(SCRIPT), str(tmp_path), "1"],
