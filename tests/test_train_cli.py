@@ -14,7 +14,7 @@ import pytest
 
 from legnav_jax import eval as eval_cli
 from legnav_jax import train
-from legnav_jax.agents import networks
+from legnav_jax.agents import checkpoint, networks
 from legnav_jax.bench import ppo as bench_ppo
 from legnav_jax.logging import read_jsonl
 
@@ -148,6 +148,34 @@ def test_resume_with_another_robot_is_refused(trained_run):
         )
     with pytest.raises(SystemExit, match="--resume"):
         train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(run_dir)])
+
+
+def test_an_exported_policy_evaluates_as_its_run_and_cannot_be_resumed(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    (run_dir / "noise_model.json").write_text("{}")  # a kept file travels with the policy
+    dest = tmp_path / "policy"
+    try:
+        written = checkpoint.export_policy(run_dir, dest)
+    finally:
+        (run_dir / "noise_model.json").unlink()
+    assert (dest / "noise_model.json").read_text() == "{}"
+    full = sum(f.stat().st_size for f in (run_dir / "checkpoints" / written.name).rglob("*"))
+    kept = sum(f.stat().st_size for f in written.rglob("*"))
+    assert kept < full / 2  # the rollout's environments and the optimiser stay behind
+    reports = {}
+    for name, where in (("run", run_dir), ("policy", dest)):
+        out = tmp_path / f"{name}.json"
+        eval_cli.main(
+            ["--checkpoint", str(where), "--seeds", "1", "--num-episodes", "20", "--out", str(out)]
+        )
+        reports[name] = json.loads(out.read_text())
+    assert reports["policy"]["metrics"] == reports["run"]["metrics"]
+    with pytest.raises(SystemExit, match="exported policy.*cannot be resumed"):
+        train.main([*TINY_FLAGS, "--total-steps", "256", "--run-dir", str(dest), "--resume"])
+    with pytest.raises(ValueError, match="already holds a checkpoint"):
+        checkpoint.export_policy(run_dir, dest)
+    with pytest.raises(ValueError, match="no checkpoint"):
+        checkpoint.export_policy(tmp_path / "empty", tmp_path / "elsewhere")
 
 
 def test_config_round_trips_through_json():

@@ -6,7 +6,8 @@
 # robot and on the project's own model.
 #
 #   OUT=$OUT CELLS="logs" bash experiments/gpu/external_transfer.sh
-#   OUT=$OUT CELLS="train:spot:base:0 train:spot:fitted:0" bash experiments/gpu/external_transfer.sh
+#   OUT=$OUT CELLS="train:a1:base:0" bash experiments/gpu/external_transfer.sh
+#   OUT=$OUT CELLS="external:a1:base:0" bash experiments/gpu/external_transfer.sh
 #
 # Cells (each fits in one ten-minute device call; commit $OUT/external_transfer/ into
 # experiments/results/external_transfer/ after each, and later cells read the models from
@@ -15,9 +16,14 @@
 #                            x 30 s of piecewise-random commands) and analyse each log
 #                            against the kinematic model with no noise (--base none)
 #   train:ROBOT:NOISE:SEED   train kinematic PointNav for MINUTES with NOISE base (none)
-#                            or fitted (the logs cell's <robot>_raibert/model.json), then
-#                            evaluate on the val split: kinematic, MJX on the project's
-#                            model and MJX on the lab's model (Raibert)
+#                            or fitted (the logs cell's <robot>_raibert/model.json),
+#                            evaluate it on the val split, kinematic and in MJX on the
+#                            project's model (Raibert), and export its policy (a few MB,
+#                            python -m legnav_jax.agents.checkpoint export) into policy/
+#   external:ROBOT:NOISE:SEED evaluate that committed policy in MJX on the lab's model
+#                            (Raibert): the lab's A1 runs 0.002 s steps with 100 solver
+#                            iterations, about 10x the project's A1 per navigation step,
+#                            too slow to share a ten-minute call with training
 # A cell whose result JSON already exists under RESULTS is skipped.
 set -uo pipefail
 OUT=${OUT:?set OUT}; CELLS=${CELLS:-logs}
@@ -55,7 +61,7 @@ for cell in $CELLS; do
     done
   elif [ "$kind" = train ]; then
     name=${robot}_${noise}_s${seed}
-    if [ -f "$RESULTS/$name/eval_external.json" ]; then summary+=("$name: done before"); continue; fi
+    if [ -f "$RESULTS/$name/eval_ours.json" ]; then summary+=("$name: done before"); continue; fi
     case $noise in
       base) noise_arg=none ;;
       fitted) noise_arg=$RESULTS/${robot}_raibert/model.json
@@ -69,20 +75,31 @@ for cell in $CELLS; do
       --max-minutes "$MINUTES" --run-dir "$run" > "$dest/$name/train.log" 2>&1
     trained=$(( $(date +%s) - start ))
     cp "$run/metrics.jsonl" "$dest/$name/" 2>/dev/null
+    $py -m legnav_jax.agents.checkpoint export "$run" "$dest/$name/policy" >> "$dest/$name/train.log" 2>&1
     $py -m legnav_jax.eval --checkpoint "$run" --sim kinematic --noise none --split val \
       --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_kinematic.json" \
       > "$dest/$name/eval.log" 2>&1
     $py -m legnav_jax.eval --checkpoint "$run" --sim dynamic --controller raibert --split val \
       --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_ours.json" \
       >> "$dest/$name/eval.log" 2>&1
-    $py -m legnav_jax.eval --checkpoint "$run" --sim dynamic --controller raibert --split val \
-      --measured-model "$(model_of "$robot")" --no-self-collisions \
-      --num-episodes "$EVAL_EPISODES" --seeds 1 \
-      --out "$dest/$name/eval_external.json" >> "$dest/$name/eval.log" 2>&1
     echo "trained_s=$trained total_s=$(( $(date +%s) - start ))" > "$dest/$name/time.txt"
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
+  elif [ "$kind" = external ]; then
+    name=${robot}_${noise}_s${seed}
+    if [ -f "$RESULTS/$name/eval_external.json" ]; then summary+=("$name external: done before"); continue; fi
+    policy=$RESULTS/$name/policy
+    [ -d "$policy/checkpoints" ] || { summary+=("$name external: no $policy (run train:$robot:$noise:$seed first)"); continue; }
+    mkdir -p "$dest/$name"
+    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$dest/$name/card_external.txt" 2>&1
+    start=$(date +%s)
+    $py -m legnav_jax.eval --checkpoint "$policy" --sim dynamic --controller raibert --split val \
+      --measured-model "$(model_of "$robot")" --no-self-collisions \
+      --num-episodes "$EVAL_EPISODES" --seeds 1 \
+      --out "$dest/$name/eval_external.json" > "$dest/$name/eval_external.log" 2>&1
+    echo "external_s=$(( $(date +%s) - start ))" > "$dest/$name/time_external.txt"
+    summary+=("$name external: $(( $(date +%s) - start )) s; $(grep -h '^success\|^spl' "$dest/$name/eval_external.log" | tr -s ' ' | tr '\n' ' ')")
   else
-    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED)")
+    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:base|fitted:SEED)")
   fi
 done
 printf '%s\n' "${summary[@]}" | tee "$dest/summary.txt"

@@ -7,10 +7,19 @@ config and the iteration. Orbax writes each checkpoint into a temporary folder a
 renames it when complete, so a crash never leaves a half-written checkpoint that looks
 valid. The key of iteration i is derived from the run seed and i, so restoring the
 state is enough to continue exactly.
+
+:func:`export_policy` copies a run's policy alone (parameters and observation statistics,
+a few MB) into a run directory of its own, which evaluates like the run but cannot resume
+it: the way to move a trained policy off the machine that trained it.
+
+    python -m legnav_jax.agents.checkpoint export RUN_DIR DEST_DIR [--iteration N]
 """
 
 from __future__ import annotations
 
+import argparse
+import shutil
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +33,14 @@ FORMAT_VERSION = 3
 recurrent kernel and one bias (was flax's per-gate cells). 3: the train state holds the
 rollout's environments and the policy's carry as one ``actor`` field (was ``env_state``,
 ``core``, ``start``)."""
+
+POLICY_FIELDS = ("params", "obs_stats")
+"""The train-state fields that make up a policy: what evaluation restores and
+:func:`export_policy` keeps."""
+
+KEPT_FILES = ("noise_model.json",)
+"""Files of a run directory that an exported policy keeps beside its checkpoint (the
+fitted noise model a run was trained with, ``legnav_jax.train.NOISE_MODEL_COPY``)."""
 
 POLICY_FORMATS = (2, 3)
 """Formats whose policy (parameters, observation statistics) :meth:`Checkpointer.
@@ -150,6 +167,13 @@ class Checkpointer:
         """
         iteration = self._require(iteration)
         meta = self.read_meta(iteration, formats=(FORMAT_VERSION,))
+        if meta.get("policy_only"):
+            raise ValueError(
+                f"checkpoint {self.directory / str(iteration)} holds an exported policy "
+                f"({', '.join(POLICY_FIELDS)}) without the training state: it evaluates "
+                "(python -m legnav_jax.eval) but cannot be resumed; resume the run it was "
+                "exported from, or start a new --run-dir"
+            )
         abstract = _abstract_filled(jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, target))
         args = ocp.args.PyTreeRestore(
             abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)
@@ -251,3 +275,81 @@ def _diff(a: Any, b: Any, prefix: str):
             yield from _diff(a.get(key), b.get(key), path)
     elif a != b:
         yield prefix, a, b
+
+
+def export_policy(run_dir: str | Path, dest: str | Path, iteration: int | None = None) -> Path:
+    """Writes the policy of one of ``run_dir``'s checkpoints into a new run directory.
+
+    The new directory holds one checkpoint of the same iteration with only
+    :data:`POLICY_FIELDS` of the train state and the same metadata (marked
+    ``policy_only``), and the :data:`KEPT_FILES` the run has. Evaluation reads it like
+    the run; resuming it is refused.
+
+    Args:
+      run_dir: the run directory (holds ``checkpoints/``).
+      dest: the new run directory; it must not hold a checkpoint yet.
+      iteration: which checkpoint; default the newest.
+
+    Returns:
+      ``dest``'s checkpoint folder.
+
+    Raises:
+      ValueError: no checkpoint in ``run_dir``, or ``dest`` already holds one.
+    """
+    source = Checkpointer(run_dir)
+    try:
+        iteration = source._require(iteration)
+        meta = source.read_meta(iteration)
+        saved = ocp.PyTreeCheckpointer().metadata(source.directory / str(iteration) / "state")
+        saved = getattr(saved, "item_metadata", saved)  # orbax >= 0.11 wraps the tree
+        missing = [f for f in POLICY_FIELDS if f not in saved]
+        if missing:
+            raise ValueError(f"checkpoint {source.directory / str(iteration)} has no {missing}")
+        cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
+        abstract = jax.tree_util.tree_map(
+            lambda m: jax.ShapeDtypeStruct(tuple(m.shape), m.dtype, sharding=cpu),
+            {f: saved[f] for f in POLICY_FIELDS},
+        )
+        args = ocp.args.PyTreeRestore(
+            abstract,
+            restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
+            partial_restore=True,
+        )
+        policy = source._manager.restore(iteration, args=ocp.args.Composite(state=args))
+        policy = dict(policy["state"])
+    finally:
+        source.close()
+    target = Checkpointer(dest, max_to_keep=1)
+    try:
+        if target.latest() is not None:
+            raise ValueError(
+                f"{target.directory} already holds a checkpoint (iteration "
+                f"{target.latest()}); export into an empty directory"
+            )
+        target.save(iteration, policy, {**meta, "policy_only": True})
+    finally:
+        target.close()
+    for name in KEPT_FILES:
+        if (Path(run_dir) / name).exists():
+            shutil.copyfile(Path(run_dir) / name, Path(dest) / name)
+    return target.directory / str(iteration)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = argparse.ArgumentParser(
+        prog="python -m legnav_jax.agents.checkpoint",
+        description="Copy a run's policy alone into a run directory of its own.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("export", help="the policy of a run's checkpoint, without its state")
+    e.add_argument("run_dir", help="the run directory (holds checkpoints/)")
+    e.add_argument("dest", help="the new run directory (must hold no checkpoint)")
+    e.add_argument("--iteration", type=int, help="which checkpoint (default the newest)")
+    args = p.parse_args(argv)
+    written = export_policy(args.run_dir, args.dest, args.iteration)
+    size = sum(f.stat().st_size for f in written.rglob("*") if f.is_file())
+    print(f"wrote {written} ({size / 1e6:.1f} MB)")
+
+
+if __name__ == "__main__":
+    main()
