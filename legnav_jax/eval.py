@@ -18,6 +18,13 @@ report holds means with 95% confidence intervals over all (episode, seed) pairs 
 score intervals for 0/1 metrics such as success, the normal approximation otherwise) and
 per-seed means; it is printed as a table and written as JSON.
 
+``--together RUN [RUN ...]`` evaluates more checkpoints of the same robot, network and
+environment in the same batch as ``--checkpoint`` (the batch is K times larger, each
+policy acting in its own block of environments on the same episodes and keys), and writes
+one report for each (``--together-out``). Each policy's results are those it gets alone; a
+simulator whose step time does not grow with the batch, such as MJX on a GPU at a few
+hundred environments, runs K policies in about the time of one.
+
 ``--advisor PATH`` puts the safety advisor (``legnav_jax.safety.runtime``) around the
 policy or planner, in the dynamic backend: its heads read the last 0.5 s of
 proprioception at 5 Hz, a predicted fall lowers the forward-speed limit, a detected
@@ -185,6 +192,19 @@ def _parser() -> argparse.ArgumentParser:
         help="evaluate a scripted planner instead of a trained policy",
     )
     p.add_argument("--iteration", type=int, help="checkpoint iteration (default newest)")
+    p.add_argument(
+        "--together",
+        nargs="+",
+        metavar="RUN",
+        help="more run directories evaluated in the same batch as --checkpoint (same robot, "
+        "network and environment; their newest checkpoints), one report each",
+    )
+    p.add_argument(
+        "--together-out",
+        nargs="+",
+        metavar="JSON",
+        help="--together: the report paths, one per run (default <run>/eval_<...>.json)",
+    )
     p.add_argument("--robot", help="--planner: the robot (default spot)")
     p.add_argument("--sim", help="simulator to evaluate in (default: the training one)")
     p.add_argument("--noise", help="actuation noise (default: the training one)")
@@ -340,38 +360,124 @@ def _advised_setup(
     return Setup(config, trained, env, env_params, agent, iteration)
 
 
+TRAINING_ONLY = ("seed", "total_steps", "checkpoint_every", "print_every", "ppo", "network")
+"""Run settings that checkpoints evaluated together may differ in: they shape training,
+not the environment (the network and the observation clip are compared on their own)."""
+
+
+def _together(args: argparse.Namespace, first: Setup) -> list[Setup]:
+    """The setups of ``--together``'s runs, checked against ``first``'s."""
+    if args.planner or args.advisor or args.gallery:
+        raise ValueError(
+            "--together evaluates checkpoints alone: leave out --planner, --advisor and --gallery"
+        )
+    if args.together_out and len(args.together_out) != len(args.together):
+        raise ValueError(
+            f"--together-out names {len(args.together_out)} reports for "
+            f"{len(args.together)} --together runs; give one per run or none"
+        )
+    setups = []
+    reference = {k: v for k, v in first.config.to_dict().items() if k not in TRAINING_ONLY}
+    for run_dir in args.together:
+        other = setup(
+            argparse.Namespace(**{**vars(args), "checkpoint": run_dir, "iteration": None})
+        )
+        settings = {k: v for k, v in other.config.to_dict().items() if k not in TRAINING_ONLY}
+        differ = [k for k in reference if settings.get(k) != reference[k]]
+        if differ:
+            named = "; ".join(f"{k}: {reference[k]!r} vs {settings.get(k)!r}" for k in differ)
+            flags = " ".join("--" + k.replace("_", "-") for k in differ)
+            raise ValueError(
+                f"{run_dir} is not evaluated in the environment of {args.checkpoint} ({named}); "
+                f"evaluate it on its own, or set these for all ({flags}) where the command "
+                "line has them"
+            )
+        if (other.config.network, other.config.ppo.obs_clip) != (
+            first.config.network,
+            first.config.ppo.obs_clip,
+        ):
+            raise ValueError(
+                f"{run_dir} has another network or observation clip than {args.checkpoint}; "
+                "evaluate it on its own"
+            )
+        setups.append(other)
+    return setups
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Evaluates the checkpoint or planner the arguments name; returns the JSON report.
     With ``--gallery N``, the N worst episodes of seed 0 are drawn into
     ``<report stem>_gallery/`` beside the report."""
+    return run_all(args)[0]
+
+
+def run_all(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """:func:`run`, and with ``--together`` the reports of every run evaluated in the
+    batch: ``--checkpoint``'s first, then the ``--together`` runs in their order."""
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-    s = setup(args)
-    config, trained, env, env_params, agent, iteration = (
-        s.config,
-        s.trained,
-        s.env,
-        s.env_params,
-        s.agent,
-        s.iteration,
-    )
-    evaluate = make_evaluator(env, agent, args.deterministic)
+    first = setup(args)
+    setups = [first] + (_together(args, first) if getattr(args, "together", None) else [])
+    env, env_params = first.env, first.env_params
     episodes = episode_subset(env.num_episodes(env_params), args.num_episodes)
-    per_seed = []
+    count = int(episodes.shape[0])
+    if len(setups) == 1:
+        agent, batch = first.agent, episodes
+    else:
+        agent = policy.grouped_agent([s.agent for s in setups], count)
+        batch = jnp.tile(episodes, len(setups))
+    evaluate = make_evaluator(env, agent, args.deterministic)
+    per_seed: list[list[dict[str, np.ndarray]]] = [[] for _ in setups]
     for seed in range(args.seeds):
-        metrics = evaluate(env_params, agent.params, episodes, jax.random.PRNGKey(seed))
+        metrics = evaluate(env_params, agent.params, batch, jax.random.PRNGKey(seed))
         names = REPORTED + tuple(n for n in REPORTED_IF_PRESENT if hasattr(metrics, n))
-        per_seed.append({name: np.asarray(getattr(metrics, name)) for name in names})
-    summary = summarize(per_seed)
-    sims = {k: getattr(config, k) for k in _SIM_FLAGS}
+        for k in range(len(setups)):
+            block = slice(k * count, (k + 1) * count)
+            per_seed[k].append({n: np.asarray(getattr(metrics, n))[block] for n in names})
+    runs = [args.checkpoint] + list(getattr(args, "together", None) or [])
+    reports = []
+    for k, s in enumerate(setups):
+        report = _report(args, s, runs[k], episodes, per_seed[k])
+        if len(setups) > 1:
+            report["evaluated_together_with"] = [
+                str(Path(r).resolve()) for j, r in enumerate(runs) if j != k
+            ]
+        reports.append(report)
+    report = reports[0]
+    if args.gallery:
+        out = Path(args.out) if args.out else default_out(args, report)
+        folder = out.with_name(out.stem + "_gallery")
+        paths = episode_plot.write_gallery(
+            env,
+            env_params,
+            first.agent,
+            per_seed[0][0],
+            np.asarray(episodes),
+            args.gallery,
+            folder,
+            deterministic=args.deterministic,
+        )
+        report["gallery"] = [str(p) for p in paths]
+    return reports
+
+
+def _report(
+    args: argparse.Namespace,
+    s: Setup,
+    checkpoint_dir: str | None,
+    episodes: jax.Array,
+    per_seed: list[dict[str, np.ndarray]],
+) -> dict[str, Any]:
+    """The JSON report of one evaluated checkpoint or planner."""
+    config, trained = s.config, s.trained
     report = {
-        "checkpoint": str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
+        "checkpoint": str(Path(checkpoint_dir).resolve()) if checkpoint_dir else None,
         "planner": args.planner,
-        "iteration": iteration,
+        "iteration": s.iteration,
         "robot": config.robot,
         "env": config.env,
         "trained_in": {k: getattr(trained, k) for k in _SIM_FLAGS} if trained else None,
-        "evaluated_in": sims,
+        "evaluated_in": {k: getattr(config, k) for k in _SIM_FLAGS},
         "control_dt": config.control_dt,
         "split": args.split,
         "num_episodes": int(episodes.shape[0]),
@@ -382,24 +488,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             if args.advisor
             else None
         ),
-        "metrics": summary,
+        "metrics": summarize(per_seed),
     }
     if config.glass_panes:
-        report["glass_pane_episodes"] = glass_pane_episodes(env_params, episodes)
-    if args.gallery:
-        out = Path(args.out) if args.out else default_out(args, report)
-        folder = out.with_name(out.stem + "_gallery")
-        paths = episode_plot.write_gallery(
-            env,
-            env_params,
-            agent,
-            per_seed[0],
-            np.asarray(episodes),
-            args.gallery,
-            folder,
-            deterministic=args.deterministic,
-        )
-        report["gallery"] = [str(p) for p in paths]
+        report["glass_pane_episodes"] = glass_pane_episodes(s.env_params, episodes)
     return report
 
 
@@ -434,25 +526,39 @@ def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
 def main(argv: Sequence[str] | None = None) -> None:
     args = _parser().parse_args(argv)
     try:
-        report = run(args)
+        if args.together_out and not args.together:
+            raise ValueError("--together-out names the reports of --together runs; add them")
+        reports = run_all(args)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
-    out = Path(args.out) if args.out else default_out(args, report)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(out.suffix + ".tmp")
-    tmp.write_text(json.dumps(report, indent=2))
-    tmp.replace(out)
-    what = (
-        f"planner {args.planner}" if args.planner else f"trained in {report['trained_in']['sim']}"
-    )
-    print(
-        f"{report['robot']} {what}, evaluated in {report['evaluated_in']['sim']} "
-        f"({report['split']}: {report['num_episodes']} episodes x {report['seeds']} seeds)"
-    )
-    print(table(report["metrics"]))
-    if "glass_pane_episodes" in report:
-        print(f"episodes with a glass pane: {report['glass_pane_episodes']}")
-    print(f"wrote {out}")
+    outs = [Path(args.out) if args.out else default_out(args, reports[0])]
+    for k, run_dir in enumerate(args.together or ()):
+        if args.together_out:
+            outs.append(Path(args.together_out[k]))
+        else:
+            outs.append(
+                default_out(
+                    argparse.Namespace(**{**vars(args), "checkpoint": run_dir}), reports[k + 1]
+                )
+            )
+    for report, out in zip(reports, outs, strict=True):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(out.suffix + ".tmp")
+        tmp.write_text(json.dumps(report, indent=2))
+        tmp.replace(out)
+        what = (
+            f"planner {args.planner}"
+            if args.planner
+            else f"{Path(report['checkpoint']).name} trained in {report['trained_in']['sim']}"
+        )
+        print(
+            f"{report['robot']} {what}, evaluated in {report['evaluated_in']['sim']} "
+            f"({report['split']}: {report['num_episodes']} episodes x {report['seeds']} seeds)"
+        )
+        print(table(report["metrics"]))
+        if "glass_pane_episodes" in report:
+            print(f"episodes with a glass pane: {report['glass_pane_episodes']}")
+        print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -178,6 +178,42 @@ def test_an_exported_policy_evaluates_as_its_run_and_cannot_be_resumed(trained_r
         checkpoint.export_policy(tmp_path / "empty", tmp_path / "elsewhere")
 
 
+def test_runs_evaluated_together_get_their_results_alone(trained_run, tmp_path, capsys):
+    run_dir, _ = trained_run
+    other = tmp_path / "other"
+    with contextlib.redirect_stdout(io.StringIO()):
+        train.main([*TINY_FLAGS, "--total-steps", "128", "--seed", "1", "--run-dir", str(other)])
+    flags = ["--seeds", "1", "--num-episodes", "20"]
+    alone = {}
+    for name, where in (("first", run_dir), ("other", other)):
+        out = tmp_path / f"{name}_alone.json"
+        eval_cli.main(["--checkpoint", str(where), *flags, "--out", str(out)])
+        alone[name] = json.loads(out.read_text())["metrics"]
+    assert alone["first"] != alone["other"]  # two policies that act differently
+    outs = [tmp_path / "first.json", tmp_path / "other.json"]
+    eval_cli.main(
+        ["--checkpoint", str(run_dir), "--together", str(other), *flags, "--out", str(outs[0])]
+        + ["--together-out", str(outs[1])]
+    )
+    together = [json.loads(o.read_text()) for o in outs]
+    for report, name in zip(together, ("first", "other"), strict=True):
+        for metric, summary in alone[name].items():  # the batch's matmuls differ in rounding
+            assert report["metrics"][metric]["mean"] == pytest.approx(summary["mean"], rel=1e-5)
+        assert report["metrics"]["success"] == alone[name]["success"]
+    assert together[1]["checkpoint"] == str(other.resolve())
+    assert together[0]["evaluated_together_with"] == [str(other.resolve())]
+    with pytest.raises(SystemExit, match="one per run"):
+        eval_cli.main(
+            ["--checkpoint", str(run_dir), "--together", str(other), *flags]
+            + ["--together-out", "a.json", "b.json"]
+        )
+    a1 = tmp_path / "a1"
+    with contextlib.redirect_stdout(io.StringIO()):
+        train.main([*TINY_FLAGS, "--robot", "a1", "--total-steps", "64", "--run-dir", str(a1)])
+    with pytest.raises(SystemExit, match="robot: 'spot' vs 'a1'.*--robot"):
+        eval_cli.main(["--checkpoint", str(run_dir), "--together", str(a1), *flags])
+
+
 def test_config_round_trips_through_json():
     config = parse_config(TINY_FLAGS)
     assert config.ppo.num_envs == 8 and config.network.core_size == 16

@@ -7,7 +7,7 @@
 #
 #   OUT=$OUT CELLS="logs" bash experiments/gpu/external_transfer.sh
 #   OUT=$OUT CELLS="train:a1:base:0" bash experiments/gpu/external_transfer.sh
-#   OUT=$OUT CELLS="external:a1:base:0" bash experiments/gpu/external_transfer.sh
+#   OUT=$OUT CELLS="external:a1:0" bash experiments/gpu/external_transfer.sh
 #
 # Cells (each fits in one ten-minute device call; commit $OUT/external_transfer/ into
 # experiments/results/external_transfer/ after each, and later cells read the models from
@@ -20,8 +20,9 @@
 #                            evaluate it on the val split, kinematic and in MJX on the
 #                            project's model (Raibert), and export its policy (a few MB,
 #                            python -m legnav_jax.agents.checkpoint export) into policy/
-#   external:ROBOT:NOISE:SEED evaluate that committed policy in MJX on the lab's model
-#                            (Raibert): the lab's A1 runs 0.002 s steps with 100 solver
+#   external:ROBOT:SEED      evaluate that seed's committed base and fitted policies in
+#                            MJX on the lab's model (Raibert), both in one batch (eval
+#                            --together): the lab's A1 runs 0.002 s steps with 100 solver
 #                            iterations, about 10x the project's A1 per navigation step,
 #                            too slow to share a ten-minute call with training
 # A cell whose result JSON already exists under RESULTS is skipped.
@@ -85,21 +86,31 @@ for cell in $CELLS; do
     echo "trained_s=$trained total_s=$(( $(date +%s) - start ))" > "$dest/$name/time.txt"
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
   elif [ "$kind" = external ]; then
-    name=${robot}_${noise}_s${seed}
-    if [ -f "$RESULTS/$name/eval_external.json" ]; then summary+=("$name external: done before"); continue; fi
-    policy=$RESULTS/$name/policy
-    [ -d "$policy/checkpoints" ] || { summary+=("$name external: no $policy (run train:$robot:$noise:$seed first)"); continue; }
-    mkdir -p "$dest/$name"
-    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$dest/$name/card_external.txt" 2>&1
+    seed=$noise  # external:ROBOT:SEED
+    runs=(); outs=()
+    for n in base fitted; do
+      name=${robot}_${n}_s${seed}
+      if [ -f "$RESULTS/$name/eval_external.json" ]; then summary+=("$name external: done before"); continue; fi
+      if [ ! -d "$RESULTS/$name/policy/checkpoints" ]; then
+        summary+=("$name external: no $RESULTS/$name/policy (run train:$robot:$n:$seed first)"); continue
+      fi
+      mkdir -p "$dest/$name"; runs+=("$RESULTS/$name/policy"); outs+=("$dest/$name/eval_external.json")
+    done
+    [ ${#runs[@]} -gt 0 ] || continue
+    together=(); [ ${#runs[@]} -gt 1 ] && together=(--together "${runs[@]:1}" --together-out "${outs[@]:1}")
+    log=$dest/${robot}_s${seed}_external.log
+    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$dest/${robot}_s${seed}_external_card.txt" 2>&1
     start=$(date +%s)
-    $py -m legnav_jax.eval --checkpoint "$policy" --sim dynamic --controller raibert --split val \
-      --measured-model "$(model_of "$robot")" --no-self-collisions \
-      --num-episodes "$EVAL_EPISODES" --seeds 1 \
-      --out "$dest/$name/eval_external.json" > "$dest/$name/eval_external.log" 2>&1
-    echo "external_s=$(( $(date +%s) - start ))" > "$dest/$name/time_external.txt"
-    summary+=("$name external: $(( $(date +%s) - start )) s; $(grep -h '^success\|^spl' "$dest/$name/eval_external.log" | tr -s ' ' | tr '\n' ' ')")
+    # --noise none: the kinematic noise the policies were trained with does not act in MJX,
+    # and runs evaluated together must agree on it.
+    $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
+      --controller raibert --noise none --split val --measured-model "$(model_of "$robot")" \
+      --no-self-collisions --num-episodes "$EVAL_EPISODES" --seeds 1 --out "${outs[0]}" \
+      > "$log" 2>&1
+    echo "external_s=$(( $(date +%s) - start )) policies=${#runs[@]}" >> "$log"
+    summary+=("${robot}_s${seed} external: $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl' "$log" | tr -s ' ' | tr '\n' ' ')")
   else
-    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:base|fitted:SEED)")
+    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:SEED)")
   fi
 done
 printf '%s\n' "${summary[@]}" | tee "$dest/summary.txt"

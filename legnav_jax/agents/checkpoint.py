@@ -300,8 +300,8 @@ def export_policy(run_dir: str | Path, dest: str | Path, iteration: int | None =
     try:
         iteration = source._require(iteration)
         meta = source.read_meta(iteration)
-        saved = ocp.PyTreeCheckpointer().metadata(source.directory / str(iteration) / "state")
-        saved = getattr(saved, "item_metadata", saved)  # orbax >= 0.11 wraps the tree
+        saved = ocp.PyTreeCheckpointHandler().metadata(source.directory / str(iteration) / "state")
+        saved = getattr(saved, "tree", saved)  # the saved tree: shapes and dtypes
         missing = [f for f in POLICY_FIELDS if f not in saved]
         if missing:
             raise ValueError(f"checkpoint {source.directory / str(iteration)} has no {missing}")

@@ -23,7 +23,7 @@ environments' memory afresh.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import jax
@@ -193,3 +193,70 @@ def make_inference_fn(
         return act
 
     return make_policy
+
+
+def grouped_agent(agents: Sequence[Agent], group_size: int) -> Agent:
+    """One agent for a batch of K x G environments in which ``agents[k]`` acts in
+    environments ``[k G, (k + 1) G)``.
+
+    The agents are checkpoints of one policy function (one network, one observation clip):
+    the first one's ``make_policy`` runs under ``vmap`` over their parameters, stacked on
+    a new leading axis. A simulator whose step time does not grow with the batch (MJX on a
+    GPU at a few hundred environments) evaluates K policies in about the time of one.
+
+    Args:
+      agents: K agents whose ``params`` have one tree structure and shapes.
+      group_size: G, the environments of each agent.
+
+    Raises:
+      ValueError: no agents, or parameters of other structures or shapes.
+    """
+    if not agents:
+        raise ValueError("grouped_agent needs at least one agent")
+    if group_size < 1:
+        raise ValueError(f"group_size must be >= 1, got {group_size}")
+    shapes = [jax.tree_util.tree_map(lambda x: (x.shape, x.dtype), a.params) for a in agents]
+    if any(s != shapes[0] for s in shapes[1:]):
+        raise ValueError(
+            "agents evaluated together must have parameters of one structure and shape "
+            "(checkpoints of one network)"
+        )
+    num = len(agents)
+    first = agents[0]
+    params = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[a.params for a in agents])
+
+    def split(x: jax.Array, axis: int) -> jax.Array:  # [.., K G, ..] -> [K, .., G, ..]
+        shape = x.shape[:axis] + (num, group_size) + x.shape[axis + 1 :]
+        return jnp.moveaxis(x.reshape(shape), axis, 0)
+
+    def merge(x: jax.Array, axis: int) -> jax.Array:  # [K, .., G, ..] -> [.., K G, ..]
+        x = jnp.moveaxis(x, 0, axis)
+        return x.reshape(x.shape[:axis] + (num * group_size,) + x.shape[axis + 2 :])
+
+    def make_policy(env_params: Any, stacked: Any) -> Act:
+        def act(obs: Any, carry: PolicyCarry, keys: Any, deterministic: bool = False):
+            def one(p: Any, o: Any, c: PolicyCarry, k: Any):
+                return first.make_policy(env_params, p)(o, c, k, deterministic)
+
+            tree_split = lambda t, axis: jax.tree_util.tree_map(lambda x: split(x, axis), t)  # noqa: E731
+            tree_merge = lambda t, axis: jax.tree_util.tree_map(lambda x: merge(x, axis), t)  # noqa: E731
+            grouped_carry = PolicyCarry(core=tree_split(carry.core, 1), start=split(carry.start, 0))
+            grouped_keys = None if keys is None else split(keys, 0)
+            new_carry, step = jax.vmap(one, in_axes=(0, 0, 0, None if keys is None else 0))(
+                stacked, tree_split(obs, 0), grouped_carry, grouped_keys
+            )
+            merged = PolicyCarry(
+                core=tree_merge(new_carry.core, 1), start=merge(new_carry.start, 0)
+            )
+            return merged, tree_merge(step, 0)
+
+        return act
+
+    def initial(batch_size: int) -> PolicyCarry:
+        if batch_size != num * group_size:
+            raise ValueError(
+                f"this grouped agent acts in {num} x {group_size} environments, not {batch_size}"
+            )
+        return first.initial_carry(batch_size)
+
+    return Agent(params=params, make_policy=make_policy, initial_carry=initial)

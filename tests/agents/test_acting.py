@@ -128,3 +128,65 @@ def test_act_samples_around_the_mean_with_the_policys_std(micro_network):
         rtol=1e-4,
         atol=1e-4,
     )
+
+
+def _counting_agent(offset: float) -> policy.Agent:
+    """A memoryful test policy: its core [L=2, B, 1] counts steps, its action is the
+    observation's goal plus ``offset`` times the count, and it samples noise from its keys."""
+
+    def make_policy(env_params, p):
+        def act(obs, carry, keys, deterministic=False):
+            core = jnp.where(carry.start[None, :, None], 0.0, carry.core) + 1.0
+            action = obs["goal"][:, :1] + p["offset"] * core[0]
+            if not deterministic:
+                action = action + jax.vmap(lambda k: jax.random.normal(k, (1,)))(keys)
+            return policy.PolicyCarry(core=core, start=jnp.zeros_like(carry.start)), (
+                policy.PolicyStep.scripted(action)
+            )
+
+        return act
+
+    def initial(batch):
+        return policy.PolicyCarry(core=jnp.zeros((2, batch, 1)), start=jnp.ones(batch, bool))
+
+    return policy.Agent(
+        params={"offset": jnp.float32(offset)}, make_policy=make_policy, initial_carry=initial
+    )
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_a_grouped_agent_acts_as_each_agent_alone_in_its_block(deterministic):
+    agents = [_counting_agent(0.5), _counting_agent(-2.0), _counting_agent(3.0)]
+    group = 4
+    grouped = policy.grouped_agent(agents, group)
+    obs = {"goal": jnp.arange(3 * group * 2, dtype=jnp.float32).reshape(3 * group, 2)}
+    keys = jax.random.split(jax.random.key(0), 3 * group)
+    carry = grouped.initial_carry(3 * group)
+    act = grouped.make_policy(None, grouped.params)
+    steps = []
+    second = jnp.arange(3) * group + 1  # each block's second environment
+    for t in range(3):  # the core carries across steps; the second ones restart at t = 2
+        carry, step = act(obs, carry, keys, deterministic)
+        steps.append(step)
+        if t == 1:
+            carry = carry.replace(start=carry.start.at[second].set(True))
+    for k, agent in enumerate(agents):
+        block = slice(k * group, (k + 1) * group)
+        alone = agent.initial_carry(group)
+        act_alone = agent.make_policy(None, agent.params)
+        sub = {"goal": obs["goal"][block]}
+        for t in range(3):
+            alone, step = act_alone(sub, alone, keys[block], deterministic)
+            np.testing.assert_allclose(steps[t].action[block], step.action, rtol=1e-6)
+            if t == 1:
+                alone = alone.replace(start=alone.start.at[1].set(True))
+        np.testing.assert_allclose(carry.core[:, block], alone.core)
+    with pytest.raises(ValueError, match="3 x 4 environments"):
+        grouped.initial_carry(8)
+    odd = policy.Agent(
+        params={"offset": jnp.zeros(2)},
+        make_policy=agents[0].make_policy,
+        initial_carry=agents[0].initial_carry,
+    )
+    with pytest.raises(ValueError, match="one structure and shape"):
+        policy.grouped_agent([agents[0], odd], group)
