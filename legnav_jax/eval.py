@@ -25,6 +25,12 @@ one report for each (``--together-out``). Each policy's results are those it get
 simulator whose step time does not grow with the batch, such as MJX on a GPU at a few
 hundred environments, runs K policies in about the time of one.
 
+``--max-minutes M`` (with ``--out``) lets an evaluation too long for one sitting pause:
+it runs in pieces of ``--chunk-steps`` steps, and after the piece that passes M minutes
+it writes where it stands to ``<out>.progress.npz`` and exits with status 3; the same
+command then goes on from there, and the report it ends with is the one a single run
+gives (:mod:`legnav_jax.agents.progress`).
+
 ``--advisor PATH`` puts the safety advisor (``legnav_jax.safety.runtime``) around the
 policy or planner, in the dynamic backend: its heads read the last 0.5 s of
 proprioception at 5 Hz, a predicted fall lowers the forward-speed limit, a detected
@@ -49,6 +55,7 @@ import numpy as np
 
 from legnav_jax import episode_plot, train
 from legnav_jax.agents import acting, checkpoint, policy, ppo
+from legnav_jax.agents import progress as progress_lib
 from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.planners import registry as planner_registry
 from legnav_jax.safety import runtime as advisor_runtime
@@ -64,6 +71,32 @@ in the dynamic backend a policy can fail by falling or by a non-finite state."""
 
 Z_95 = 1.959964
 """Two-sided 95% quantile of the standard normal."""
+
+
+PAUSED_EXIT_STATUS = 3
+"""The exit status of an evaluation that paused at ``--max-minutes`` (run it again)."""
+
+
+class Paused(Exception):
+    """An evaluation stopped at its time budget; its progress is on disk."""
+
+
+def make_stepper(env: Any, agent: policy.Agent, deterministic: bool):
+    """Jitted pieces of an evaluation that may pause: ``start(env_params, agent_params,
+    episodes, key) -> carry``, ``advance(env_params, agent_params, carry, key, t, stop)
+    -> (t, carry, done)`` and ``finish(carry) -> metrics [E]``
+    (:func:`legnav_jax.agents.acting.advance`)."""
+
+    def start(env_params, agent_params, episodes, key):
+        carry = agent.initial_carry(episodes.shape[0])
+        return acting.start_episodes(env, env_params, carry, episodes, key)[0]
+
+    def advance(env_params, agent_params, carry, key, t, stop):
+        act = agent.make_policy(env_params, agent_params)
+        t, carry = acting.advance(env, env_params, act, carry, key, t, stop, deterministic)
+        return t, carry, acting.evaluation_done(env, t, carry)
+
+    return jax.jit(start), jax.jit(advance), jax.jit(acting.final_metrics)
 
 
 def make_evaluator(env: Any, agent: policy.Agent, deterministic: bool):
@@ -263,6 +296,18 @@ def _parser() -> argparse.ArgumentParser:
         "trajectory, collisions) into <report stem>_gallery/",
     )
     p.add_argument(
+        "--max-minutes",
+        type=float,
+        help="pause after this much wall-clock time, writing the progress beside --out "
+        "(<out>.progress.npz; exit status 3); the same command goes on from there",
+    )
+    p.add_argument(
+        "--chunk-steps",
+        type=int,
+        default=25,
+        help="--max-minutes: steps between checks of the clock",
+    )
+    p.add_argument(
         "--out",
         help="JSON path (default <checkpoint>/eval_<split>_<sim>_<noise>.json; --planner: "
         "runs/eval_<planner>_<robot>_<split>_<sim>_<noise>.json)",
@@ -426,15 +471,27 @@ def run_all(args: argparse.Namespace) -> list[dict[str, Any]]:
     else:
         agent = policy.grouped_agent([s.agent for s in setups], count)
         batch = jnp.tile(episodes, len(setups))
-    evaluate = make_evaluator(env, agent, args.deterministic)
-    per_seed: list[list[dict[str, np.ndarray]]] = [[] for _ in setups]
-    for seed in range(args.seeds):
-        metrics = evaluate(env_params, agent.params, batch, jax.random.PRNGKey(seed))
-        names = REPORTED + tuple(n for n in REPORTED_IF_PRESENT if hasattr(metrics, n))
-        for k in range(len(setups)):
-            block = slice(k * count, (k + 1) * count)
-            per_seed[k].append({n: np.asarray(getattr(metrics, n))[block] for n in names})
     runs = [args.checkpoint] + list(getattr(args, "together", None) or [])
+    if getattr(args, "max_minutes", None) is None:
+        evaluate = make_evaluator(env, agent, args.deterministic)
+        per_seed: list[list[dict[str, np.ndarray]]] = [[] for _ in setups]
+        for seed in range(args.seeds):
+            metrics = evaluate(env_params, agent.params, batch, jax.random.PRNGKey(seed))
+            _append_blocks(per_seed, metrics, count)
+    else:
+        fingerprint = {
+            "runs": runs,  # as given: a resumed call may run from another root
+            "iterations": [s.iteration for s in setups],
+            "planner": args.planner,
+            "evaluated_in": {k: getattr(first.config, k) for k in _SIM_FLAGS},
+            "control_dt": first.config.control_dt,
+            "split": args.split,
+            "num_scenes": args.num_scenes,
+            "episodes": np.asarray(episodes).tolist(),
+            "seeds": args.seeds,
+            "deterministic": args.deterministic,
+        }
+        per_seed = _run_pausable(args, env, env_params, agent, batch, count, fingerprint)
     reports = []
     for k, s in enumerate(setups):
         report = _report(args, s, runs[k], episodes, per_seed[k])
@@ -459,6 +516,74 @@ def run_all(args: argparse.Namespace) -> list[dict[str, Any]]:
         )
         report["gallery"] = [str(p) for p in paths]
     return reports
+
+
+def _append_blocks(per_seed: list[list[dict]], metrics: Any, count: int) -> None:
+    """Appends one seed's metrics [K * count] to each of the K policies' results."""
+    names = REPORTED + tuple(n for n in REPORTED_IF_PRESENT if hasattr(metrics, n))
+    for k, results in enumerate(per_seed):
+        block = slice(k * count, (k + 1) * count)
+        results.append({n: np.asarray(getattr(metrics, n))[block] for n in names})
+
+
+def progress_path(out: str | Path) -> Path:
+    """Where ``--max-minutes`` keeps the progress of the evaluation reported at ``out``."""
+    out = Path(out)
+    return out.with_name(out.name + ".progress.npz")
+
+
+def _run_pausable(
+    args: argparse.Namespace,
+    env: Any,
+    env_params: Any,
+    agent: policy.Agent,
+    batch: jax.Array,
+    count: int,
+    fingerprint: dict[str, Any],
+) -> list[list[dict[str, np.ndarray]]]:
+    """The seeds' results, run in pieces of ``--chunk-steps`` from the progress at
+    ``<out>.progress.npz`` if there is one; raises :class:`Paused` (progress saved) once
+    ``--max-minutes`` have passed."""
+    import time
+
+    if not args.out:
+        raise ValueError("--max-minutes needs --out: the progress is kept beside the report")
+    if args.chunk_steps < 1:
+        raise ValueError(f"--chunk-steps must be >= 1, got {args.chunk_steps}")
+    if not args.max_minutes > 0:
+        raise ValueError(f"--max-minutes must be > 0, got {args.max_minutes}")
+    deadline = time.monotonic() + 60.0 * args.max_minutes
+    path = progress_path(args.out)
+    start, advance, finish = make_stepper(env, agent, args.deterministic)
+    groups = batch.shape[0] // count
+    per_seed: list[list[dict[str, np.ndarray]]] = [[] for _ in range(groups)]
+    resumed = None
+    if path.exists():
+        like = jax.eval_shape(start, env_params, agent.params, batch, jax.random.PRNGKey(0))
+        resumed = progress_lib.load(path, fingerprint, like)
+        per_seed = resumed.results
+        print(f"resuming {path}: seed {resumed.seed}, step {resumed.step}", file=sys.stderr)
+    for seed in range(len(per_seed[0]), args.seeds):
+        key = jax.random.PRNGKey(seed)
+        if resumed is not None and resumed.seed == seed:
+            carry, t = jax.device_put(resumed.carry), jnp.int32(resumed.step)
+        else:
+            carry, t = start(env_params, agent.params, batch, key), jnp.int32(0)
+        while True:
+            t, carry, done = advance(env_params, agent.params, carry, key, t, t + args.chunk_steps)
+            if bool(done):
+                break
+            if time.monotonic() > deadline:
+                progress = progress_lib.Progress(
+                    seed=seed, step=int(t), carry=jax.device_get(carry), results=per_seed
+                )
+                progress_lib.save(path, fingerprint, progress)
+                raise Paused(
+                    f"paused at seed {seed + 1}/{args.seeds}, step {int(t)}/{env.max_steps} "
+                    f"after {args.max_minutes} min; the same command goes on from {path}"
+                )
+        _append_blocks(per_seed, finish(carry), count)
+    return per_seed
 
 
 def _report(
@@ -531,6 +656,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         reports = run_all(args)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
+    except Paused as e:
+        print(e)
+        raise SystemExit(PAUSED_EXIT_STATUS) from e
     outs = [Path(args.out) if args.out else default_out(args, reports[0])]
     for k, run_dir in enumerate(args.together or ()):
         if args.together_out:
@@ -549,7 +677,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         what = (
             f"planner {args.planner}"
             if args.planner
-            else f"{Path(report['checkpoint']).name} trained in {report['trained_in']['sim']}"
+            else f"{'/'.join(Path(report['checkpoint']).parts[-2:])} trained in "
+            f"{report['trained_in']['sim']}"
         )
         print(
             f"{report['robot']} {what}, evaluated in {report['evaluated_in']['sim']} "
@@ -559,6 +688,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         if "glass_pane_episodes" in report:
             print(f"episodes with a glass pane: {report['glass_pane_episodes']}")
         print(f"wrote {out}")
+    if args.max_minutes is not None:
+        progress_path(outs[0]).unlink(missing_ok=True)  # done: the reports hold it all
 
 
 if __name__ == "__main__":

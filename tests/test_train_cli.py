@@ -214,6 +214,33 @@ def test_runs_evaluated_together_get_their_results_alone(trained_run, tmp_path, 
         eval_cli.main(["--checkpoint", str(run_dir), "--together", str(a1), *flags])
 
 
+def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    flags = ["--checkpoint", str(run_dir), "--seeds", "2", "--num-episodes", "20"]
+    whole = tmp_path / "whole.json"
+    eval_cli.main([*flags, "--out", str(whole)])
+    out = tmp_path / "paused.json"
+    pieces = [*flags, "--out", str(out), "--max-minutes", "1e-9", "--chunk-steps", "4"]
+    pauses = 0
+    while True:  # every piece passes the budget: it pauses after each
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                eval_cli.main(pieces)
+            break
+        except SystemExit as e:
+            assert e.code == eval_cli.PAUSED_EXIT_STATUS
+            pauses += 1
+            assert eval_cli.progress_path(out).exists() and pauses < 50
+            if pauses == 2:
+                with pytest.raises(SystemExit, match="another evaluation.*differs in episodes"):
+                    eval_cli.main([*pieces[:-4], "--num-episodes", "10", *pieces[-4:]])
+    assert pauses >= 4  # both seeds ran in several pieces
+    assert not eval_cli.progress_path(out).exists()
+    assert json.loads(out.read_text())["metrics"] == json.loads(whole.read_text())["metrics"]
+    with pytest.raises(SystemExit, match="needs --out"):
+        eval_cli.main([*flags, "--max-minutes", "1"])
+
+
 def test_config_round_trips_through_json():
     config = parse_config(TINY_FLAGS)
     assert config.ppo.num_envs == 8 and config.network.core_size == 16

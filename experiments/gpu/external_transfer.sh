@@ -24,12 +24,15 @@
 #                            MJX on the lab's model (Raibert), both in one batch (eval
 #                            --together): the lab's A1 runs 0.002 s steps with 100 solver
 #                            iterations, about 10x the project's A1 per navigation step,
-#                            too slow to share a ten-minute call with training
+#                            too slow to share a ten-minute call with training; it pauses
+#                            after EVAL_MINUTES (eval --max-minutes) and the next call of
+#                            the cell resumes it from the committed progress file
 # A cell whose result JSON already exists under RESULTS is skipped.
 set -uo pipefail
 OUT=${OUT:?set OUT}; CELLS=${CELLS:-logs}
 ROBOTS=${ROBOTS:-a1 spot}; CONTROLLERS=${CONTROLLERS:-raibert mpc}
 EPISODES=${EPISODES:-256}; MINUTES=${MINUTES:-2.5}; EVAL_EPISODES=${EVAL_EPISODES:-220}
+EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: the evaluation pauses after this (compile included)
 RESULTS=${RESULTS:-experiments/results/external_transfer}
 EXTERNAL=${EXTERNAL:-../shared/external_robots}
 py=${PYTHON:-python3}
@@ -99,16 +102,24 @@ for cell in $CELLS; do
     [ ${#runs[@]} -gt 0 ] || continue
     together=(); [ ${#runs[@]} -gt 1 ] && together=(--together "${runs[@]:1}" --together-out "${outs[@]:1}")
     log=$dest/${robot}_s${seed}_external.log
-    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$dest/${robot}_s${seed}_external_card.txt" 2>&1
+    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >> "$dest/${robot}_s${seed}_external_card.txt" 2>&1
+    # A paused evaluation's progress (committed beside the first report) goes on here.
+    progress=${outs[0]}.progress.npz
+    committed=$RESULTS/$(basename "$(dirname "${outs[0]}")")/$(basename "$progress")
+    [ -f "$committed" ] && cp "$committed" "$progress"
     start=$(date +%s)
     # --noise none: the kinematic noise the policies were trained with does not act in MJX,
-    # and runs evaluated together must agree on it.
+    # and runs evaluated together must agree on it. --max-minutes: pause (status 3) with
+    # the progress in $progress before the call's time runs out; the next call resumes.
     $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
       --controller raibert --noise none --split val --measured-model "$(model_of "$robot")" \
       --no-self-collisions --num-episodes "$EVAL_EPISODES" --seeds 1 --out "${outs[0]}" \
-      > "$log" 2>&1
-    echo "external_s=$(( $(date +%s) - start )) policies=${#runs[@]}" >> "$log"
-    summary+=("${robot}_s${seed} external: $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl' "$log" | tr -s ' ' | tr '\n' ' ')")
+      --max-minutes "$EVAL_MINUTES" >> "$log" 2>&1
+    rc=$?
+    echo "external_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
+    state=finished; [ $rc -eq 3 ] && state="paused (progress in $progress: run the cell again)"
+    [ $rc -ne 0 ] && [ $rc -ne 3 ] && state="failed (rc=$rc)"
+    summary+=("${robot}_s${seed} external: $state, $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl\|^paused' "$log" | tr -s ' ' | tr '\n' ' ')")
   else
     summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:SEED)")
   fi

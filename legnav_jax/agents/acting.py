@@ -157,7 +157,8 @@ def evaluate(
     All episodes step together until every one has ended or the env's step limit
     (which ends every PointNav episode) is reached; step t's keys are the t-th of
     ``max_steps`` keys split from one, so the result does not depend on when the loop
-    stops. An episode still running at the limit reports its metrics there.
+    stops, nor on whether it runs in pieces (:func:`advance`). An episode still running
+    at the limit reports its metrics there.
 
     Args:
       env: the environment (with the evaluation interface: ``reset_to``, ``max_steps``).
@@ -171,19 +172,58 @@ def evaluate(
     Returns:
       The env's metrics pytree with [E] leaves.
     """
-    carry, step_key = start_episodes(env, env_params, policy, episodes, key)
+    carry, _ = start_episodes(env, env_params, policy, episodes, key)
+    _, carry = advance(env, env_params, act, carry, key, jnp.int32(0), env.max_steps, deterministic)
+    return final_metrics(carry)
+
+
+def advance(
+    env: EvalEnv,
+    env_params: Any,
+    act: Act,
+    carry: EvalCarry,
+    key: jax.Array,
+    t: jax.Array,
+    stop: jax.Array | int,
+    deterministic: bool = False,
+) -> tuple[jax.Array, EvalCarry]:
+    """Steps an evaluation from step ``t`` until step ``stop``, the env's step limit or
+    every episode's end, whichever comes first.
+
+    Args:
+      carry: the evaluation at step ``t`` (:func:`start_episodes` gives step 0's).
+      key: the key given to :func:`start_episodes`; step t's keys are derived from it
+        and t alone, so an evaluation run in pieces ends as one run at once.
+      t: [] int32, the steps taken so far.
+      stop: the step to stop at (at most ``env.max_steps``).
+
+    Returns:
+      (the step reached, the carry there).
+    """
+    _, step_key = jax.random.split(key)
     max_steps = env.max_steps
     keys = jax.random.split(step_key, max_steps)
+    stop = jnp.minimum(jnp.asarray(stop, jnp.int32), max_steps)
 
     def running(loop: tuple[jax.Array, EvalCarry]) -> jax.Array:
         t, carry = loop
-        return (t < max_steps) & ~jnp.all(carry.finished)
+        return (t < stop) & ~jnp.all(carry.finished)
 
     def body(loop: tuple[jax.Array, EvalCarry]) -> tuple[jax.Array, EvalCarry]:
         t, carry = loop
         return t + 1, episode_step(env, env_params, act, deterministic, carry, keys[t])
 
-    _, carry = jax.lax.while_loop(running, body, (jnp.int32(0), carry))
+    return jax.lax.while_loop(running, body, (jnp.asarray(t, jnp.int32), carry))
+
+
+def evaluation_done(env: EvalEnv, t: jax.Array, carry: EvalCarry) -> jax.Array:
+    """[] bool: the evaluation at step ``t`` has nothing left to run."""
+    return (t >= env.max_steps) | jnp.all(carry.finished)
+
+
+def final_metrics(carry: EvalCarry) -> Any:
+    """Each episode's metrics: those of its end, or of the last step for an episode still
+    running (at the step limit)."""
     unfinished = ~carry.finished
 
     def fill(last: jax.Array, recorded: jax.Array) -> jax.Array:

@@ -1,12 +1,15 @@
 """MJX dynamic-backend throughput: physics and navigation steps/s, compile time.
 
 ``python -m legnav_jax.bench dynamic [--robots spot] [--batch-sizes 1024,4096,8192]
-[--nav-steps 2] [--split val] [--controller raibert]``
+[--nav-steps 2] [--split val] [--controller raibert] [--measured-model PATH.xml
+--no-self-collisions]``
 
 Each measurement is one jitted ``lax.scan`` of ``--nav-steps`` vmapped ``move`` calls
 (each 1 s: controller ticks and MJX physics substeps) of robots that start at the split's
 episode starts among their scene's walls, with uniformly random commands within the
-robot's velocity limits. Physics steps/s counts every env's MJX steps.
+robot's velocity limits. Physics steps/s counts every env's MJX steps. With
+``--measured-model`` the robot is a user's MJCF (``legnav_jax.robot_model.external``),
+with its own timestep and solver settings, which the row reports.
 """
 
 from __future__ import annotations
@@ -71,8 +74,10 @@ def measure(
         "nav_steps": nav_steps,
         "physics_steps_per_nav_step": backend.physics_steps_per_move,
         "wall_slots": len(backend.robot.wall_ids),
-        "solver_iterations": config.solver_iterations,
-        "ls_iterations": config.ls_iterations,
+        "model": config.model_file or "project",
+        "physics_dt": backend.robot.physics_dt,
+        "solver_iterations": int(backend.robot.mj_model.opt.iterations),
+        "ls_iterations": int(backend.robot.mj_model.opt.ls_iterations),
         "init_compile_s": round(init_compile_s, 3),
         "compile_s": round(compile_s, 3),
         "run_s": round(run_s, 4),
@@ -111,12 +116,25 @@ def main(argv: list[str]) -> None:
         default=defaults.ls_iterations,
         help="MJX line-search iterations",
     )
+    parser.add_argument(
+        "--measured-model",
+        help="a user's MJCF of the robot instead of the project's (it keeps its own "
+        "timestep and solver iterations)",
+    )
+    parser.add_argument(
+        "--no-self-collisions",
+        action="store_true",
+        help="--measured-model: its parts never collide with each other",
+    )
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
     if args.nav_steps < 1:
         raise SystemExit("--nav-steps must be positive")
     config = dynamic.DynamicConfig(
-        solver_iterations=args.iterations, ls_iterations=args.ls_iterations
+        solver_iterations=args.iterations,
+        ls_iterations=args.ls_iterations,
+        model_file=args.measured_model,
+        self_collisions=not args.no_self_collisions,
     )
     rows = []
     for robot in [r for r in args.robots.split(",") if r]:
