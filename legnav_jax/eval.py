@@ -21,9 +21,9 @@ per-seed means; it is printed as a table and written as JSON.
 ``--together RUN [RUN ...]`` evaluates more checkpoints of the same robot, network and
 environment in the same batch as ``--checkpoint`` (the batch is K times larger, each
 policy acting in its own block of environments on the same episodes and keys), and writes
-one report for each (``--together-out``). Each policy's results are those it gets alone; a
-simulator whose step time does not grow with the batch, such as MJX on a GPU at a few
-hundred environments, runs K policies in about the time of one.
+one report for each (``--together-out``). Each policy's results are those it gets alone;
+where the simulator's step time barely grows with the batch, K policies cost little more
+than one.
 
 ``--max-minutes M`` (with ``--out``) lets an evaluation too long for one sitting pause:
 it runs in pieces of ``--chunk-steps`` steps, and after the piece that passes M minutes

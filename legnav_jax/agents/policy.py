@@ -201,8 +201,8 @@ def grouped_agent(agents: Sequence[Agent], group_size: int) -> Agent:
 
     The agents are checkpoints of one policy function (one network, one observation clip):
     the first one's ``make_policy`` runs under ``vmap`` over their parameters, stacked on
-    a new leading axis. A simulator whose step time does not grow with the batch (MJX on a
-    GPU at a few hundred environments) evaluates K policies in about the time of one.
+    a new leading axis. Where the simulator's step time barely grows with the batch, K
+    policies cost little more than one.
 
     Args:
       agents: K agents whose ``params`` have one tree structure and shapes.

@@ -3,8 +3,8 @@
 An evaluation in a slow simulator (a user's MJCF at MuJoCo's 100 solver iterations, a
 326-step A1 episode) can outlast the time a machine is held. :func:`save` writes where it
 stands (the seed being run, its step, the :class:`~legnav_jax.agents.acting.EvalCarry`
-and the finished seeds' per-episode results) into one compressed ``.npz`` (a few kB per
-environment: 440 MJX A1 environments take about 2.5 MB), and :func:`load` reads it back
+and the finished seeds' per-episode results) into one compressed ``.npz`` (about 19 kB per
+environment: 4 MJX environments of the lab's A1 took 74 kB), and :func:`load` reads it back
 into the structure of a fresh carry. Since step t's keys depend only on the evaluation's
 key and t (:func:`~legnav_jax.agents.acting.advance`), a resumed evaluation ends exactly
 as one run at once.
