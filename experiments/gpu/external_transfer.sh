@@ -17,22 +17,22 @@
 #                            against the kinematic model with no noise (--base none)
 #   train:ROBOT:NOISE:SEED   train kinematic PointNav for MINUTES with NOISE base (none)
 #                            or fitted (the logs cell's <robot>_raibert/model.json),
-#                            evaluate it on the val split, kinematic and in MJX on the
-#                            project's model (Raibert), and export its policy (a few MB,
-#                            python -m legnav_jax.agents.checkpoint export) into policy/
+#                            evaluate it kinematic on the val split and export its policy
+#                            (a few MB, python -m legnav_jax.agents.checkpoint export) into
+#                            policy/; a seed's base and fitted cells fit one call
 #   external:ROBOT:SEED      evaluate that seed's committed base and fitted policies in
-#                            MJX on the lab's model (Raibert), both in one batch (eval
-#                            --together): the lab's A1 runs 0.002 s steps with 100 solver
-#                            iterations, about 10x the project's A1 per navigation step,
-#                            too slow to share a ten-minute call with training; it pauses
-#                            after EVAL_MINUTES (eval --max-minutes) and the next call of
-#                            the cell resumes it from the committed progress file
+#                            MJX (Raibert) on the project's model, then on the lab's, both
+#                            policies in one batch (eval --together); the lab's A1 runs
+#                            0.002 s steps with 100 solver iterations, about 10x the
+#                            project's A1 per navigation step on a CPU, so the cell pauses
+#                            after EVAL_MINUTES (eval --max-minutes) and its next call
+#                            resumes from the committed progress file
 # A cell whose result JSON already exists under RESULTS is skipped.
 set -uo pipefail
 OUT=${OUT:?set OUT}; CELLS=${CELLS:-logs}
 ROBOTS=${ROBOTS:-a1 spot}; CONTROLLERS=${CONTROLLERS:-raibert mpc}
 EPISODES=${EPISODES:-256}; MINUTES=${MINUTES:-2.5}; EVAL_EPISODES=${EVAL_EPISODES:-220}
-EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: the evaluation pauses after this (compile included)
+EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: its evaluations pause after this (compiles included)
 RESULTS=${RESULTS:-experiments/results/external_transfer}
 EXTERNAL=${EXTERNAL:-../shared/external_robots}
 py=${PYTHON:-python3}
@@ -46,6 +46,48 @@ dest=$OUT/external_transfer; mkdir -p "$dest"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 model_of() { case $1 in a1) echo "$EXTERNAL/unitree_a1/scene.xml" ;; spot) echo "$EXTERNAL/boston_dynamics_spot/scene.xml" ;; esac; }
 summary=()
+
+# eval_pair WHAT [EVAL FLAGS]: the seed's committed base and fitted policies in MJX (Raibert)
+# on the val split, in one batch (eval --together), reports eval_WHAT.json. It pauses
+# (status 3) once the cell has run EVAL_MINUTES, compilation included, with its progress
+# beside the first report; the next call of the cell copies the committed progress back and
+# goes on. --noise none: the kinematic noise a policy was trained with does not act in MJX,
+# and runs evaluated together must agree on it.
+eval_pair() {
+  local what=$1 n name rc left log progress committed
+  shift
+  local runs=() outs=()
+  for n in base fitted; do
+    name=${robot}_${n}_s${seed}
+    if [ -f "$RESULTS/$name/eval_$what.json" ]; then summary+=("$name $what: done before"); continue; fi
+    if [ ! -d "$RESULTS/$name/policy/checkpoints" ]; then
+      summary+=("$name $what: no $RESULTS/$name/policy (run train:$robot:$n:$seed first)"); return 1
+    fi
+    mkdir -p "$dest/$name"; runs+=("$RESULTS/$name/policy"); outs+=("$dest/$name/eval_$what.json")
+  done
+  [ ${#runs[@]} -gt 0 ] || return 0
+  local together=()
+  [ ${#runs[@]} -gt 1 ] && together=(--together "${runs[@]:1}" --together-out "${outs[@]:1}")
+  log=$dest/${robot}_s${seed}_$what.log
+  progress=${outs[0]}.progress.npz
+  committed=$RESULTS/$(basename "$(dirname "${outs[0]}")")/$(basename "$progress")
+  [ -f "$committed" ] && cp "$committed" "$progress"
+  left=$(awk -v m="$EVAL_MINUTES" -v s="$(( $(date +%s) - cell_start ))" 'BEGIN { print m - s / 60 }')
+  if awk -v l="$left" 'BEGIN { exit !(l < 0.5) }'; then
+    summary+=("${robot}_s${seed} $what: not started, EVAL_MINUTES spent"); return 3
+  fi
+  local start=$(date +%s)
+  $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
+    --controller raibert --noise none --split val --num-episodes "$EVAL_EPISODES" --seeds 1 \
+    --out "${outs[0]}" --max-minutes "$left" "$@" >> "$log" 2>&1
+  rc=$?
+  echo "${what}_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
+  local state=finished
+  [ $rc -eq 3 ] && state="paused (progress in $progress: commit it, run the cell again)"
+  [ $rc -ne 0 ] && [ $rc -ne 3 ] && state="failed (rc=$rc)"
+  summary+=("${robot}_s${seed} $what: $state, $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl\|^paused' "$log" | tr -s ' ' | tr '\n' ' ')")
+  return $rc
+}
 
 for cell in $CELLS; do
   IFS=: read -r kind robot noise seed <<< "$cell"
@@ -65,7 +107,9 @@ for cell in $CELLS; do
     done
   elif [ "$kind" = train ]; then
     name=${robot}_${noise}_s${seed}
-    if [ -f "$RESULTS/$name/eval_ours.json" ]; then summary+=("$name: done before"); continue; fi
+    if [ -f "$RESULTS/$name/eval_kinematic.json" ] && [ -d "$RESULTS/$name/policy/checkpoints" ]; then
+      summary+=("$name: done before"); continue
+    fi
     case $noise in
       base) noise_arg=none ;;
       fitted) noise_arg=$RESULTS/${robot}_raibert/model.json
@@ -83,43 +127,13 @@ for cell in $CELLS; do
     $py -m legnav_jax.eval --checkpoint "$run" --sim kinematic --noise none --split val \
       --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_kinematic.json" \
       > "$dest/$name/eval.log" 2>&1
-    $py -m legnav_jax.eval --checkpoint "$run" --sim dynamic --controller raibert --split val \
-      --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_ours.json" \
-      >> "$dest/$name/eval.log" 2>&1
     echo "trained_s=$trained total_s=$(( $(date +%s) - start ))" > "$dest/$name/time.txt"
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
   elif [ "$kind" = external ]; then
     seed=$noise  # external:ROBOT:SEED
-    runs=(); outs=()
-    for n in base fitted; do
-      name=${robot}_${n}_s${seed}
-      if [ -f "$RESULTS/$name/eval_external.json" ]; then summary+=("$name external: done before"); continue; fi
-      if [ ! -d "$RESULTS/$name/policy/checkpoints" ]; then
-        summary+=("$name external: no $RESULTS/$name/policy (run train:$robot:$n:$seed first)"); continue
-      fi
-      mkdir -p "$dest/$name"; runs+=("$RESULTS/$name/policy"); outs+=("$dest/$name/eval_external.json")
-    done
-    [ ${#runs[@]} -gt 0 ] || continue
-    together=(); [ ${#runs[@]} -gt 1 ] && together=(--together "${runs[@]:1}" --together-out "${outs[@]:1}")
-    log=$dest/${robot}_s${seed}_external.log
-    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >> "$dest/${robot}_s${seed}_external_card.txt" 2>&1
-    # A paused evaluation's progress (committed beside the first report) goes on here.
-    progress=${outs[0]}.progress.npz
-    committed=$RESULTS/$(basename "$(dirname "${outs[0]}")")/$(basename "$progress")
-    [ -f "$committed" ] && cp "$committed" "$progress"
-    start=$(date +%s)
-    # --noise none: the kinematic noise the policies were trained with does not act in MJX,
-    # and runs evaluated together must agree on it. --max-minutes: pause (status 3) with
-    # the progress in $progress before the call's time runs out; the next call resumes.
-    $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
-      --controller raibert --noise none --split val --measured-model "$(model_of "$robot")" \
-      --no-self-collisions --num-episodes "$EVAL_EPISODES" --seeds 1 --out "${outs[0]}" \
-      --max-minutes "$EVAL_MINUTES" >> "$log" 2>&1
-    rc=$?
-    echo "external_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
-    state=finished; [ $rc -eq 3 ] && state="paused (progress in $progress: run the cell again)"
-    [ $rc -ne 0 ] && [ $rc -ne 3 ] && state="failed (rc=$rc)"
-    summary+=("${robot}_s${seed} external: $state, $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl\|^paused' "$log" | tr -s ' ' | tr '\n' ' ')")
+    cell_start=$(date +%s)
+    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >> "$dest/${robot}_s${seed}_mjx_card.txt" 2>&1
+    eval_pair ours && eval_pair external --measured-model "$(model_of "$robot")" --no-self-collisions
   else
     summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:SEED)")
   fi
