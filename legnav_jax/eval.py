@@ -580,7 +580,7 @@ def _run_pausable(
                 progress_lib.save(path, fingerprint, progress)
                 raise Paused(
                     f"paused at seed {seed + 1}/{args.seeds}, step {int(t)}/{env.max_steps} "
-                    f"after {args.max_minutes} min; the same command goes on from {path}"
+                    f"after {args.max_minutes:.3g} min; the same command goes on from {path}"
                 )
         _append_blocks(per_seed, finish(carry), count)
     return per_seed

@@ -23,8 +23,10 @@
 #   external:ROBOT:SEED      evaluate that seed's committed base and fitted policies in
 #                            MJX (Raibert) on the project's model, then on the lab's, both
 #                            policies in one batch (eval --together); the lab's A1 runs
-#                            0.002 s steps with 100 solver iterations, about 10x the
-#                            project's A1 per navigation step on a CPU, so the cell pauses
+#                            0.002 s steps with 100 solver iterations, 28x the time of the
+#                            project's A1 per navigation step on a 2-core CPU (bench
+#                            dynamic, batch 2; experiments/results/bench_dynamic_a1_*_cpu),
+#                            so the cell pauses
 #                            after EVAL_MINUTES (eval --max-minutes) and its next call
 #                            resumes from the committed progress file
 # A cell whose result JSON already exists under RESULTS is skipped.
@@ -79,7 +81,7 @@ eval_pair() {
   local start=$(date +%s)
   $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
     --controller raibert --noise none --split val --num-episodes "$EVAL_EPISODES" --seeds 1 \
-    --out "${outs[0]}" --max-minutes "$left" "$@" >> "$log" 2>&1
+    --out "${outs[0]}" --max-minutes "$left" --chunk-steps 10 "$@" >> "$log" 2>&1
   rc=$?
   echo "${what}_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
   local state=finished
