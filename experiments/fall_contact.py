@@ -33,7 +33,7 @@ from legnav_jax.agents import acting
 def trace(env, agent, env_params, agent_params, episodes, key):
     """Per-step [T, E] collision counts, fall flags and 'still running' masks."""
     act = agent.make_policy(env_params, agent_params)
-    carry, step_key = acting.start_episodes(
+    carry, keys = acting.start_episodes(
         env, env_params, agent.initial_carry(episodes.shape[0]), episodes, key
     )
 
@@ -42,7 +42,7 @@ def trace(env, agent, env_params, agent_params, episodes, key):
         m = new.actor.env_state.metrics
         return new, (m.collisions, m.fell, ~carry.finished)
 
-    _, out = jax.lax.scan(body, carry, jax.random.split(step_key, env.max_steps))
+    _, out = jax.lax.scan(body, carry, keys)
     return out
 
 

@@ -45,6 +45,7 @@ import functools
 import json
 import math
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -93,7 +94,8 @@ def make_stepper(env: Any, agent: policy.Agent, deterministic: bool):
 
     def advance(env_params, agent_params, carry, key, t, stop):
         act = agent.make_policy(env_params, agent_params)
-        t, carry = acting.advance(env, env_params, act, carry, key, t, stop, deterministic)
+        keys = acting.step_keys(env, key)
+        t, carry = acting.advance(env, env_params, act, carry, keys, t, stop, deterministic)
         return t, carry, acting.evaluation_done(env, t, carry)
 
     return jax.jit(start), jax.jit(advance), jax.jit(acting.final_metrics)
@@ -410,6 +412,16 @@ TRAINING_ONLY = ("seed", "total_steps", "checkpoint_every", "print_every", "ppo"
 not the environment (the network and the observation clip are compared on their own)."""
 
 
+def _sim_settings(config: train.TrainConfig) -> dict[str, Any]:
+    """The settings of ``config`` that pick the simulator (:data:`_SIM_FLAGS`)."""
+    return {k: getattr(config, k) for k in _SIM_FLAGS}
+
+
+def _for_run(args: argparse.Namespace, run_dir: str) -> argparse.Namespace:
+    """``args`` for the ``--together`` run ``run_dir`` (its newest checkpoint)."""
+    return argparse.Namespace(**{**vars(args), "checkpoint": run_dir, "iteration": None})
+
+
 def _together(args: argparse.Namespace, first: Setup) -> list[Setup]:
     """The setups of ``--together``'s runs, checked against ``first``'s."""
     if args.planner or args.advisor or args.gallery:
@@ -424,9 +436,7 @@ def _together(args: argparse.Namespace, first: Setup) -> list[Setup]:
     setups = []
     reference = {k: v for k, v in first.config.to_dict().items() if k not in TRAINING_ONLY}
     for run_dir in args.together:
-        other = setup(
-            argparse.Namespace(**{**vars(args), "checkpoint": run_dir, "iteration": None})
-        )
+        other = setup(_for_run(args, run_dir))
         settings = {k: v for k, v in other.config.to_dict().items() if k not in TRAINING_ONLY}
         differ = [k for k in reference if settings.get(k) != reference[k]]
         if differ:
@@ -483,7 +493,7 @@ def run_all(args: argparse.Namespace) -> list[dict[str, Any]]:
             "runs": runs,  # as given: a resumed call may run from another root
             "iterations": [s.iteration for s in setups],
             "planner": args.planner,
-            "evaluated_in": {k: getattr(first.config, k) for k in _SIM_FLAGS},
+            "evaluated_in": _sim_settings(first.config),
             "control_dt": first.config.control_dt,
             "split": args.split,
             "num_scenes": args.num_scenes,
@@ -544,8 +554,6 @@ def _run_pausable(
     """The seeds' results, run in pieces of ``--chunk-steps`` from the progress at
     ``<out>.progress.npz`` if there is one; raises :class:`Paused` (progress saved) once
     ``--max-minutes`` have passed."""
-    import time
-
     if not args.out:
         raise ValueError("--max-minutes needs --out: the progress is kept beside the report")
     if args.chunk_steps < 1:
@@ -601,8 +609,8 @@ def _report(
         "iteration": s.iteration,
         "robot": config.robot,
         "env": config.env,
-        "trained_in": {k: getattr(trained, k) for k in _SIM_FLAGS} if trained else None,
-        "evaluated_in": {k: getattr(config, k) for k in _SIM_FLAGS},
+        "trained_in": _sim_settings(trained) if trained else None,
+        "evaluated_in": _sim_settings(config),
         "control_dt": config.control_dt,
         "split": args.split,
         "num_episodes": int(episodes.shape[0]),
@@ -664,11 +672,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         if args.together_out:
             outs.append(Path(args.together_out[k]))
         else:
-            outs.append(
-                default_out(
-                    argparse.Namespace(**{**vars(args), "checkpoint": run_dir}), reports[k + 1]
-                )
-            )
+            outs.append(default_out(_for_run(args, run_dir), reports[k + 1]))
     for report, out in zip(reports, outs, strict=True):
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_suffix(out.suffix + ".tmp")

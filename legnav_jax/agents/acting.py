@@ -85,10 +85,18 @@ class EvalCarry:
     episode: jax.Array
 
 
+def step_keys(env: EvalEnv, key: jax.Array) -> jax.Array:
+    """[T] the keys of an evaluation's steps (T = ``env.max_steps``): step t uses the t-th,
+    whatever step the evaluation started or resumed at."""
+    _, step_key = jax.random.split(key)
+    return jax.random.split(step_key, env.max_steps)
+
+
 def start_episodes(
     env: EvalEnv, env_params: Any, policy: PolicyCarry, episodes: jax.Array, key: jax.Array
 ) -> tuple[EvalCarry, jax.Array]:
-    """The evaluation carry at the start of ``episodes`` ([E] int32), and the key of the steps.
+    """The evaluation carry at the start of ``episodes`` ([E] int32), and the keys of its
+    steps (:func:`step_keys`).
 
     Each episode's reset key is folded from its index, as are its steps' sampling keys
     (:func:`episode_step`), so an episode runs the same whichever subset, and wherever in
@@ -97,7 +105,7 @@ def start_episodes(
     Args:
       policy: the policy's carry for E environments at an episode start.
     """
-    reset_key, step_key = jax.random.split(key)
+    reset_key, _ = jax.random.split(key)  # the other half: step_keys
     keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(reset_key, episodes)
     state = jax.vmap(env.reset_to, in_axes=(None, 0, 0))(env_params, keys, episodes)
     num = episodes.shape[0]
@@ -107,7 +115,7 @@ def start_episodes(
         result=state.metrics,
         episode=jnp.asarray(episodes, jnp.int32),
     )
-    return carry, step_key
+    return carry, step_keys(env, key)
 
 
 def episode_step(
@@ -172,8 +180,10 @@ def evaluate(
     Returns:
       The env's metrics pytree with [E] leaves.
     """
-    carry, _ = start_episodes(env, env_params, policy, episodes, key)
-    _, carry = advance(env, env_params, act, carry, key, jnp.int32(0), env.max_steps, deterministic)
+    carry, keys = start_episodes(env, env_params, policy, episodes, key)
+    _, carry = advance(
+        env, env_params, act, carry, keys, jnp.int32(0), env.max_steps, deterministic
+    )
     return final_metrics(carry)
 
 
@@ -182,7 +192,7 @@ def advance(
     env_params: Any,
     act: Act,
     carry: EvalCarry,
-    key: jax.Array,
+    keys: jax.Array,
     t: jax.Array,
     stop: jax.Array | int,
     deterministic: bool = False,
@@ -192,18 +202,15 @@ def advance(
 
     Args:
       carry: the evaluation at step ``t`` (:func:`start_episodes` gives step 0's).
-      key: the key given to :func:`start_episodes`; step t's keys are derived from it
-        and t alone, so an evaluation run in pieces ends as one run at once.
+      keys: [T] the evaluation's step keys (:func:`step_keys`); step t uses the t-th, so
+        an evaluation run in pieces ends as one run at once.
       t: [] int32, the steps taken so far.
       stop: the step to stop at (at most ``env.max_steps``).
 
     Returns:
       (the step reached, the carry there).
     """
-    _, step_key = jax.random.split(key)
-    max_steps = env.max_steps
-    keys = jax.random.split(step_key, max_steps)
-    stop = jnp.minimum(jnp.asarray(stop, jnp.int32), max_steps)
+    stop = jnp.minimum(jnp.asarray(stop, jnp.int32), env.max_steps)
 
     def running(loop: tuple[jax.Array, EvalCarry]) -> jax.Array:
         t, carry = loop
@@ -251,8 +258,7 @@ def trace(
       (records with [T + 1, E, ...] leaves, running [T + 1, E] bool: the episode had not
       ended before that record; T = ``env.max_steps``).
     """
-    carry, step_key = start_episodes(env, env_params, policy, episodes, key)
-    keys = jax.random.split(step_key, env.max_steps)
+    carry, keys = start_episodes(env, env_params, policy, episodes, key)
     first = record(carry.actor.env_state)
 
     def body(carry: EvalCarry, k: jax.Array):

@@ -299,7 +299,6 @@ def export_policy(run_dir: str | Path, dest: str | Path, iteration: int | None =
     source = Checkpointer(run_dir)
     try:
         iteration = source._require(iteration)
-        meta = source.read_meta(iteration)
         saved = ocp.PyTreeCheckpointHandler().metadata(source.directory / str(iteration) / "state")
         saved = getattr(saved, "tree", saved)  # the saved tree: shapes and dtypes
         missing = [f for f in POLICY_FIELDS if f not in saved]
@@ -310,13 +309,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, iteration: int | None =
             lambda m: jax.ShapeDtypeStruct(tuple(m.shape), m.dtype, sharding=cpu),
             {f: saved[f] for f in POLICY_FIELDS},
         )
-        args = ocp.args.PyTreeRestore(
-            abstract,
-            restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
-            partial_restore=True,
-        )
-        policy = source._manager.restore(iteration, args=ocp.args.Composite(state=args))
-        policy = dict(policy["state"])
+        policy, meta = source.restore_subset(abstract, iteration)
     finally:
         source.close()
     target = Checkpointer(dest, max_to_keep=1)

@@ -66,7 +66,6 @@ def save(path: str | Path, fingerprint: dict[str, Any], progress: Progress) -> P
         "fingerprint": fingerprint,
         "seed": int(progress.seed),
         "step": int(progress.step),
-        "policies": len(progress.results),
         "seeds_done": [len(p) for p in progress.results],
         "metrics": names,
     }

@@ -38,7 +38,7 @@ def test_each_episode_is_recorded_at_its_first_end():
         params, policy=_carry(EPISODES.shape[0]), episodes=EPISODES, key=jax.random.key(0)
     )
     # The same episodes stepped one by one in Python, stopping at the first done.
-    carry, step_key = acting.start_episodes(
+    carry, _ = acting.start_episodes(
         env, params, _carry(EPISODES.shape[0]), EPISODES, jax.random.key(0)
     )
     state = carry.actor.env_state
@@ -63,12 +63,12 @@ def test_stopping_when_every_episode_has_ended_changes_nothing():
     env, params = toy.make_env()
     n = EPISODES.shape[0]
     early = acting.evaluate(env, params, _homing, _carry(n), EPISODES, jax.random.key(1), True)
-    carry, step_key = acting.start_episodes(env, params, _carry(n), EPISODES, jax.random.key(1))
+    carry, keys = acting.start_episodes(env, params, _carry(n), EPISODES, jax.random.key(1))
 
     def body(carry, key):
         return acting.episode_step(env, params, _homing, True, carry, key), None
 
-    carry, _ = jax.lax.scan(body, carry, jax.random.split(step_key, env.max_steps))
+    carry, _ = jax.lax.scan(body, carry, keys)
     jax.tree_util.tree_map(np.testing.assert_array_equal, early, carry.result)
 
 

@@ -25,6 +25,17 @@ def _report(success: float, n: int, fell: float | None) -> dict:
     return {"metrics": metrics}
 
 
+def _summarize(*argv: str) -> subprocess.CompletedProcess:
+    """``python experiments/kin2dyn_summary.py ARGV``, its output captured."""
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
 def test_summary_pools_training_seeds_with_wilson_intervals(tmp_path):
     rates = {("base", 0): 0.5, ("base", 1): 0.7, ("extended", 0): 0.9, ("extended", 1): 0.8}
     for (name, seed), rate in rates.items():
@@ -32,13 +43,7 @@ def test_summary_pools_training_seeds_with_wilson_intervals(tmp_path):
         run.mkdir()
         (run / "eval_kinematic.json").write_text(json.dumps(_report(rate, 20, 0.0)))
         (run / "eval_dynamic.json").write_text(json.dumps(_report(rate - 0.1, 20, 0.25)))
-    out = subprocess.run(
-        [sys.executable, str(SCRIPT), str(tmp_path), "2"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    out = _summarize(str(tmp_path), "2")
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     base = summary["base/dynamic"]["success"]
@@ -58,13 +63,7 @@ def test_summary_takes_the_variants_named(tmp_path):
         run.mkdir()
         for sim in ("kinematic", "dynamic"):
             (run / f"eval_{sim}.json").write_text(json.dumps(_report(rate, 20, 0.1)))
-    out = subprocess.run(
-        [sys.executable, str(SCRIPT), str(tmp_path), "1", "base", "contact"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    out = _summarize(str(tmp_path), "1", "base", "contact")
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary) == {
@@ -85,13 +84,7 @@ def test_summary_takes_the_sims_named_and_reports_the_share_of_the_gap_recovered
         for sim, rate in zip(sims, rates, strict=True):
             (run / f"eval_{sim}.json").write_text(json.dumps(_report(rate, 20, 0.0)))
     argv = [str(tmp_path), "1", "a1_base", "a1_fitted", "--sims", ",".join(sims)]
-    out = subprocess.run(
-        [sys.executable, str(SCRIPT), *argv],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    out = _summarize(*argv)
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary) == {f"a1_{m}/{s}" for m in success for s in sims}
@@ -104,13 +97,7 @@ def test_summary_takes_the_sims_named_and_reports_the_share_of_the_gap_recovered
 
 
 def test_summary_names_missing_reports(tmp_path):
-    out = subprocess.run(
-        [sys.executable, str(SCRIPT), str(tmp_path), "1"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    out = _summarize(str(tmp_path), "1")
     assert out.returncode != 0 and "missing eval reports" in out.stderr
 
 
