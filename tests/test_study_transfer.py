@@ -222,7 +222,9 @@ def test_summary_intervals_gaps_and_comparisons_follow_from_the_cells(tmp_path):
     values = [0.9, 0.8]
     half = 12.706 * np.std(values, ddof=1) / np.sqrt(2)  # t(0.975, 1 df)
     assert cell["success"]["mean"] == pytest.approx(0.85)
-    assert cell["success"]["ci95"] == pytest.approx([0.85 - half, 0.85 + half], rel=1e-4)
+    # the t interval reaches past a success rate of 1 and is clipped there
+    assert 0.85 + half > 1.0
+    assert cell["success"]["ci95"] == pytest.approx([0.85 - half, 1.0], rel=1e-4)
     gaps = {(g["train"], g["other"]): g["gap"]["mean"] for g in summary["overfitting_gap"]}
     assert gaps[("kinematic", "kinematic_navmesh")] == pytest.approx(0.075)  # (0.05 + 0.10) / 2
     assert ("dynamic_raibert", "dynamic_raibert_fine") not in gaps  # not evaluated there
@@ -331,3 +333,13 @@ def test_a_tiny_real_study_trains_evaluates_and_summarizes(tmp_path, capsys):
     study_main.main(argv)
     out = capsys.readouterr().out
     assert ": training" not in out and ": running" not in out and "done before" in out
+
+
+def test_seed_interval_is_clipped_only_to_the_bounds_given():
+    free = transfer.seed_interval([0.02, 0.1, 0.0])
+    assert free["ci95"][0] < 0.0
+    clipped = transfer.seed_interval([0.02, 0.1, 0.0], bounds=transfer.BOUNDS["fell"])
+    assert clipped["ci95"] == pytest.approx([0.0, free["ci95"][1]])
+    assert clipped["mean"] == free["mean"]
+    counts = transfer.seed_interval([3.0, 9.0], bounds=transfer.BOUNDS["collisions"])
+    assert counts["ci95"][0] == 0.0 and counts["ci95"][1] > 9.0  # no upper bound

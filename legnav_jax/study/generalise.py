@@ -241,7 +241,8 @@ def read_cells(out: Path) -> tuple[dict[str, dict], dict[tuple[str, str], dict[i
 def _metric(reports: dict[int, dict], key: str) -> dict[str, Any] | None:
     if not reports:
         return None
-    return transfer.seed_interval([reports[s]["metrics"][key]["mean"] for s in sorted(reports)])
+    values = [reports[s]["metrics"][key]["mean"] for s in sorted(reports)]
+    return transfer.seed_interval(values, bounds=transfer.BOUNDS.get(key, (None, None)))
 
 
 def summarize(out: Path) -> dict[str, Any]:

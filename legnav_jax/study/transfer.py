@@ -482,8 +482,18 @@ def read_cells(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     return trains, evals
 
 
-def seed_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
-    """Mean over training seeds and its Student-t interval (None with one seed)."""
+BOUNDS = {"success": (0.0, 1.0), "spl": (0.0, 1.0), "fell": (0.0, 1.0), "collisions": (0.0, None)}
+"""The range each metric's value (a rate or a count per episode) can take."""
+
+
+def seed_interval(
+    values: Sequence[float],
+    level: float = 0.95,
+    bounds: tuple[float | None, float | None] = (None, None),
+) -> dict[str, Any]:
+    """Mean over training seeds and its Student-t interval (None with one seed), clipped
+    to ``bounds`` (low, high; None for unbounded): with two or three seeds the t interval
+    of a success rate near 1 reaches past it."""
     import numpy as np
     from scipy import stats
 
@@ -492,16 +502,21 @@ def seed_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any
     if x.size < 2:
         return {"mean": mean, "ci95": None, "n": int(x.size), "values": x.tolist()}
     half = float(stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    low, high = bounds
     return {
         "mean": mean,
-        "ci95": [mean - half, mean + half],
+        "ci95": [
+            mean - half if low is None else max(low, mean - half),
+            mean + half if high is None else min(high, mean + half),
+        ],
         "n": int(x.size),
         "values": x.tolist(),
     }
 
 
 def _pooled(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
-    return seed_interval([r[key] for r in sorted(rows, key=lambda r: r["seed"])])
+    values = [r[key] for r in sorted(rows, key=lambda r: r["seed"])]
+    return seed_interval(values, bounds=BOUNDS.get(key, (None, None)))
 
 
 def _paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any] | None:
@@ -509,7 +524,7 @@ def _paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any] | None:
     common = sorted(set(a) & set(b))
     if not common:
         return None
-    return seed_interval([a[s] - b[s] for s in common])
+    return seed_interval([a[s] - b[s] for s in common], bounds=(-1.0, 1.0))
 
 
 def summarize(
@@ -587,8 +602,8 @@ def summarize(
                     mine = per_seed(budget, condition, tr, ev)
                     if not mine:
                         continue
-                    kinematic = seed_interval(list(mine.values()))
-                    dynamic = seed_interval(list(theirs.values()))
+                    kinematic = seed_interval(list(mine.values()), bounds=BOUNDS["success"])
+                    dynamic = seed_interval(list(theirs.values()), bounds=BOUNDS["success"])
                     kinematic_vs_dynamic.append(
                         {
                             "budget": budget,
