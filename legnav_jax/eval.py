@@ -171,6 +171,30 @@ def episode_subset(total: int, count: int | None) -> jax.Array:
     return jnp.asarray(np.linspace(0, total, count, endpoint=False).astype(np.int32))
 
 
+METRIC_BOUNDS: dict[str, tuple[float | None, float | None]] = {
+    "success": (0.0, 1.0),
+    "spl": (0.0, 1.0),
+    "fell": (0.0, 1.0),
+    "sim_invalid": (0.0, 1.0),
+    "collisions": (0.0, None),
+    "distance_to_goal": (0.0, None),
+    "path_length": (0.0, None),
+    "episode_length": (0.0, None),
+    "invalid_action": (0.0, None),
+}
+"""The range (low, high; None for unbounded) each episode metric can take, to which its
+normal-approximation and t intervals are clipped."""
+
+
+def clip_interval(name: str, low: float, high: float) -> list[float]:
+    """[low, high] clipped to ``METRIC_BOUNDS[name]`` (unchanged for other metrics)."""
+    floor, ceiling = METRIC_BOUNDS.get(name, (None, None))
+    return [
+        low if floor is None else max(floor, low),
+        high if ceiling is None else min(ceiling, high),
+    ]
+
+
 def wilson_interval(successes: float, n: int, z: float = Z_95) -> tuple[float, float]:
     """Wilson score interval of a proportion; stays inside [0, 1] and is not empty at 0 or n."""
     p = successes / n
@@ -185,7 +209,7 @@ def summarize(per_seed: list[dict[str, np.ndarray]]) -> dict[str, Any]:
 
     0/1 metrics (success, fell, ...) get the Wilson score interval, which does not collapse
     to a point at 0% or 100% as the normal approximation does; the others the normal
-    approximation of the mean.
+    approximation of the mean, clipped to the metric's range (:data:`METRIC_BOUNDS`).
     """
     summary: dict[str, Any] = {}
     for name in per_seed[0]:
@@ -196,7 +220,7 @@ def summarize(per_seed: list[dict[str, np.ndarray]]) -> dict[str, Any]:
             ci = list(wilson_interval(float(values.sum()), n))
         else:
             half = Z_95 * float(values.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
-            ci = [mean - half, mean + half]
+            ci = clip_interval(name, mean - half, mean + half)
         summary[name] = {
             "mean": mean,
             "ci95": ci,

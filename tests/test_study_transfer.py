@@ -338,8 +338,8 @@ def test_a_tiny_real_study_trains_evaluates_and_summarizes(tmp_path, capsys):
 def test_seed_interval_is_clipped_only_to_the_bounds_given():
     free = transfer.seed_interval([0.02, 0.1, 0.0])
     assert free["ci95"][0] < 0.0
-    clipped = transfer.seed_interval([0.02, 0.1, 0.0], bounds=transfer.BOUNDS["fell"])
+    clipped = transfer.seed_interval([0.02, 0.1, 0.0], bounds=eval_cli.METRIC_BOUNDS["fell"])
     assert clipped["ci95"] == pytest.approx([0.0, free["ci95"][1]])
     assert clipped["mean"] == free["mean"]
-    counts = transfer.seed_interval([3.0, 9.0], bounds=transfer.BOUNDS["collisions"])
+    counts = transfer.seed_interval([3.0, 9.0], bounds=eval_cli.METRIC_BOUNDS["collisions"])
     assert counts["ci95"][0] == 0.0 and counts["ci95"][1] > 9.0  # no upper bound

@@ -332,6 +332,19 @@ def test_summarize_uses_wilson_for_binary_metrics_and_normal_otherwise():
     assert low == pytest.approx(9.5 - half) and high == pytest.approx(9.5 + half)
 
 
+def test_summarize_clips_normal_intervals_to_the_metric_range():
+    import numpy as np
+
+    skewed = np.array([0.0] * 9 + [40.0])  # mean 4, the normal half-width about 7.8
+    summary = eval_cli.summarize(
+        [{"collisions": skewed, "spl": 1.0 - skewed / 50.0, "episode_return": skewed - 4.0}]
+    )
+    half = eval_cli.Z_95 * skewed.std(ddof=1) / np.sqrt(10)
+    assert summary["collisions"]["ci95"] == pytest.approx([0.0, 4.0 + half])
+    assert summary["spl"]["ci95"] == pytest.approx([0.92 - half / 50.0, 1.0])  # 0.2 or 1
+    assert summary["episode_return"]["ci95"] == pytest.approx([-half, half])  # unbounded
+
+
 @pytest.mark.slow
 def test_run_keeps_its_noise_model_and_eval_finds_it_after_the_file_moves(tmp_path):
     model = tmp_path / "fitted" / "model.json"

@@ -20,9 +20,11 @@
 #                            evaluate it kinematic on the val split and export its policy
 #                            (a few MB, python -m legnav_jax.agents.checkpoint export) into
 #                            policy/; a seed's base and fitted cells fit one call
-#   external:ROBOT:SEED      evaluate that seed's committed base and fitted policies in
-#                            MJX (Raibert) on the project's model, then on the lab's, both
-#                            policies in one batch (eval --together); the lab's A1 runs
+#   external:ROBOT:SEEDS     evaluate the committed base and fitted policies of SEEDS (one
+#                            seed, or several joined by commas: 0,1,2) in MJX (Raibert) on
+#                            the project's model, then on the lab's, all of them in one
+#                            batch (eval --together), so the seeds share one pass of
+#                            the slowest episode's steps; the lab's A1 runs
 #                            0.002 s steps with 100 solver iterations, 28x the time of the
 #                            project's A1 per navigation step on a 2-core CPU (bench
 #                            dynamic, batch 2; experiments/results/bench_dynamic_a1_*_cpu),
@@ -59,24 +61,26 @@ eval_pair() {
   local what=$1 n name rc left log progress committed
   shift
   local runs=() outs=()
-  for n in base fitted; do
-    name=${robot}_${n}_s${seed}
-    if [ -f "$RESULTS/$name/eval_$what.json" ]; then summary+=("$name $what: done before"); continue; fi
-    if [ ! -d "$RESULTS/$name/policy/checkpoints" ]; then
-      summary+=("$name $what: no $RESULTS/$name/policy (run train:$robot:$n:$seed first)"); return 1
-    fi
-    mkdir -p "$dest/$name"; runs+=("$RESULTS/$name/policy"); outs+=("$dest/$name/eval_$what.json")
+  for s in ${seeds//,/ }; do
+    for n in base fitted; do
+      name=${robot}_${n}_s${s}
+      if [ -f "$RESULTS/$name/eval_$what.json" ]; then summary+=("$name $what: done before"); continue; fi
+      if [ ! -d "$RESULTS/$name/policy/checkpoints" ]; then
+        summary+=("$name $what: no $RESULTS/$name/policy (run train:$robot:$n:$s first)"); return 1
+      fi
+      mkdir -p "$dest/$name"; runs+=("$RESULTS/$name/policy"); outs+=("$dest/$name/eval_$what.json")
+    done
   done
   [ ${#runs[@]} -gt 0 ] || return 0
   local together=()
   [ ${#runs[@]} -gt 1 ] && together=(--together "${runs[@]:1}" --together-out "${outs[@]:1}")
-  log=$dest/${robot}_s${seed}_$what.log
+  log=$dest/${robot}_s${seeds//,/_}_$what.log
   progress=${outs[0]}.progress.npz
   committed=$RESULTS/$(basename "$(dirname "${outs[0]}")")/$(basename "$progress")
   [ -f "$committed" ] && cp "$committed" "$progress"
   left=$(awk -v m="$EVAL_MINUTES" -v s="$(( $(date +%s) - cell_start ))" 'BEGIN { print m - s / 60 }')
   if awk -v l="$left" 'BEGIN { exit !(l < 0.5) }'; then
-    summary+=("${robot}_s${seed} $what: not started, EVAL_MINUTES spent"); return 3
+    summary+=("${robot}_s${seeds} $what: not started, EVAL_MINUTES spent"); return 3
   fi
   local start=$(date +%s)
   $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
@@ -87,7 +91,7 @@ eval_pair() {
   local state=finished
   [ $rc -eq 3 ] && state="paused (progress in $progress: commit it, run the cell again)"
   [ $rc -ne 0 ] && [ $rc -ne 3 ] && state="failed (rc=$rc)"
-  summary+=("${robot}_s${seed} $what: $state, $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl\|^paused' "$log" | tr -s ' ' | tr '\n' ' ')")
+  summary+=("${robot}_s${seeds} $what: $state, $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl\|^paused' "$log" | tr -s ' ' | tr '\n' ' ')")
   return $rc
 }
 
@@ -132,12 +136,12 @@ for cell in $CELLS; do
     echo "trained_s=$trained total_s=$(( $(date +%s) - start ))" > "$dest/$name/time.txt"
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
   elif [ "$kind" = external ]; then
-    seed=$noise  # external:ROBOT:SEED
+    seeds=$noise  # external:ROBOT:SEED or external:ROBOT:S1,S2,...
     cell_start=$(date +%s)
-    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >> "$dest/${robot}_s${seed}_mjx_card.txt" 2>&1
+    nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >> "$dest/${robot}_s${seeds//,/_}_mjx_card.txt" 2>&1
     eval_pair ours && eval_pair external --measured-model "$(model_of "$robot")" --no-self-collisions
   else
-    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:SEED)")
+    summary+=("$cell: unknown cell (logs, train:ROBOT:base|fitted:SEED, external:ROBOT:SEED[,SEED...])")
   fi
 done
 printf '%s\n' "${summary[@]}" | tee "$dest/summary.txt"

@@ -38,6 +38,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from legnav_jax import eval as eval_lib
 from legnav_jax.scenes import dataset
 from legnav_jax.study import cells, system, transfer
 
@@ -242,7 +243,7 @@ def _metric(reports: dict[int, dict], key: str) -> dict[str, Any] | None:
     if not reports:
         return None
     values = [reports[s]["metrics"][key]["mean"] for s in sorted(reports)]
-    return transfer.seed_interval(values, bounds=transfer.BOUNDS.get(key, (None, None)))
+    return transfer.seed_interval(values, bounds=eval_lib.METRIC_BOUNDS.get(key, (None, None)))
 
 
 def summarize(out: Path) -> dict[str, Any]:

@@ -51,6 +51,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from legnav_jax import eval as eval_lib
 from legnav_jax import train
 from legnav_jax.control import rma
 from legnav_jax.envs.factors import HARD_CONDITIONS, RANDOMIZATIONS
@@ -482,18 +483,15 @@ def read_cells(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     return trains, evals
 
 
-BOUNDS = {"success": (0.0, 1.0), "spl": (0.0, 1.0), "fell": (0.0, 1.0), "collisions": (0.0, None)}
-"""The range each metric's value (a rate or a count per episode) can take."""
-
-
 def seed_interval(
     values: Sequence[float],
     level: float = 0.95,
     bounds: tuple[float | None, float | None] = (None, None),
 ) -> dict[str, Any]:
     """Mean over training seeds and its Student-t interval (None with one seed), clipped
-    to ``bounds`` (low, high; None for unbounded): with two or three seeds the t interval
-    of a success rate near 1 reaches past it."""
+    to ``bounds`` (low, high; None for unbounded; a metric's are
+    ``eval.METRIC_BOUNDS[name]``): with two or three seeds the t interval of a success
+    rate near 1 reaches past it."""
     import numpy as np
     from scipy import stats
 
@@ -516,7 +514,7 @@ def seed_interval(
 
 def _pooled(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
     values = [r[key] for r in sorted(rows, key=lambda r: r["seed"])]
-    return seed_interval(values, bounds=BOUNDS.get(key, (None, None)))
+    return seed_interval(values, bounds=eval_lib.METRIC_BOUNDS.get(key, (None, None)))
 
 
 def _paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any] | None:
@@ -602,8 +600,12 @@ def summarize(
                     mine = per_seed(budget, condition, tr, ev)
                     if not mine:
                         continue
-                    kinematic = seed_interval(list(mine.values()), bounds=BOUNDS["success"])
-                    dynamic = seed_interval(list(theirs.values()), bounds=BOUNDS["success"])
+                    kinematic = seed_interval(
+                        list(mine.values()), bounds=eval_lib.METRIC_BOUNDS["success"]
+                    )
+                    dynamic = seed_interval(
+                        list(theirs.values()), bounds=eval_lib.METRIC_BOUNDS["success"]
+                    )
                     kinematic_vs_dynamic.append(
                         {
                             "budget": budget,
