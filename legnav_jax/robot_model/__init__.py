@@ -301,33 +301,95 @@ class LegGeometry:
         ).astype(np.float32)
 
 
-def _body_pos(mj_model: mujoco.MjModel, name: str) -> np.ndarray:
-    i = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, name)
-    if i < 0:
-        raise ValueError(f"the model has no body named {name!r}")
-    return np.asarray(mj_model.body_pos[i], np.float64)
+GEOMETRY_TOLERANCE = 0.01
+"""Largest distance (m) by which a leg's joints or foot may stand from where the project's
+leg model puts them (:func:`leg_geometry`): a foot sphere set a few millimetres off its
+knee's line (2 mm behind it in MuJoCo Menagerie's Go2) is kept; ANYmal's feet, 88 mm
+ahead of their knees and mirrored front to back, are not."""
+
+
+def zero_pose_points(mj_model: mujoco.MjModel) -> np.ndarray:
+    """[4, 4, 3] each leg's abduction, hip and knee joint anchors and foot centre (legs in
+    joint order), in the trunk frame with every leg joint at 0, m."""
+    data = mujoco.MjData(mj_model)
+    data.qpos[:] = 0.0
+    data.qpos[3] = 1.0  # the trunk upright, whatever orientation the file starts it in
+    mujoco.mj_kinematics(mj_model, data)
+    trunk = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, TRUNK_BODY)
+    if trunk < 0:
+        raise ValueError(f"the model has no body named {TRUNK_BODY!r}")
+    rotation, origin = data.xmat[trunk].reshape(3, 3), data.xpos[trunk]
+    legs = []
+    for leg in LEG_NAMES:
+        points = []
+        for part in ("hip", "thigh", "calf"):
+            body = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_{part}")
+            if body < 0 or mj_model.body_jntnum[body] != 1:
+                raise ValueError(f"the model has no body {leg}_{part} moved by one joint")
+            points.append(data.xanchor[mj_model.body_jntadr[body]])
+        points.append(data.geom_xpos[geom_ids(mj_model, (f"{leg}_foot",))[0]])
+        legs.append((np.asarray(points) - origin) @ rotation)
+    return np.asarray(legs)
+
+
+def leg_points(geometry: LegGeometry) -> np.ndarray:
+    """[4, 4, 3] where the project's leg model puts :func:`zero_pose_points`: the abduction
+    axis at (±hip_x, ±hip_y, 0), the hip joint on it, the knee ``knee_forward`` ahead of
+    the hip (on every leg) and ``thigh`` below it, the foot ``calf`` below the knee, all
+    ``abduction_offset`` outboard."""
+    side, front = LEG_SIDE[:, None], LEG_FRONT[:, None]
+    outboard = geometry.hip_y + np.array([0.0, 1.0, 1.0, 1.0]) * geometry.abduction_offset
+    x = front * geometry.hip_x + np.array([0.0, 0.0, 1.0, 1.0]) * geometry.knee_forward
+    z = np.broadcast_to(
+        -np.array([0.0, 0.0, geometry.thigh, geometry.thigh + geometry.calf]), x.shape
+    )
+    return np.stack([x, side * outboard, z], -1)
 
 
 def leg_geometry(mj_model: mujoco.MjModel) -> LegGeometry:
-    """Reads the leg dimensions from the front-left leg of a model; checks the mirror legs."""
-    leg = "FL"
-    hip = _body_pos(mj_model, f"{leg}_hip")
-    thigh = _body_pos(mj_model, f"{leg}_thigh")
-    calf = _body_pos(mj_model, f"{leg}_calf")
-    foot = geom_ids(mj_model, (f"{leg}_foot",))[0]
+    """The leg dimensions of a model, measured on its front-left leg with every joint at 0
+    (in the trunk frame, so bodies may carry frames of their own); checks that every leg
+    has the shape of the project's leg model (:func:`leg_points`).
+
+    Raises:
+      ValueError: a leg whose joints or foot stand more than :data:`GEOMETRY_TOLERANCE`
+        from where that model puts them (a hip pitch axis off the abduction axis's
+        height, a foot not straight below its knee, legs that are not mirror images, as
+        in knees-inward "X" stances): the controllers' kinematics would be wrong for it.
+    """
+    points = zero_pose_points(mj_model)
+    abduction, hip, knee, foot_centre = points[LEG_NAMES.index("FL")]
+    foot = geom_ids(mj_model, ("FL_foot",))[0]
     geometry = LegGeometry(
-        hip_x=float(hip[0]),
-        hip_y=float(hip[1]),
-        abduction_offset=float(thigh[1]),
-        knee_forward=float(calf[0]),
-        thigh=float(-calf[2]),
-        calf=float(-mj_model.geom_pos[foot][2]),
+        hip_x=float(hip[0]),  # the pitch plane's x: the abduction axis runs along x
+        hip_y=float(abduction[1]),
+        abduction_offset=float(foot_centre[1] - abduction[1]),
+        knee_forward=float(knee[0] - hip[0]),
+        thigh=float(hip[2] - knee[2]),
+        calf=float(knee[2] - foot_centre[2]),
         foot_radius=float(mj_model.geom_size[foot][0]),
     )
-    expected = geometry.hip_positions()
-    for k, name in enumerate(LEG_NAMES):
-        if not np.allclose(_body_pos(mj_model, f"{name}_hip"), expected[k], atol=1e-6):
-            raise ValueError(f"leg {name} is not the mirror image of FL in the model")
+    expected = leg_points(geometry)
+    # The abduction joint may sit anywhere along its own axis (x), the hip and knee joints
+    # anywhere along theirs (y): of those, only the foot's lateral offset matters.
+    names_and_axes = (
+        ("abduction joint", [1, 2]),
+        ("hip joint", [0, 2]),
+        ("knee joint", [0, 2]),
+        ("foot", [0, 1, 2]),
+    )
+    for k, leg in enumerate(LEG_NAMES):
+        for i, (name, axes) in enumerate(names_and_axes):
+            error = np.abs(points[k, i, axes] - expected[k, i, axes]).max()
+            if error > GEOMETRY_TOLERANCE:
+                raise ValueError(
+                    f"leg {leg}'s {name} stands {error:.3f} m from where the project's leg "
+                    f"model puts it with every joint at 0 (at {np.round(points[k, i], 4).tolist()}"
+                    f", expected {np.round(expected[k, i], 4).tolist()} in the trunk frame): "
+                    "the controllers assume legs that mirror each other, the hip pitch axis "
+                    "at the abduction axis's height and the foot straight below the knee at "
+                    "zero joint angles; a model of another leg shape cannot be driven by them"
+                )
     return geometry
 
 

@@ -37,6 +37,13 @@ MJX backend, the controllers and the task code run on it unchanged:
 
 The standing pose is the model's keyframe (``home`` or the only one), per joint kind,
 unless the mapping gives ``standing_joints``.
+
+**Leg shape** is measured, not assumed: with every joint at 0, in the trunk frame (so the
+file's bodies may carry frames of their own), each leg's joints and foot must lie where
+the project's leg model (:func:`legnav_jax.robot_model.leg_points`) puts them, the legs
+mirror images of each other. A model whose legs do not (the knees-inward stance of
+ANYmal, a foot ahead of its knee at zero joint angles) is refused with the leg, the part
+and the distance: no mapping file makes the controllers' kinematics fit it.
 """
 
 from __future__ import annotations
@@ -519,8 +526,9 @@ def load(path: str | Path, robot: str, mapping: str | Path | None = None) -> Ext
       mapping: optional mapping file (:func:`load_mapping`).
 
     Raises:
-      ValueError: a missing or unreadable file, or a model that cannot be mapped (the
-        message names the part and the mapping key that fixes it).
+      ValueError: a missing or unreadable file, a model that cannot be mapped (the
+        message names the part and the mapping key that fixes it), or legs of a shape
+        the controllers' kinematics do not describe (:func:`robot_model.leg_geometry`).
     """
     path = Path(path).expanduser().resolve()
     if not path.is_file():
@@ -648,4 +656,8 @@ def load(path: str | Path, robot: str, mapping: str | Path | None = None) -> Ext
             f"{path}: after mapping, the model has {check.njnt} joints, the legs' at ids {ids}; "
             "the MJX backend needs the free joint and exactly the 12 leg joints"
         )
+    try:
+        robot_model.leg_geometry(check)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
     return ExternalModel(path=path, spec=converted, mapping=found)
