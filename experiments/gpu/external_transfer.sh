@@ -19,7 +19,9 @@
 #                            or fitted (the logs cell's <robot>_raibert/model.json),
 #                            evaluate it kinematic on the val split and export its policy
 #                            (a few MB, python -m legnav_jax.agents.checkpoint export) into
-#                            policy/; a seed's base and fitted cells fit one call
+#                            policy/; a seed's base and fitted cells fit one call (a
+#                            cell whose policy is committed without its kinematic eval
+#                            only evaluates that policy)
 #   external:ROBOT:SEEDS     evaluate the committed base and fitted policies of SEEDS (one
 #                            seed, or several joined by commas: 0,1,2) in MJX (Raibert) on
 #                            the project's model, then on the lab's, all of them in one
@@ -123,6 +125,15 @@ for cell in $CELLS; do
       *) summary+=("$name: noise must be base or fitted"); continue ;;
     esac
     run=${RUNS:-$OUT/runs}/$name; mkdir -p "$dest/$name"
+    if [ -d "$RESULTS/$name/policy/checkpoints" ]; then
+      # trained and exported by a call whose time ran out before the evaluation
+      cp -rn "$RESULTS/$name/." "$dest/$name/"
+      $py -m legnav_jax.eval --checkpoint "$RESULTS/$name/policy" --sim kinematic --noise none \
+        --split val --num-episodes "$EVAL_EPISODES" --seeds 1 \
+        --out "$dest/$name/eval_kinematic.json" > "$dest/$name/eval.log" 2>&1
+      summary+=("$name: evaluated its committed policy; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
+      continue
+    fi
     nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$dest/$name/card.txt" 2>&1
     start=$(date +%s)
     $py -m legnav_jax.train --robot "$robot" --noise "$noise_arg" --seed "$seed" \
