@@ -3,6 +3,7 @@ leave and a legged robot's swaying gait can.
 
     python experiments/local_minimum.py [--out experiments/results/local_minimum_cpu]
         [--seeds 4] [--seconds 80] [--walkers locobot,a1_raibert[,a1_rma]]
+        [--ground none|rough|slippery|payload] [--planners costmap,visual]
 
 A room with a U-shaped alcove that opens towards the start, the goal behind it: the
 straight line to the goal runs into the alcove. Two planners over the same depth-built map
@@ -87,14 +88,19 @@ def true_potential(robot: robots.Robot, config: costmap.CostmapConfig) -> np.nda
     return np.asarray(field)
 
 
-def run(walker: str, planner: str, count: int, seconds: float) -> dict:
-    """One walker (:data:`WALKERS`) and planner from ``count`` starts; returns metrics and
-    trajectories."""
+def run(walker: str, planner: str, count: int, seconds: float, ground: str = "none") -> dict:
+    """One walker (:data:`WALKERS`) and planner from ``count`` starts on ``ground`` (a
+    randomisation of :data:`legnav_jax.envs.factors.RANDOMIZATIONS`: ``rough`` gives a
+    height field and a noisier gait); returns metrics and trajectories."""
     name, sim, controller = WALKERS[walker]
     robot = robots.load(name)
     bank, episodes = dataset.hand_made_bank(layout(), robot, starts(count), GOAL)
     config = PointNavConfig(
-        robot=name, sim=sim, controller=controller, control_dt=costmap.CONTROL_DT
+        robot=name,
+        sim=sim,
+        controller=controller,
+        control_dt=costmap.CONTROL_DT,
+        randomization=ground,
     )
     env, params = make_env(config, bank, episodes)
     # The episode's time limit: ``seconds`` instead of Table 1's.
@@ -122,6 +128,7 @@ def run(walker: str, planner: str, count: int, seconds: float) -> dict:
         "sim": sim,
         "controller": controller,
         "planner": planner,
+        "ground": ground,
         "episodes": rows,
         "success": float(np.mean([r["success"] for r in rows])),
         "wall_seconds": wall,
@@ -139,8 +146,11 @@ def plot(results: list[dict], out: Path) -> Path:
     config = costmap.CostmapConfig()
     field = true_potential(robots.load("a1"), config)
     res = config.planner.map.resolution
-    fig, axes = plt.subplots(1, len(PLANNERS), figsize=(11, 4), sharey=True)
-    for ax, planner in zip(axes, PLANNERS, strict=True):
+    shown_planners = [p for p in PLANNERS if any(r["planner"] == p for r in results)]
+    fig, axes = plt.subplots(
+        1, len(shown_planners), figsize=(5.5 * len(shown_planners), 4), sharey=True, squeeze=False
+    )
+    for ax, planner in zip(axes[0], shown_planners, strict=True):
         shown = np.ma.masked_where(~np.isfinite(field), field)
         h, w = field.shape
         top = np.nanpercentile(np.where(np.isfinite(field), field, np.nan), 95)
@@ -157,7 +167,11 @@ def plot(results: list[dict], out: Path) -> Path:
         ax.set_ylim(0, EXTENT[1])
         ax.set_title(f"planner {planner}", fontsize=9)
         ax.legend(fontsize=7, loc="lower right")
-    fig.suptitle("greedy potential descent (colour: its potential) against the Eikonal planner")
+    ground = ", ".join(sorted({r.get("ground", "none") for r in results}))
+    title = "greedy potential descent (colour: its potential)"
+    if "visual" in shown_planners:
+        title += " against the Eikonal planner"
+    fig.suptitle(f"{title}; ground: {ground}", fontsize=10)
     fig.tight_layout()
     path = out / "local_minimum.png"
     fig.savefig(path, dpi=120)
@@ -171,13 +185,15 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=4, help="starts across the alcove's mouth")
     p.add_argument("--seconds", type=float, default=80.0, help="episode time limit")
     p.add_argument("--walkers", default="locobot,a1_raibert", help=f"of {', '.join(WALKERS)}")
+    p.add_argument("--ground", default="none", help="randomisation: none, rough, slippery, ...")
+    p.add_argument("--planners", default=",".join(PLANNERS), help=f"of {', '.join(PLANNERS)}")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
     os.environ.setdefault(rma.WEIGHTS_ENV, RMA_WEIGHTS)
     for walker in args.walkers.split(","):
-        for planner in PLANNERS:
-            r = run(walker, planner, args.seeds, args.seconds)
+        for planner in args.planners.split(","):
+            r = run(walker, planner, args.seeds, args.seconds, args.ground)
             results.append(r)
             print(f"{walker:<11} {planner:<8} success {r['success']:.2f} "
                   f"final distance {[round(e['final_distance'], 2) for e in r['episodes']]} "
