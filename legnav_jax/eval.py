@@ -171,7 +171,10 @@ def episode_subset(total: int, count: int | None) -> jax.Array:
     return jnp.asarray(np.linspace(0, total, count, endpoint=False).astype(np.int32))
 
 
-METRIC_BOUNDS: dict[str, tuple[float | None, float | None]] = {
+Bounds = tuple[float | None, float | None]
+"""(low, high) of a value's range; None for no bound on that side."""
+
+METRIC_BOUNDS: dict[str, Bounds] = {
     "success": (0.0, 1.0),
     "spl": (0.0, 1.0),
     "fell": (0.0, 1.0),
@@ -182,13 +185,18 @@ METRIC_BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "episode_length": (0.0, None),
     "invalid_action": (0.0, None),
 }
-"""The range (low, high; None for unbounded) each episode metric can take, to which its
-normal-approximation and t intervals are clipped."""
+"""The range each episode metric can take, to which its normal-approximation and t
+intervals are clipped (:func:`metric_bounds`)."""
 
 
-def clip_interval(name: str, low: float, high: float) -> list[float]:
-    """[low, high] clipped to ``METRIC_BOUNDS[name]`` (unchanged for other metrics)."""
-    floor, ceiling = METRIC_BOUNDS.get(name, (None, None))
+def metric_bounds(name: str) -> Bounds:
+    """The range of metric ``name`` (:data:`METRIC_BOUNDS`; unbounded for other metrics)."""
+    return METRIC_BOUNDS.get(name, (None, None))
+
+
+def clip_interval(low: float, high: float, bounds: Bounds) -> list[float]:
+    """[low, high] clipped to ``bounds``."""
+    floor, ceiling = bounds
     return [
         low if floor is None else max(floor, low),
         high if ceiling is None else min(ceiling, high),
@@ -220,7 +228,7 @@ def summarize(per_seed: list[dict[str, np.ndarray]]) -> dict[str, Any]:
             ci = list(wilson_interval(float(values.sum()), n))
         else:
             half = Z_95 * float(values.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
-            ci = clip_interval(name, mean - half, mean + half)
+            ci = clip_interval(mean - half, mean + half, metric_bounds(name))
         summary[name] = {
             "mean": mean,
             "ci95": ci,

@@ -243,7 +243,7 @@ def _metric(reports: dict[int, dict], key: str) -> dict[str, Any] | None:
     if not reports:
         return None
     values = [reports[s]["metrics"][key]["mean"] for s in sorted(reports)]
-    return transfer.seed_interval(values, bounds=eval_lib.METRIC_BOUNDS.get(key, (None, None)))
+    return transfer.seed_interval(values, bounds=eval_lib.metric_bounds(key))
 
 
 def summarize(out: Path) -> dict[str, Any]:

@@ -486,12 +486,11 @@ def read_cells(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
 def seed_interval(
     values: Sequence[float],
     level: float = 0.95,
-    bounds: tuple[float | None, float | None] = (None, None),
+    bounds: eval_lib.Bounds = (None, None),
 ) -> dict[str, Any]:
     """Mean over training seeds and its Student-t interval (None with one seed), clipped
-    to ``bounds`` (low, high; None for unbounded; a metric's are
-    ``eval.METRIC_BOUNDS[name]``): with two or three seeds the t interval of a success
-    rate near 1 reaches past it."""
+    to ``bounds`` (a metric's: ``eval.metric_bounds(name)``): with two or three seeds the
+    t interval of a success rate near 1 reaches past it."""
     import numpy as np
     from scipy import stats
 
@@ -500,13 +499,9 @@ def seed_interval(
     if x.size < 2:
         return {"mean": mean, "ci95": None, "n": int(x.size), "values": x.tolist()}
     half = float(stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
-    low, high = bounds
     return {
         "mean": mean,
-        "ci95": [
-            mean - half if low is None else max(low, mean - half),
-            mean + half if high is None else min(high, mean + half),
-        ],
+        "ci95": eval_lib.clip_interval(mean - half, mean + half, bounds),
         "n": int(x.size),
         "values": x.tolist(),
     }
@@ -514,7 +509,7 @@ def seed_interval(
 
 def _pooled(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
     values = [r[key] for r in sorted(rows, key=lambda r: r["seed"])]
-    return seed_interval(values, bounds=eval_lib.METRIC_BOUNDS.get(key, (None, None)))
+    return seed_interval(values, bounds=eval_lib.metric_bounds(key))
 
 
 def _paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any] | None:
@@ -601,10 +596,10 @@ def summarize(
                     if not mine:
                         continue
                     kinematic = seed_interval(
-                        list(mine.values()), bounds=eval_lib.METRIC_BOUNDS["success"]
+                        list(mine.values()), bounds=eval_lib.metric_bounds("success")
                     )
                     dynamic = seed_interval(
-                        list(theirs.values()), bounds=eval_lib.METRIC_BOUNDS["success"]
+                        list(theirs.values()), bounds=eval_lib.metric_bounds("success")
                     )
                     kinematic_vs_dynamic.append(
                         {
