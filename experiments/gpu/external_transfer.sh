@@ -97,6 +97,13 @@ eval_pair() {
   return $rc
 }
 
+# eval_kinematic CHECKPOINT NAME: the train cell's kinematic val evaluation, into NAME/.
+eval_kinematic() {
+  $py -m legnav_jax.eval --checkpoint "$1" --sim kinematic --noise none --split val \
+    --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$2/eval_kinematic.json" \
+    > "$dest/$2/eval.log" 2>&1
+}
+
 for cell in $CELLS; do
   IFS=: read -r kind robot noise seed <<< "$cell"
   if [ "$kind" = logs ]; then
@@ -128,9 +135,7 @@ for cell in $CELLS; do
     if [ -d "$RESULTS/$name/policy/checkpoints" ]; then
       # trained and exported by a call whose time ran out before the evaluation
       cp -rn "$RESULTS/$name/." "$dest/$name/"
-      $py -m legnav_jax.eval --checkpoint "$RESULTS/$name/policy" --sim kinematic --noise none \
-        --split val --num-episodes "$EVAL_EPISODES" --seeds 1 \
-        --out "$dest/$name/eval_kinematic.json" > "$dest/$name/eval.log" 2>&1
+      eval_kinematic "$RESULTS/$name/policy" "$name"
       summary+=("$name: evaluated its committed policy; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
       continue
     fi
@@ -141,9 +146,7 @@ for cell in $CELLS; do
     trained=$(( $(date +%s) - start ))
     cp "$run/metrics.jsonl" "$dest/$name/" 2>/dev/null
     $py -m legnav_jax.agents.checkpoint export "$run" "$dest/$name/policy" >> "$dest/$name/train.log" 2>&1
-    $py -m legnav_jax.eval --checkpoint "$run" --sim kinematic --noise none --split val \
-      --num-episodes "$EVAL_EPISODES" --seeds 1 --out "$dest/$name/eval_kinematic.json" \
-      > "$dest/$name/eval.log" 2>&1
+    eval_kinematic "$run" "$name"
     echo "trained_s=$trained total_s=$(( $(date +%s) - start ))" > "$dest/$name/time.txt"
     summary+=("$name: trained $trained s; $(grep -h '^success\|^spl' "$dest/$name/eval.log" | tr -s ' ' | tr '\n' ' ')")
   elif [ "$kind" = external ]; then
