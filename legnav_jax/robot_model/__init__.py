@@ -296,9 +296,7 @@ class LegGeometry:
 
     def hip_positions(self) -> np.ndarray:
         """[4, 3] abduction-joint positions in the trunk frame, m (joint order)."""
-        return np.stack(
-            [LEG_FRONT * self.hip_x, LEG_SIDE * self.hip_y, np.zeros(NUM_LEGS, np.float32)], -1
-        ).astype(np.float32)
+        return leg_points(self)[:, 0].astype(np.float32)
 
 
 GEOMETRY_TOLERANCE = 0.01
@@ -341,7 +339,7 @@ def leg_points(geometry: LegGeometry) -> np.ndarray:
     outboard = geometry.hip_y + np.array([0.0, 1.0, 1.0, 1.0]) * geometry.abduction_offset
     x = front * geometry.hip_x + np.array([0.0, 0.0, 1.0, 1.0]) * geometry.knee_forward
     z = np.broadcast_to(
-        -np.array([0.0, 0.0, geometry.thigh, geometry.thigh + geometry.calf]), x.shape
+        np.array([0.0, 0.0, -geometry.thigh, -(geometry.thigh + geometry.calf)]), x.shape
     )
     return np.stack([x, side * outboard, z], -1)
 
