@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime
 import functools
 import json
 import math
@@ -76,6 +77,9 @@ Z_95 = 1.959964
 
 PAUSED_EXIT_STATUS = 3
 """The exit status of an evaluation that paused at ``--max-minutes`` (run it again)."""
+
+PROGRESS_EVERY_S = 30.0
+"""Seconds between the lines a pausable evaluation prints on stderr about where it stands."""
 
 
 class Paused(Exception):
@@ -568,6 +572,55 @@ def _append_blocks(per_seed: list[list[dict]], metrics: Any, count: int) -> None
         results.append({n: np.asarray(getattr(metrics, n))[block] for n in names})
 
 
+@dataclasses.dataclass
+class StepClock:
+    """Host-side timing of one call's pieces of a pausable evaluation. The first piece
+    holds the compilation (and a resumed call's copy of its state to the device), so the
+    rate in steps/s counts only the pieces after it: what the next call can plan with."""
+
+    max_steps: int
+    began: float = dataclasses.field(default_factory=time.monotonic)
+    first_piece_s: float | None = None
+    steps_after_first: int = 0
+    seconds_after_first: float = 0.0
+    last_line: float = dataclasses.field(default_factory=time.monotonic)
+
+    def piece(self, steps: int, now: float | None = None) -> None:
+        """Counts a finished piece of ``steps`` navigation steps."""
+        now = time.monotonic() if now is None else now
+        if self.first_piece_s is None:
+            self.first_piece_s = now - self.began
+        else:
+            self.seconds_after_first = now - self.began - self.first_piece_s
+            self.steps_after_first += steps
+
+    def steps_per_second(self) -> float | None:
+        """Steps/s after the first piece; None until a second piece has run."""
+        if self.steps_after_first == 0 or self.seconds_after_first <= 0.0:
+            return None
+        return self.steps_after_first / self.seconds_after_first
+
+    def describe(self, step: int) -> str:
+        """Where the current seed stands at ``step`` and how fast this call has gone."""
+        first = f"a first piece of {self.first_piece_s:.0f} s (compilation included)"
+        rate = self.steps_per_second()
+        if rate is None:
+            return f"step {step}/{self.max_steps}, {first}"
+        left = datetime.timedelta(seconds=round((self.max_steps - step) / rate))
+        return (
+            f"step {step}/{self.max_steps}, {rate:.3g} steps/s after {first}, "
+            f"at most {left} to the step limit"
+        )
+
+    def due(self, now: float | None = None) -> bool:
+        """True once :data:`PROGRESS_EVERY_S` have passed since the last line (resets)."""
+        now = time.monotonic() if now is None else now
+        if now - self.last_line < PROGRESS_EVERY_S:
+            return False
+        self.last_line = now
+        return True
+
+
 def progress_path(out: str | Path) -> Path:
     """Where ``--max-minutes`` keeps the progress of the evaluation reported at ``out``."""
     out = Path(out)
@@ -603,23 +656,35 @@ def _run_pausable(
         resumed = progress_lib.load(path, fingerprint, like)
         per_seed = resumed.results
         print(f"resuming {path}: seed {resumed.seed}, step {resumed.step}", file=sys.stderr)
+    clock = StepClock(max_steps=env.max_steps)
+    # A piece's outputs come back committed to the device when any input is; its first
+    # inputs are committed too, or jit sees new argument shardings at the second piece and
+    # compiles it again (minutes for an external robot's MJX model on a GPU).
+    commit = functools.partial(jax.device_put, device=jax.devices()[0])
     for seed in range(len(per_seed[0]), args.seeds):
         key = jax.random.PRNGKey(seed)
         if resumed is not None and resumed.seed == seed:
-            carry, t = jax.device_put(resumed.carry), jnp.int32(resumed.step)
+            carry, t = commit(resumed.carry), commit(jnp.int32(resumed.step))
         else:
-            carry, t = start(env_params, agent.params, batch, key), jnp.int32(0)
+            carry, t = commit(start(env_params, agent.params, batch, key)), commit(jnp.int32(0))
         while True:
+            before = int(t)
             t, carry, done = advance(env_params, agent.params, carry, key, t, t + args.chunk_steps)
-            if bool(done):
+            finished = bool(done)  # waits for the piece
+            clock.piece(int(t) - before)
+            if finished:
                 break
+            if clock.due():
+                print(
+                    f"eval seed {seed + 1}/{args.seeds}: {clock.describe(int(t))}", file=sys.stderr
+                )
             if time.monotonic() > deadline:
                 progress = progress_lib.Progress(
                     seed=seed, step=int(t), carry=jax.device_get(carry), results=per_seed
                 )
                 progress_lib.save(path, fingerprint, progress)
                 raise Paused(
-                    f"paused at seed {seed + 1}/{args.seeds}, step {int(t)}/{env.max_steps} "
+                    f"paused at seed {seed + 1}/{args.seeds}, {clock.describe(int(t))}, "
                     f"after {args.max_minutes:.3g} min; the same command goes on from {path}"
                 )
         _append_blocks(per_seed, finish(carry), count)

@@ -6,10 +6,12 @@ import contextlib
 import dataclasses
 import io
 import json
+import logging
 import os
 import subprocess
 import sys
 
+import jax
 import pytest
 
 from legnav_jax import eval as eval_cli
@@ -214,8 +216,45 @@ def test_runs_evaluated_together_get_their_results_alone(trained_run, tmp_path, 
         eval_cli.main(["--checkpoint", str(run_dir), "--together", str(a1), *flags])
 
 
-def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(trained_run, tmp_path):
+def test_step_clock_rates_the_pieces_after_the_compiling_one():
+    clock = eval_cli.StepClock(max_steps=100, began=0.0, last_line=0.0)
+    clock.piece(10, now=50.0)  # compilation and the first 10 steps
+    assert clock.steps_per_second() is None
+    assert clock.describe(10) == ("step 10/100, a first piece of 50 s (compilation included)")
+    clock.piece(10, now=52.0)
+    clock.piece(10, now=54.0)
+    assert clock.steps_per_second() == pytest.approx(5.0)
+    assert clock.describe(30) == (
+        "step 30/100, 5 steps/s after a first piece of 50 s (compilation included), "
+        "at most 0:00:14 to the step limit"
+    )
+    assert clock.due(now=eval_cli.PROGRESS_EVERY_S) and not clock.due(
+        now=eval_cli.PROGRESS_EVERY_S + 1
+    )
+
+
+def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(
+    trained_run, tmp_path, monkeypatch, capsys, caplog
+):
     run_dir, _ = trained_run
+    monkeypatch.setattr(eval_cli, "PROGRESS_EVERY_S", 0.0)
+    slow = [
+        "--checkpoint",
+        str(run_dir),
+        "--seeds",
+        "1",
+        "--num-episodes",
+        "20",
+        "--chunk-steps",
+        "1",
+    ]
+    with caplog.at_level(logging.WARNING), jax.log_compiles():
+        eval_cli.main([*slow, "--out", str(tmp_path / "slow.json"), "--max-minutes", "1"])
+    compiled = [r for r in caplog.records if "Compiling jit(advance)" in r.getMessage()]
+    assert len(compiled) == 1  # the pieces after the first reuse its program
+    lines = [s for s in capsys.readouterr().err.splitlines() if s.startswith("eval seed 1/1")]
+    assert lines[0].startswith("eval seed 1/1: step 1/") and "first piece" in lines[0]
+    assert "steps/s after a first piece" in lines[1] and "to the step limit" in lines[1]
     flags = ["--checkpoint", str(run_dir), "--seeds", "2", "--num-episodes", "20"]
     whole = tmp_path / "whole.json"
     eval_cli.main([*flags, "--out", str(whole)])
@@ -223,12 +262,14 @@ def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(traine
     pieces = [*flags, "--out", str(out), "--max-minutes", "1e-9", "--chunk-steps", "4"]
     pauses = 0
     while True:  # every piece passes the budget: it pauses after each
+        printed = io.StringIO()
         try:
-            with contextlib.redirect_stdout(io.StringIO()):
+            with contextlib.redirect_stdout(printed):
                 eval_cli.main(pieces)
             break
         except SystemExit as e:
             assert e.code == eval_cli.PAUSED_EXIT_STATUS
+            assert "(compilation included)" in printed.getvalue()
             pauses += 1
             assert eval_cli.progress_path(out).exists() and pauses < 50
             if pauses == 2:
