@@ -129,14 +129,16 @@ if has train || has eval; then
         reserve=$((reserve + ppo_s))
       fi
       has brax && reserve=$((reserve + brax_s))
-      train_s=$(( (deadline - SECONDS - reserve) / left ))
+      now=$SECONDS  # the call's seconds so far, logged so that the share can be checked
+      train_s=$(( (deadline - now - reserve) / left ))
       resume=()
       if [ -n "${FROM:-}" ] && [ "$name" = spot_kinematic ]; then
         cp -r "$FROM" "$run_dir" && resume=(--resume)
       fi
       if [ "$train_s" -gt 90 ]; then
         minutes=$(python3 -c "print(round(($train_s - 45) / 60, 2))")
-        echo "train $name: $minutes min of training (${resume[*]:-new run})" >> "$out/steps.txt"
+        echo "train $name: $minutes min of training at ${now} s (${resume[*]:-new run})" \
+          >> "$out/steps.txt"
         step "train_$name" "$train_s" "$py" -m legnav_jax.train --robot "$robot" \
           --noise "$noise" --preset gpu --total-steps 3000000000 --max-minutes "$minutes" \
           --run-dir "$run_dir" --checkpoint-every 50 --print-every 5 "${resume[@]}" \

@@ -91,6 +91,15 @@ def test_run_directories_come_back_as_one_archive(tmp_path):
     } <= names
 
 
+def seconds_into_the_call(out: pathlib.Path, name: str) -> int:
+    """The whole seconds the script had run when it shared out the time of run ``name``."""
+    prefix = f"train {name}: "
+    line = next(s for s in (out / "steps.txt").read_text().splitlines() if s.startswith(prefix))
+    now = int(line.split(" at ")[1].split(" s ")[0])
+    assert 0 <= now < 10  # the recorder stand-ins return at once
+    return now
+
+
 def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
     """BRAX_TIMEOUT_S is both the brax step's limit and what the train stage leaves to it."""
     calls = tmp_path / "calls"
@@ -116,8 +125,11 @@ def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     train, sampled, mean, brax = calls.read_text().splitlines()
-    # 600 s - 2 x 35 s for the evals - 200 s for brax = 330 s, of which 45 s are start-up.
-    assert "--noise coupled" in train and "--max-minutes 4.75 " in train
+    # 600 s - 2 x 35 s for the evals - 200 s for brax = 330 s less the seconds the script
+    # had run (whole seconds, logged), of which 45 s are start-up.
+    now = seconds_into_the_call(out, "spot_kinematic_coupled")
+    assert "--noise coupled" in train
+    assert f"--max-minutes {round((330 - now - 45) / 60, 2)} " in train
     assert "legnav_jax.eval" in sampled and "--deterministic" not in sampled
     assert "legnav_jax.eval" in mean and "--deterministic" in mean
     assert "eval_spot_kinematic_coupled_mean.json" in mean
@@ -146,8 +158,11 @@ def test_one_eval_mode_leaves_its_time_to_training(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     train, mean = calls.read_text().splitlines()
-    # 600 s - 35 s for the one eval = 565 s, of which 45 s are start-up.
-    assert "--robot a1 " in train and "--max-minutes 8.67 " in train
+    # 600 s - 35 s for the one eval = 565 s less the seconds so far, of which 45 s are
+    # start-up.
+    now = seconds_into_the_call(tmp_path / "out", "a1_kinematic_none")
+    assert "--robot a1 " in train
+    assert f"--max-minutes {round((565 - now - 45) / 60, 2)} " in train
     assert "--deterministic" in mean
 
 
