@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from legnav_jax import robots
 from legnav_jax.bench.common import block, time_compiled, write_result
-from legnav_jax.envs import dynamic
+from legnav_jax.envs import dynamic, mjx_linesearch
 
 
 def _starts(robot: str, split: str, batch_size: int):
@@ -78,6 +78,9 @@ def measure(
         "physics_dt": backend.robot.physics_dt,
         "solver_iterations": int(backend.robot.mj_model.opt.iterations),
         "ls_iterations": int(backend.robot.mj_model.opt.ls_iterations),
+        "linesearch": mjx_linesearch.resolve(
+            config.linesearch, int(backend.robot.mj_model.opt.ls_iterations)
+        ),
         "init_compile_s": round(init_compile_s, 3),
         "compile_s": round(compile_s, 3),
         "run_s": round(run_s, 4),
@@ -126,21 +129,38 @@ def main(argv: list[str]) -> None:
         action="store_true",
         help="--measured-model: its parts never collide with each other",
     )
+    parser.add_argument(
+        "--linesearch",
+        default="auto",
+        help="comma-separated line searches to time, each of "
+        f"{', '.join(mjx_linesearch.LINESEARCHES)} (legnav_jax.envs.mjx_linesearch)",
+    )
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
     if args.nav_steps < 1:
         raise SystemExit("--nav-steps must be positive")
-    config = dynamic.DynamicConfig(
-        solver_iterations=args.iterations,
-        ls_iterations=args.ls_iterations,
-        model_file=args.measured_model,
-        self_collisions=not args.no_self_collisions,
-    )
+    linesearches = [x for x in args.linesearch.split(",") if x]
+    unknown = [x for x in linesearches if x not in mjx_linesearch.LINESEARCHES]
+    if unknown or not linesearches:
+        raise SystemExit(
+            f"--linesearch {args.linesearch!r}: each must be one of "
+            f"{', '.join(mjx_linesearch.LINESEARCHES)}"
+        )
     rows = []
-    for robot in [r for r in args.robots.split(",") if r]:
-        for batch_size in args.batch_sizes:
-            row = measure(robot, args.controller, batch_size, args.nav_steps, args.split, config)
-            print(json.dumps(row))
-            rows.append(row)
+    for linesearch in linesearches:
+        config = dynamic.DynamicConfig(
+            solver_iterations=args.iterations,
+            ls_iterations=args.ls_iterations,
+            model_file=args.measured_model,
+            self_collisions=not args.no_self_collisions,
+            linesearch=linesearch,
+        )
+        for robot in [r for r in args.robots.split(",") if r]:
+            for batch_size in args.batch_sizes:
+                row = measure(
+                    robot, args.controller, batch_size, args.nav_steps, args.split, config
+                )
+                print(json.dumps(row))
+                rows.append(row)
     path = write_result("dynamic", {"args": vars(args), "results": rows}, args.out)
     print(f"wrote {path}")

@@ -92,6 +92,8 @@ class DynamicConfig:
       model_mapping: its mapping file (TOML), or None to infer the mapping.
       self_collisions: False: the robot's parts never collide with each other (see
         :class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`).
+      linesearch: how MJX's line search runs (``auto``, ``scan``, ``early_exit``; see
+        :class:`~legnav_jax.envs.mjx_robot.PhysicsConfig`).
       timestep_scale: the physics step is ``timestep`` (or the model's) times this; a
         named implementation of :mod:`legnav_jax.envs.physics` sets it.
       frames_per_move: joint configurations kept from each navigation step, evenly spaced
@@ -117,6 +119,7 @@ class DynamicConfig:
     model_file: str | None = None
     model_mapping: str | None = None
     self_collisions: bool = True
+    linesearch: str = "auto"
     timestep_scale: float = 1.0
     frames_per_move: int = 0
 

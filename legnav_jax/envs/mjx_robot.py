@@ -41,6 +41,7 @@ from mujoco import mjx
 from legnav_jax import robot_model
 from legnav_jax.control import kinematics
 from legnav_jax.control.base import JointCommand
+from legnav_jax.envs import mjx_linesearch
 from legnav_jax.envs.factors import Factors, Randomization
 from legnav_jax.robot_model import external
 from legnav_jax.scenes.types import BOX_COLUMNS, KIND_CYLINDER
@@ -81,6 +82,9 @@ class PhysicsConfig:
         measured model keeps its own unless told: Menagerie's A1 has 667 candidate
         part pairs, which double MJX's trace and run time (a Raibert walk's velocities
         agree to 1e-3 m/s with and without them).
+      linesearch: how MJX's line search runs (:mod:`legnav_jax.envs.mjx_linesearch`):
+        ``auto`` (early exit when the model allows more than 10 steps), ``scan`` (MJX's
+        own) or ``early_exit``; the states are the same, only the time differs.
     """
 
     fall_height_drop: float = 0.1
@@ -98,6 +102,7 @@ class PhysicsConfig:
     model_file: str | None = None
     model_mapping: str | None = None
     self_collisions: bool = True
+    linesearch: str = "auto"
 
 
 @struct.dataclass
@@ -309,6 +314,7 @@ def make_robot(name: str, config: PhysicsConfig | None = None) -> MjxRobot:
     if not config.model_file:  # a measured model keeps its own solver, as it keeps its physics
         mj_model.opt.iterations = config.solver_iterations
         mj_model.opt.ls_iterations = config.ls_iterations
+    mjx_linesearch.resolve(config.linesearch, int(mj_model.opt.ls_iterations))  # checks it
     if config.timestep is not None:
         if not config.timestep > 0:
             raise ValueError(f"timestep must be > 0 s, got {config.timestep}")
@@ -486,7 +492,7 @@ def hold_command(
         q = data.qpos[robot_model.JOINT_QPOS]
         qd = data.qvel[robot_model.JOINT_QVEL]
         ctrl = torque(robot, factors, command.torque(q, qd))
-        data = mjx.step(model, data.replace(ctrl=ctrl))
+        data = mjx_linesearch.step(model, data.replace(ctrl=ctrl), robot.config.linesearch)
         return data, wall_contact(robot, data)
 
     data, touched = jax.lax.scan(physics_step, data, None, length=substeps)

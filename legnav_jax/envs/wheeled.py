@@ -43,7 +43,7 @@ from mujoco import mjx
 
 from legnav_jax import robot_model, robots
 from legnav_jax.control import kinematics
-from legnav_jax.envs import dynamic, mjx_robot, slots
+from legnav_jax.envs import dynamic, mjx_linesearch, mjx_robot, slots
 from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs.factors import Factors
 from legnav_jax.envs.mjx_robot import PhysicsParams
@@ -386,7 +386,7 @@ class WheeledBackend:
             angle, rate = data.qpos[ROOT_QPOS:], data.qvel[ROOT_QVEL:]
             target = angle + jnp.clip(target + speed * dt - angle, -reach, reach)
             tau = strength * (wheels.kp * (target - angle) + wheels.kd * (speed - rate))
-            data = mjx.step(model, data.replace(ctrl=jnp.clip(tau, lo, hi)))
+            data = mjx_linesearch.step(model, data.replace(ctrl=jnp.clip(tau, lo, hi)))
             return (data, target, speed), mjx_robot.wall_contact(robot, data)
 
         def control_tick(carry, _):

@@ -42,7 +42,7 @@ from mujoco import mjx
 from legnav_jax import robot_model, robots
 from legnav_jax.control import kinematics, rma
 from legnav_jax.envs import factors as factors_lib
-from legnav_jax.envs import mjx_robot
+from legnav_jax.envs import mjx_linesearch, mjx_robot
 from legnav_jax.envs.factors import Factors
 from legnav_jax.envs.mjx_robot import MjxRobot, PhysicsConfig, PhysicsParams
 from legnav_jax.envs.types import State
@@ -432,7 +432,7 @@ class Locomotion:
             q = data.qpos[robot_model.JOINT_QPOS]
             qd = data.qvel[robot_model.JOINT_QVEL]
             tau = mjx_robot.torque(robot, sim.factors, kp * (q_des - q) - kd * qd)
-            data = mjx.step(model, data.replace(ctrl=tau))
+            data = mjx_linesearch.step(model, data.replace(ctrl=tau), robot.config.linesearch)
             return data, jnp.abs(jnp.dot(tau, qd))
 
         data, power = jax.lax.scan(physics_step, sim.data, None, length=cfg.substeps)
