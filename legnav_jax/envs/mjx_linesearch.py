@@ -15,7 +15,9 @@ case the early exit is for: a Raibert walk of that A1 among walls, 2 robots, ran
 faster on a 2-core CPU (4.17 -> 1.44 s for 2 navigation steps; ``python -m
 legnav_jax.bench dynamic --robots a1 --batch-sizes 2 --measured-model ...
 --no-self-collisions --linesearch scan,early_exit``,
-``experiments/results/bench_dynamic_a1_external_linesearch_cpu.json``). With the
+``experiments/results/bench_dynamic_a1_external_linesearch_cpu.json``); the lab's Spot
+only 1.2x (21.96 -> 18.11 s, ``bench_dynamic_spot_external_linesearch_cpu.json``:
+most of its time goes elsewhere). With the
 project's budget of 6 the two are within this CPU's noise (16 robots: 1.76 against
 1.41 s in one run, 1.25-1.28 against 1.38-1.42 s in others), and on a GPU XLA reads a
 while loop's condition back to the host at every step, which a scan of known length
