@@ -9,6 +9,7 @@ from mujoco import mjx
 from mujoco.mjx._src import solver as mjx_solver
 
 from legnav_jax import robot_model
+from legnav_jax.bench import dynamic as bench_dynamic
 from legnav_jax.envs import mjx_linesearch, mjx_robot
 
 STEPS = 12
@@ -89,3 +90,8 @@ def test_the_library_loop_is_restored_after_tracing(robot):
         assert mjx_solver._while_loop_scan is not library
         raise RuntimeError
     assert mjx_solver._while_loop_scan is library
+
+
+def test_bench_dynamic_refuses_an_unknown_linesearch_before_building_anything():
+    with pytest.raises(SystemExit, match="--linesearch 'scan,fast': each must be one of auto"):
+        bench_dynamic.main(["--robots", "a1", "--linesearch", "scan,fast"])
