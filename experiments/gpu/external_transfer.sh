@@ -97,7 +97,7 @@ eval_pair() {
   rc=$?
   echo "${what}_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
   local state=finished
-  [ $rc -eq 3 ] && state="paused (progress in $progress: commit it, run the cell again)"
+  [ $rc -eq 3 ] && state="paused (progress in $progress, $(awk -v b="$(stat -c %s "$progress")" 'BEGIN { printf "%.1f", b / 1e6 }') MB: commit it, run the cell again)"
   [ $rc -ne 0 ] && [ $rc -ne 3 ] && state="failed (rc=$rc)"
   summary+=("${robot}_s${seeds} $what: $state, $(( $(date +%s) - start )) s for ${#runs[@]} policies; $(grep -h '^success\|^spl\|^paused' "$log" | tr -s ' ' | tr '\n' ' ')")
   return $rc
