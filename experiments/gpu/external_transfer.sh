@@ -42,18 +42,8 @@ EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: its evaluations pause after th
 RESULTS=${RESULTS:-experiments/results/external_transfer}
 EXTERNAL=${EXTERNAL:-../shared/external_robots}
 py=${PYTHON:-python3}
-# The device image has no MuJoCo: install the carried wheels (carry: [".whl"]).
-if ! $py -c "import mujoco.mjx" 2> /dev/null && ls .whl/*.whl > /dev/null 2>&1; then
-  $py -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
-  export PYTHONPATH=/tmp/site:$PWD
-fi
-export PYTHONUNBUFFERED=1
-# Compiled programs persist between calls: in /tmp while the machine is held, and across
-# machines where JAX_CACHE names a carried folder (carry it; tar it back from $OUT). On a
-# 2-core CPU the lab's A1 evaluation's first 5 steps took 92 s compiling, 24 s from the
-# cache (2.5 MB).
-export JAX_COMPILATION_CACHE_DIR=${JAX_CACHE:-/tmp/jax_cache}
-export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
+# The device image has no MuJoCo (carry: [".whl"]); compiled programs persist (JAX_CACHE).
+source "$(dirname "$0")/wheels.sh"
 dest=$OUT/external_transfer; mkdir -p "$dest"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 model_of() { case $1 in a1) echo "$EXTERNAL/unitree_a1/scene.xml" ;; spot) echo "$EXTERNAL/boston_dynamics_spot/scene.xml" ;; esac; }

@@ -19,8 +19,8 @@ EVAL_SCENES=${EVAL_SCENES:-40}; BASELINES=${BASELINES-all,rooms}; TRAIN_ARGS=${T
 DEADLINE=${DEADLINE:-8.5}; MIN_TRAIN=${MIN_TRAIN:-1.5}; STATE=${STATE:-}
 mkdir -p "$OUT"
 source "$(dirname "$0")/wheels.sh"
-# Evaluations of one scene set share their compiled programs (params are inputs).
-export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
+# Evaluations of one scene set share their compiled programs (params are inputs) through
+# the JAX cache that wheels.sh sets.
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 STUDY=/tmp/families_$ROBOT
 rm -rf "$STUDY"; mkdir -p "$STUDY"

@@ -26,8 +26,8 @@ EPISODES=${EPISODES-300}; EVAL_SEEDS=${EVAL_SEEDS:-1}; DEADLINE=${DEADLINE:-8.5}
 STATE=${STATE:-}; DYN_TRAIN_ARGS=${DYN_TRAIN_ARGS:-}
 mkdir -p "$OUT"
 source "$(dirname "$0")/wheels.sh"
-# Cells of one evaluation simulator share their compiled programs (params are inputs).
-export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
+# Cells of one evaluation simulator share their compiled programs (params are inputs) through
+# the JAX cache that wheels.sh sets.
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 STUDY=/tmp/study_$ROBOT
 rm -rf "$STUDY"; mkdir -p "$STUDY"
