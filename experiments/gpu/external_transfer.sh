@@ -39,6 +39,10 @@ OUT=${OUT:?set OUT}; CELLS=${CELLS:-logs}
 ROBOTS=${ROBOTS:-a1 spot}; CONTROLLERS=${CONTROLLERS:-raibert mpc}
 EPISODES=${EPISODES:-256}; MINUTES=${MINUTES:-2.5}; EVAL_EPISODES=${EVAL_EPISODES:-220}
 EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: its evaluations pause after this (compiles included)
+# ... checked after every CHUNK_STEPS navigation steps: a piece of the lab's A1 at 880
+# environments may take a minute or more on a GPU, and a piece that outruns the call's
+# time limit loses everything since the last pause.
+CHUNK_STEPS=${CHUNK_STEPS:-5}
 RESULTS=${RESULTS:-experiments/results/external_transfer}
 EXTERNAL=${EXTERNAL:-../shared/external_robots}
 py=${PYTHON:-python3}
@@ -83,7 +87,7 @@ eval_pair() {
   local start=$(date +%s)
   $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
     --controller raibert --noise none --split val --num-episodes "$EVAL_EPISODES" --seeds 1 \
-    --out "${outs[0]}" --max-minutes "$left" --chunk-steps 10 "$@" >> "$log" 2>&1
+    --out "${outs[0]}" --max-minutes "$left" --chunk-steps "$CHUNK_STEPS" "$@" >> "$log" 2>&1
   rc=$?
   echo "${what}_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
   local state=finished
