@@ -24,6 +24,7 @@ MuJoCo renders off screen through EGL (``MUJOCO_GL``, read when mujoco is first 
 the videos' tests draw on a machine without a display.
 """
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -48,5 +49,22 @@ except ImportError:
     pass
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_default_matmul_precision", "highest")
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+@pytest.fixture(scope="session")
+def experiment_script():
+    """``load(path)``: the script at ``experiments/<path>`` as a module, executed afresh
+    at each call (a test may change its globals)."""
+
+    def load(path: str):
+        spec = importlib.util.spec_from_file_location(Path(path).stem, EXPERIMENTS / path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    return load

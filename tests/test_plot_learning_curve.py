@@ -1,23 +1,16 @@
 """experiments/plot_learning_curve.py draws metrics files and terminal logs, with evals."""
 
-import importlib.util
 import io
 import json
-from pathlib import Path
 
 import pytest
 
 from legnav_jax.logging import RunLogger, read_jsonl
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "plot_learning_curve.py"
-
 
 @pytest.fixture(scope="module")
-def plot():
-    spec = importlib.util.spec_from_file_location("plot_learning_curve", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def plot(experiment_script):
+    return experiment_script("plot_learning_curve.py")
 
 
 @pytest.fixture()

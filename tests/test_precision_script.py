@@ -6,7 +6,6 @@ except for the two small Python calls that the script needs to print its table.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -17,15 +16,11 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SUMMARY = REPO / "experiments" / "gpu" / "precision_summary.py"
 
 
 @pytest.fixture(scope="module")
-def summary():
-    spec = importlib.util.spec_from_file_location("precision_summary", SUMMARY)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def summary(experiment_script):
+    return experiment_script("gpu/precision_summary.py")
 
 
 def test_steps_are_cut_to_the_deadline_and_the_table_is_printed(tmp_path):

@@ -1,9 +1,6 @@
 """experiments/solver_iterations.py counts each environment's solver iterations of a
 vmapped MJX step, and leaves MJX as it found it."""
 
-import importlib.util
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -11,8 +8,6 @@ import numpy as np
 import pytest
 from mujoco import mjx
 from mujoco.mjx._src import solver
-
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "solver_iterations.py"
 
 BOXES = """
 <mujoco>
@@ -26,11 +21,8 @@ BOXES = """
 
 
 @pytest.fixture(scope="module")
-def script():
-    spec = importlib.util.spec_from_file_location("solver_iterations", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def script(experiment_script):
+    return experiment_script("solver_iterations.py")
 
 
 def test_counts_one_value_per_environment_and_solve(script):

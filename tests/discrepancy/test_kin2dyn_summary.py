@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -101,15 +100,7 @@ def test_summary_names_missing_reports(tmp_path):
     assert out.returncode != 0 and "missing eval reports" in out.stderr
 
 
-def _fall_contact():
-    path = SCRIPT.parent / "fall_contact.py"
-    spec = importlib.util.spec_from_file_location("fall_contact", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_fall_attribution_counts_falls_after_recent_collisions():
+def test_fall_attribution_counts_falls_after_recent_collisions(experiment_script):
     # Two episodes, 6 steps: cumulative collision counts, fall flags, running masks.
     collisions = np.array([[0, 1], [1, 1], [1, 1], [1, 2], [1, 2], [1, 2]])
     fell = np.zeros((6, 2), int)
@@ -117,7 +108,7 @@ def test_fall_attribution_counts_falls_after_recent_collisions():
     fell[5, 1] = 1  # episode 1 falls two steps after its collision at step 3
     active = np.ones((6, 2), bool)
     active[3:, 0] = False  # episode 0 ended with its fall
-    attribute = _fall_contact().attribute
+    attribute = experiment_script("fall_contact.py").attribute
     now = attribute(collisions, fell, active, window=1)
     assert now["falls"] == 2 and now["falls_after_collision"] == 0
     assert now["steps_with_recent_collision"] == 3  # (0, ep1), (1, ep0), (3, ep1)

@@ -3,16 +3,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from legnav_jax.planners import costmap, registry
-
-EXPERIMENT = Path(__file__).resolve().parents[2] / "experiments" / "local_minimum.py"
 
 
 def test_potential_is_straight_line_distance_plus_weighted_cost():
@@ -38,10 +33,8 @@ def test_descent_takes_the_lowest_of_eight_and_stops_at_a_local_minimum():
 
 
 @pytest.mark.slow
-def test_a_wheeled_robot_sticks_at_a_local_minimum_of_the_greedy_potential():
-    spec = importlib.util.spec_from_file_location("local_minimum", EXPERIMENT)
-    experiment = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(experiment)
+def test_a_wheeled_robot_sticks_at_a_local_minimum_of_the_greedy_potential(experiment_script):
+    experiment = experiment_script("local_minimum.py")
     assert "costmap" in registry.names()
     experiment.WALKERS = {"locobot": ("locobot", "kinematic", "raibert")}  # exact motion
     stuck = experiment.run("locobot", "costmap", 1, 25.0)

@@ -7,9 +7,7 @@ which ``python experiments/oracle.py --robot ROBOT`` runs (results in
 ``experiments/results/oracle_val_*_cpu.json``).
 """
 
-import importlib.util
 import json
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -42,16 +40,8 @@ def test_oracle_solves_val(robot):
     assert float(metrics.collisions.mean()) < 0.5
 
 
-def _oracle_script():
-    path = Path(__file__).resolve().parents[2] / "experiments" / "oracle.py"
-    spec = importlib.util.spec_from_file_location("oracle_script", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_oracle_script_writes_the_metrics_of_every_episode(tmp_path, capsys):
-    script = _oracle_script()
+def test_oracle_script_writes_the_metrics_of_every_episode(tmp_path, capsys, experiment_script):
+    script = experiment_script("oracle.py")
     out = tmp_path / "oracle.json"
     script.main(["--robot", "a1", "--num-scenes", "1", "--out", str(out)])
     result = json.loads(out.read_text())
