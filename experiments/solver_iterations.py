@@ -87,8 +87,7 @@ def main(argv: list[str]) -> None:
     # order, one environment after another within a solve, so whole runs are kept.
     per_run = args.nav_steps * row["physics_steps_per_nav_step"] * args.batch_size
     counts = np.concatenate(records)
-    runs = counts.size // per_run
-    if runs < 1:
+    if counts.size < per_run:
         raise SystemExit(f"recorded {counts.size} solves, fewer than one run ({per_run})")
     iters = counts[-per_run:].reshape(-1, args.batch_size)  # the last run: [steps, B]
     result = {
