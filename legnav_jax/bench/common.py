@@ -6,6 +6,7 @@ from __future__ import annotations
 import collections
 import gzip
 import json
+import os
 import platform
 import re
 import time
@@ -19,7 +20,8 @@ RESULTS_DIR = Path(__file__).resolve().parents[2] / "experiments" / "results"
 
 
 def device_info() -> dict[str, Any]:
-    """What ran the benchmark: backend, device kind and count, jax version, host."""
+    """What ran the benchmark: backend, device kind and count, jax version, host, and the
+    ``XLA_FLAGS`` it ran under ("" when none: they can change GPU timings severalfold)."""
     devices = jax.devices()
     return {
         "backend": jax.default_backend(),
@@ -27,6 +29,7 @@ def device_info() -> dict[str, Any]:
         "device_count": len(devices),
         "jax": jax.__version__,
         "host": platform.node(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
 
 
@@ -58,8 +61,23 @@ def time_compiled(fn: Callable[..., Any], *args: Any, repeats: int = 3) -> tuple
       (compile_s, run_s): compile plus first-run time, and the median of ``repeats`` runs
       after it, in seconds.
     """
+    _, compile_s, run_s = time_compiled_output(fn, *args, repeats=repeats)
+    return compile_s, run_s
+
+
+def time_compiled_output(
+    fn: Callable[..., Any], *args: Any, repeats: int = 3
+) -> tuple[Any, float, float]:
+    """:func:`time_compiled` that also returns the first run's output (for a benchmark
+    whose every run costs minutes, a further run only for the outputs is too many).
+
+    Returns:
+      (output, compile_s, run_s).
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
     t0 = time.perf_counter()
-    block(fn(*args))
+    output = block(fn(*args))
     compile_s = time.perf_counter() - t0
     runs = []
     for _ in range(repeats):
@@ -67,7 +85,7 @@ def time_compiled(fn: Callable[..., Any], *args: Any, repeats: int = 3) -> tuple
         block(fn(*args))
         runs.append(time.perf_counter() - t0)
     runs.sort()
-    return compile_s, runs[len(runs) // 2]
+    return output, compile_s, runs[len(runs) // 2]
 
 
 def write_result(name: str, payload: dict[str, Any], out: Path | None = None) -> Path:
@@ -177,7 +195,7 @@ def summarize_trace(trace: dict[str, Any], top: int = 10) -> dict[str, Any]:
 
     Returns:
       ``source`` (``"device streams"``, ``"device XLA ops"`` or ``"host XLA ops"``),
-      ``total_ms`` (all counted events); ``ops``: up to ``top`` of
+      ``total_ms`` (all counted events), ``count`` (how many there were); ``ops``: up to ``top`` of
       ``{"name", "count", "total_ms", "share", "hlo_ops"}`` by total time, ``share`` of
       ``total_ms``, ``hlo_ops`` the XLA ops the kernel ran for (up to 3); and ``kinds``:
       the same for names without their instance number (``loop_fusion.12`` and
@@ -246,6 +264,7 @@ def summarize_trace(trace: dict[str, Any], top: int = 10) -> dict[str, Any]:
     return {
         "source": source,
         "total_ms": total_us / 1e3,
+        "count": sum(counts.values()),
         "ops": ranked(totals, counts, hlo_ops),
         "kinds": ranked(kind_totals, kind_counts, None),
     }

@@ -1,13 +1,26 @@
 """MJX dynamic-backend throughput: physics and navigation steps/s, compile time.
 
 ``python -m legnav_jax.bench dynamic [--robots spot] [--batch-sizes 1024,4096,8192]
-[--nav-steps 2] [--split val] [--controller raibert] [--measured-model PATH.xml
---no-self-collisions]``
+[--nav-steps 2] [--nav-dt 1.0] [--repeats 3] [--split val] [--controller raibert]
+[--measured-model PATH.xml --no-self-collisions] [--linesearch auto] [--profile DIR]``
 
 Each measurement is one jitted ``lax.scan`` of ``--nav-steps`` vmapped ``move`` calls
-(each 1 s: controller ticks and MJX physics substeps) of robots that start at the split's
-episode starts among their scene's walls, with uniformly random commands within the
-robot's velocity limits. Physics steps/s counts every env's MJX steps. With
+(each ``--nav-dt`` s, 1 s as in navigation: controller ticks and MJX physics substeps),
+timed as the median of ``--repeats`` runs after the compiling one, of robots that start
+at the split's episode starts among their scene's walls, with uniformly random commands within the
+robot's velocity limits. Physics steps/s counts every env's MJX steps; ms per physics
+step is the wall time of one step of the whole batch (what a batch of robots waits for:
+the number to compare across batch sizes when the GPU is not the limit but the number of
+kernels and loop trips of a step). The device description records ``XLA_FLAGS``.
+
+``--profile DIR`` records one more run per row with ``jax.profiler.trace`` (a Perfetto
+and a Chrome trace in a folder of DIR named after the row) and adds its summary to the
+row: the costliest kernels, how many kernels ran a physics step, and ``busy_share``, the
+device time of the kernels over the run's wall time. A share far below 1 says the batch
+waits on launches and on loop conditions read back to the host, not on arithmetic: more
+robots then cost little more, and fewer kernels a step (CUDA graphs, fewer loop trips)
+is what speeds it up. Keep such a run short (``--nav-dt 0.04``): every kernel is an
+event of the trace. With
 ``--measured-model`` the robot is a user's MJCF (``legnav_jax.robot_model.external``),
 with its own timestep and solver settings, which the row reports.
 """
@@ -17,12 +30,21 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
 from legnav_jax import robots
-from legnav_jax.bench.common import block, time_compiled, write_result
+from legnav_jax.bench.common import (
+    block,
+    find_trace,
+    load_trace,
+    summarize_trace,
+    time_compiled_output,
+    trace_table,
+    write_result,
+)
 from legnav_jax.envs import dynamic, mjx_linesearch
 
 
@@ -43,8 +65,11 @@ def measure(
     split: str,
     config: dynamic.DynamicConfig,
     seed: int = 0,
+    repeats: int = 3,
+    profile_dir: Path | None = None,
 ) -> dict:
-    """Throughput and compile times of one (robot, batch size)."""
+    """Throughput and compile times of one (robot, batch size); with ``profile_dir``,
+    also the summary of one profiled run (:func:`profile_run`) under ``row["profile"]``."""
     backend = dynamic.make(robot, controller, config)
     params = backend.default_params()
     boxes, starts = _starts(robot, split, batch_size)
@@ -64,14 +89,24 @@ def measure(
 
         return jax.lax.scan(body, state, jax.random.split(key, nav_steps))
 
-    compile_s, run_s = time_compiled(jax.jit(rollout), params, state, jax.random.key(seed + 1))
-    _, (fell, collided, invalid) = jax.jit(rollout)(params, state, jax.random.key(seed + 1))
+    run = jax.jit(rollout)
+    run_args = (params, state, jax.random.key(seed + 1))
+    (_, (fell, collided, invalid)), compile_s, run_s = time_compiled_output(
+        run, *run_args, repeats=repeats
+    )
     nav = batch_size * nav_steps
+    physics_steps = nav_steps * backend.physics_steps_per_move
+    profile = {}
+    if profile_dir is not None:
+        name = f"{robot}_{batch_size}_{config.linesearch}"
+        profile = {"profile": profile_run(run, run_args, profile_dir / name, physics_steps)}
     return {
         "robot": robot,
         "controller": controller,
         "batch_size": batch_size,
         "nav_steps": nav_steps,
+        "nav_dt": config.nav_dt,
+        "repeats": repeats,
         "physics_steps_per_nav_step": backend.physics_steps_per_move,
         "wall_slots": len(backend.robot.wall_ids),
         "model": config.model_file or "project",
@@ -86,9 +121,30 @@ def measure(
         "run_s": round(run_s, 4),
         "nav_steps_per_s": nav / run_s,
         "physics_steps_per_s": nav * backend.physics_steps_per_move / run_s,
+        "ms_per_physics_step": 1e3 * run_s / physics_steps,
         "fell_fraction": float(jnp.mean(fell)),
         "collided_fraction": float(jnp.mean(collided)),
         "invalid_fraction": float(jnp.mean(invalid)),
+        **profile,
+    }
+
+
+def profile_run(fn, args: tuple, directory: Path, physics_steps: int) -> dict:
+    """One more run of ``fn(*args)`` under ``jax.profiler.trace`` into ``directory``;
+    :func:`~legnav_jax.bench.common.summarize_trace` of it, with the run's ``wall_ms``,
+    ``busy_share`` (kernel time / wall time) and ``kernels_per_physics_step``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    with jax.profiler.trace(str(directory), create_perfetto_trace=True):
+        t0 = time.perf_counter()
+        block(fn(*args))
+        wall_ms = 1e3 * (time.perf_counter() - t0)
+    summary = summarize_trace(load_trace(find_trace(directory)))
+    return {
+        "dir": str(directory),
+        **summary,
+        "wall_ms": wall_ms,
+        "busy_share": summary["total_ms"] / wall_ms,
+        "kernels_per_physics_step": summary["count"] / physics_steps,
     }
 
 
@@ -107,9 +163,16 @@ def main(argv: list[str]) -> None:
         default=[1024, 4096, 8192] if on_gpu else [8],
         help="comma-separated batch sizes",
     )
-    parser.add_argument("--nav-steps", type=int, default=2, help="1 s moves per timed run")
-    parser.add_argument("--split", default="val")
+    parser.add_argument("--nav-steps", type=int, default=2, help="moves per timed run")
     defaults = dynamic.DynamicConfig()
+    parser.add_argument(
+        "--nav-dt",
+        type=float,
+        default=defaults.nav_dt,
+        help="seconds of one move (navigation's 1 s; shorter to time a slow model sooner)",
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs after compiling")
+    parser.add_argument("--split", default="val")
     parser.add_argument(
         "--iterations", type=int, default=defaults.solver_iterations, help="MJX solver iterations"
     )
@@ -135,10 +198,22 @@ def main(argv: list[str]) -> None:
         help="comma-separated line searches to time, each of "
         f"{', '.join(mjx_linesearch.LINESEARCHES)} (legnav_jax.envs.mjx_linesearch)",
     )
+    parser.add_argument(
+        "--profile",
+        default=None,
+        metavar="DIR",
+        help="trace one more run per row into DIR (keep it short: --nav-dt 0.04)",
+    )
     parser.add_argument("--out", default=None, help="JSON path (default experiments/results/)")
     args = parser.parse_args(argv)
     if args.nav_steps < 1:
         raise SystemExit("--nav-steps must be positive")
+    if args.repeats < 1:
+        raise SystemExit("--repeats must be positive")
+    if not args.nav_dt > 0:
+        raise SystemExit(f"--nav-dt must be positive, got {args.nav_dt}")
+    if args.profile and Path(args.profile).exists() and not Path(args.profile).is_dir():
+        raise SystemExit(f"--profile {args.profile}: a file is there; name a folder")
     linesearches = [x for x in args.linesearch.split(",") if x]
     unknown = [x for x in linesearches if x not in mjx_linesearch.LINESEARCHES]
     if unknown or not linesearches:
@@ -154,12 +229,28 @@ def main(argv: list[str]) -> None:
             model_file=args.measured_model,
             self_collisions=not args.no_self_collisions,
             linesearch=linesearch,
+            nav_dt=args.nav_dt,
         )
         for robot in [r for r in args.robots.split(",") if r]:
             for batch_size in args.batch_sizes:
                 row = measure(
-                    robot, args.controller, batch_size, args.nav_steps, args.split, config
+                    robot,
+                    args.controller,
+                    batch_size,
+                    args.nav_steps,
+                    args.split,
+                    config,
+                    repeats=args.repeats,
+                    profile_dir=Path(args.profile) if args.profile else None,
                 )
+                if "profile" in row:
+                    p = row["profile"]
+                    print(
+                        f"{robot} {batch_size} {linesearch}: kernels {p['total_ms']:.1f} ms of "
+                        f"{p['wall_ms']:.1f} ms wall (busy {p['busy_share']:.0%}), "
+                        f"{p['kernels_per_physics_step']:.0f} kernels a physics step"
+                    )
+                    print(trace_table(p, "kinds"))
                 print(json.dumps(row))
                 rows.append(row)
     path = write_result("dynamic", {"args": vars(args), "results": rows}, args.out)

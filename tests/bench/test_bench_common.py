@@ -44,6 +44,7 @@ def test_gpu_trace_counts_the_streams_kernels_only():
     summary = common.summarize_trace(trace, top=3)
     assert summary["source"] == "device streams"
     assert summary["total_ms"] == pytest.approx(8.0)  # 3 + 1 + 3 + 0.5 + 0.5 ms
+    assert summary["count"] == 5  # the four kernels and the copy
     gemm, fusion, third = summary["ops"]
     assert (gemm["name"], gemm["count"], gemm["total_ms"]) == ("sm90_gemm_bf16", 2, 6.0)
     assert gemm["share"] == pytest.approx(0.75) and gemm["hlo_ops"] == ["dot.1", "dot.2"]

@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# One GPU call (device tool, carry .whl and .ext): where the time of a measured model's
+# MJX steps goes (issue 62: the lab's A1, 1,320 environments, runs 31 s a navigation step
+# on an H200, 62 ms a physics step of the batch, so one evaluation takes hours).
+#   CASES, in order, each "LINESEARCH:BATCH:FLAGS" (FLAGS: none, or graphs for
+#   XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL, which runs loops as
+#   CUDA graphs without reading each trip's condition back to the host), each timed by
+#   `bench dynamic` (one move of NAV_DT s, the median of REPEATS runs) into
+#   $OUT/speed_<k>.json; a case ending in ":profile" is also traced (one more run, kept
+#   short by PROFILE_NAV_DT) for its kernels a physics step and the share of the wall
+#   time the device was busy.
+# MODEL (the lab's A1) and ROBOT (a1) pick the robot; BENCH_FLAGS are appended to every
+# bench command (later flags win). DEADLINE_S (540): no case runs past it (each case's
+# timeout is cut to the time left and a case with under 20 s left is skipped), so the
+# table is always printed last. PYTHON (python3) runs everything; NO_WHEELS=1 skips
+# installing the carried wheels (.whl/*.whl).
+# OUT gets at most 8 files: speed_<k>.json (at most 6 cases), logs.tar.gz, summary.txt.
+set -uo pipefail
+OUT=${OUT:-out}; py=${PYTHON:-python3}
+deadline=${DEADLINE_S:-540}
+MODEL=${MODEL:-.ext/external_robots/unitree_a1/scene.xml}; ROBOT=${ROBOT:-a1}
+CASES=${CASES:-early_exit:1320:none early_exit:1320:graphs early_exit:1320:none:profile early_exit:220:none scan:1320:none}
+NAV_DT=${NAV_DT:-0.2}; REPEATS=${REPEATS:-2}; PROFILE_NAV_DT=${PROFILE_NAV_DT:-0.02}
+BENCH_FLAGS=${BENCH_FLAGS:-}
+GRAPHS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+start=$(date +%s)
+work=$(mktemp -d /tmp/mjx_speed.XXXXXX); logs=$work/logs
+mkdir -p "$OUT" "$logs"
+read -r -a cases <<< "$CASES"
+if (( ${#cases[@]} > 6 )); then echo "CASES: at most 6 (8 files come back)" >&2; exit 2; fi
+if [ -z "${NO_WHEELS:-}" ] && compgen -G ".whl/*.whl" > /dev/null; then
+  $py -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
+  export PYTHONPATH=/tmp/site:$PWD
+fi
+export PYTHONUNBUFFERED=1
+# The reset program and every case's compilations are shared through the cache.
+export JAX_COMPILATION_CACHE_DIR=$work/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
+steps_log=()
+
+# step NAME LIMIT_S CMD...: CMD under timeout min(LIMIT_S, time left - 15 s), its output
+# in $logs/NAME.log and tailed here; skipped with under 20 s left.
+step() {
+  local name=$1 limit=$2; shift 2
+  local left=$(( deadline - ($(date +%s) - start) - 15 ))
+  (( limit > left )) && limit=$left
+  if (( limit < 20 )); then steps_log+=("$name skipped (${left} s left)"); return 1; fi
+  local t0=$(date +%s)
+  timeout "$limit" "$@" > "$logs/$name.log" 2>&1
+  local rc=$?
+  steps_log+=("$name rc=$rc ${limit} s allowed, $(( $(date +%s) - t0 )) s taken")
+  grep -vE '^\{|warp' "$logs/$name.log" | tail -n 20
+  return $rc
+}
+
+k=0
+for case in "${cases[@]}"; do
+  k=$(( k + 1 ))
+  IFS=: read -r linesearch batch flags profile <<< "$case"
+  case $flags in
+    none) xla="" ;;
+    graphs) xla=$GRAPHS ;;
+    *) echo "case $case: FLAGS must be none or graphs" >&2; exit 2 ;;
+  esac
+  extra=(--nav-dt "$NAV_DT" --repeats "$REPEATS")
+  [ "$profile" = profile ] && extra=(--nav-dt "$PROFILE_NAV_DT" --repeats 1 --profile "$work/traces/$k")
+  echo "=== case $k: $linesearch, $batch robots, XLA_FLAGS='$xla' ${profile:+(profiled)} ==="
+  step "case_$k" 400 env XLA_FLAGS="$xla" $py -m legnav_jax.bench dynamic --robots "$ROBOT" \
+    --batch-sizes "$batch" --nav-steps 1 --measured-model "$MODEL" --no-self-collisions \
+    --linesearch "$linesearch" "${extra[@]}" --out "$OUT/speed_$k.json" $BENCH_FLAGS
+done
+
+tar -czf "$OUT/logs.tar.gz" -C "$work" logs
+{
+  echo "=== steps ==="
+  printf '%s\n' "${steps_log[@]}"
+  $py experiments/gpu/mjx_speed_summary.py "$OUT" --cases ${#cases[@]}
+  echo "total $(( $(date +%s) - start )) s"
+} | tee "$OUT/summary.txt"
+rm -rf "$work"
