@@ -2,13 +2,15 @@
 # One GPU call (device tool, carry .whl and .ext): where the time of a measured model's
 # MJX steps goes (issue 62: the lab's A1, 1,320 environments, runs 31 s a navigation step
 # on an H200, 62 ms a physics step of the batch, so one evaluation takes hours).
-#   CASES, in order, each "LINESEARCH:BATCH:FLAGS" (FLAGS: none, or graphs for
+#   CASES, in order of what matters most (the deadline cuts the last), each
+#   "LINESEARCH:BATCH:FLAGS" (FLAGS: none, or graphs for
 #   XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL, which runs loops as
 #   CUDA graphs without reading each trip's condition back to the host), each timed by
 #   `bench dynamic` (one move of NAV_DT s, the median of REPEATS runs) into
-#   $OUT/speed_<k>.json; a case ending in ":profile" is also traced (one more run, kept
-#   short by PROFILE_NAV_DT) for its kernels a physics step and the share of the wall
-#   time the device was busy.
+#   $OUT/speed_<k>.json; a case ending in ":profile" moves PROFILE_NAV_DT s instead,
+#   timed once, and one more run of it is traced for its kernels a physics step and the
+#   share of the wall time the device was busy (every kernel is a trace event: keep it
+#   short). A profile under graphs would count graph launches, not kernels.
 # MODEL (the lab's A1) and ROBOT (a1) pick the robot; BENCH_FLAGS are appended to every
 # bench command (later flags win). DEADLINE_S (540): no case runs past it (each case's
 # timeout is cut to the time left and a case with under 20 s left is skipped), so the
@@ -19,7 +21,7 @@ set -uo pipefail
 OUT=${OUT:-out}; py=${PYTHON:-python3}
 deadline=${DEADLINE_S:-540}
 MODEL=${MODEL:-.ext/external_robots/unitree_a1/scene.xml}; ROBOT=${ROBOT:-a1}
-CASES=${CASES:-early_exit:1320:none early_exit:1320:graphs early_exit:1320:none:profile early_exit:220:none scan:1320:none}
+CASES=${CASES:-early_exit:1320:none early_exit:1320:graphs early_exit:1320:none:profile scan:1320:graphs early_exit:220:none scan:1320:none}
 NAV_DT=${NAV_DT:-0.2}; REPEATS=${REPEATS:-2}; PROFILE_NAV_DT=${PROFILE_NAV_DT:-0.02}
 BENCH_FLAGS=${BENCH_FLAGS:-}
 GRAPHS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
