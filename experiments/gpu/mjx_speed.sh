@@ -15,7 +15,7 @@
 # bench command (later flags win). DEADLINE_S (540): no case runs past it (each case's
 # timeout is cut to the time left and a case with under 20 s left is skipped), so the
 # table is always printed last. PYTHON (python3) runs everything; NO_WHEELS=1 skips
-# installing the carried wheels (.whl/*.whl).
+# experiments/gpu/wheels.sh (the carried wheels, .whl/*.whl, where mujoco is missing).
 # OUT gets at most 8 files: speed_<k>.json (at most 6 cases), logs.tar.gz, summary.txt.
 set -uo pipefail
 OUT=${OUT:-out}; py=${PYTHON:-python3}
@@ -30,10 +30,8 @@ work=$(mktemp -d /tmp/mjx_speed.XXXXXX); logs=$work/logs
 mkdir -p "$OUT" "$logs"
 read -r -a cases <<< "$CASES"
 if (( ${#cases[@]} > 6 )); then echo "CASES: at most 6 (8 files come back)" >&2; exit 2; fi
-if [ -z "${NO_WHEELS:-}" ] && compgen -G ".whl/*.whl" > /dev/null; then
-  $py -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl
-  export PYTHONPATH=/tmp/site:$PWD
-fi
+# The wheels only where mujoco is missing (a held machine has them in /tmp/site).
+[ -z "${NO_WHEELS:-}" ] && source "$(dirname "$0")/wheels.sh"
 export PYTHONUNBUFFERED=1
 # The reset program and every case's compilations are shared through the cache.
 export JAX_COMPILATION_CACHE_DIR=$work/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
