@@ -36,22 +36,8 @@ export PYTHONUNBUFFERED=1
 # The reset program and every case's compilations are shared through the cache.
 export JAX_COMPILATION_CACHE_DIR=$work/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
-steps_log=()
-
-# step NAME LIMIT_S CMD...: CMD under timeout min(LIMIT_S, time left - 15 s), its output
-# in $logs/NAME.log and tailed here; skipped with under 20 s left.
-step() {
-  local name=$1 limit=$2; shift 2
-  local left=$(( deadline - ($(date +%s) - start) - 15 ))
-  (( limit > left )) && limit=$left
-  if (( limit < 20 )); then steps_log+=("$name skipped (${left} s left)"); return 1; fi
-  local t0=$(date +%s)
-  timeout "$limit" "$@" > "$logs/$name.log" 2>&1
-  local rc=$?
-  steps_log+=("$name rc=$rc ${limit} s allowed, $(( $(date +%s) - t0 )) s taken")
-  grep -vE '^\{|warp' "$logs/$name.log" | tail -n 20
-  return $rc
-}
+STEP_TAIL=20; STEP_HIDE='^\{|warp'
+source "$(dirname "$0")/steps.sh"
 
 k=0
 for case in "${cases[@]}"; do

@@ -37,22 +37,7 @@ export JAX_COMPILATION_CACHE_DIR=$work/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPIL
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader || true
 $py -c "import jax; print('jax', jax.__version__, jax.devices())"
 has() { [[ $stages == *",$1,"* ]]; }
-steps_log=()
-
-# step NAME LIMIT_S CMD...: CMD under timeout min(LIMIT_S, time left - 15 s), its output
-# in $logs/NAME.log and tailed here; skipped with under 20 s left.
-step() {
-  local name=$1 limit=$2; shift 2
-  local left=$(( deadline - ($(date +%s) - start) - 15 ))
-  (( limit > left )) && limit=$left
-  if (( limit < 20 )); then steps_log+=("$name skipped (${left} s left)"); return 1; fi
-  local t0=$(date +%s)
-  timeout "$limit" "$@" > "$logs/$name.log" 2>&1
-  local rc=$?
-  steps_log+=("$name rc=$rc ${limit} s allowed, $(( $(date +%s) - t0 )) s taken")
-  grep -vE '^\{' "$logs/$name.log" | tail -n 45
-  return $rc
-}
+source "$(dirname "$0")/steps.sh"
 
 if has bench; then
   echo "=== bench ppo, $ENVS_A envs: $PRECISIONS_A ==="
