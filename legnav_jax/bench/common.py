@@ -270,6 +270,22 @@ def summarize_trace(trace: dict[str, Any], top: int = 10) -> dict[str, Any]:
     }
 
 
+def traced_run(fn: Callable[..., Any], *args: Any, directory: str | Path) -> tuple[Any, dict]:
+    """One run of ``fn(*args)`` under ``jax.profiler.trace`` into ``directory`` (a Perfetto
+    and a Chrome trace), waited for.
+
+    Returns:
+      (output, summary): the run's output and :func:`summarize_trace` of its trace, with
+      the trace's ``dir`` and the run's ``wall_ms``.
+    """
+    with jax.profiler.trace(str(directory), create_perfetto_trace=True):
+        t0 = time.perf_counter()
+        output = block(fn(*args))
+        wall_ms = 1e3 * (time.perf_counter() - t0)
+    summary = summarize_trace(load_trace(find_trace(directory)))
+    return output, {"dir": str(directory), **summary, "wall_ms": wall_ms}
+
+
 _INSTANCE = re.compile(r"[._]\d+$")
 """The instance number XLA appends to an op's or a fusion kernel's name."""
 

@@ -38,11 +38,9 @@ import jax.numpy as jnp
 from legnav_jax import robots
 from legnav_jax.bench.common import (
     block,
-    find_trace,
-    load_trace,
-    summarize_trace,
     time_compiled_output,
     trace_table,
+    traced_run,
     write_result,
 )
 from legnav_jax.envs import dynamic, mjx_linesearch
@@ -130,20 +128,13 @@ def measure(
 
 
 def profile_run(fn, args: tuple, directory: Path, physics_steps: int) -> dict:
-    """One more run of ``fn(*args)`` under ``jax.profiler.trace`` into ``directory``;
-    :func:`~legnav_jax.bench.common.summarize_trace` of it, with the run's ``wall_ms``,
-    ``busy_share`` (kernel time / wall time) and ``kernels_per_physics_step``."""
-    directory.mkdir(parents=True, exist_ok=True)
-    with jax.profiler.trace(str(directory), create_perfetto_trace=True):
-        t0 = time.perf_counter()
-        block(fn(*args))
-        wall_ms = 1e3 * (time.perf_counter() - t0)
-    summary = summarize_trace(load_trace(find_trace(directory)))
+    """One more run of ``fn(*args)`` traced into ``directory``
+    (:func:`~legnav_jax.bench.common.traced_run`): its summary, with ``busy_share``
+    (kernel time / wall time) and ``kernels_per_physics_step``."""
+    _, summary = traced_run(fn, *args, directory=directory)
     return {
-        "dir": str(directory),
         **summary,
-        "wall_ms": wall_ms,
-        "busy_share": summary["total_ms"] / wall_ms,
+        "busy_share": summary["total_ms"] / summary["wall_ms"],
         "kernels_per_physics_step": summary["count"] / physics_steps,
     }
 

@@ -234,13 +234,10 @@ def depth_size(env, env_params) -> str:
 
 
 def profile_iteration(step, env_params, state, key, directory: Path) -> tuple[object, dict]:
-    """One training iteration under ``jax.profiler.trace`` into ``directory`` (a Perfetto
-    and a Chrome trace); returns the next state and the trace's
-    :func:`~legnav_jax.bench.common.summarize_trace`."""
-    with jax.profiler.trace(str(directory), create_perfetto_trace=True):
-        state, _ = block(step(env_params, state, key))
-    summary = common.summarize_trace(common.load_trace(common.find_trace(directory)))
-    return state, {"dir": str(directory), **summary}
+    """One training iteration under ``jax.profiler.trace`` into ``directory``; returns the
+    next state and the trace's summary (:func:`~legnav_jax.bench.common.traced_run`)."""
+    (state, _), summary = common.traced_run(step, env_params, state, key, directory=directory)
+    return state, summary
 
 
 def measure(
