@@ -31,13 +31,15 @@ def _flag(flags, name):
 class Fake:
     """Training and evaluation stand-ins that record their calls."""
 
-    def __init__(self):
+    def __init__(self, digest="same"):
         self.calls = []
+        self.digest = digest  # the policy digest of every training
 
     def train(self, flags, run, total_steps, max_seconds):
         self.calls.append(("train", run.name, _flag(flags, "--scenes")))
         (run / "checkpoints" / "10").mkdir(parents=True, exist_ok=True)
-        return {"flags": flags, "iteration": 10, "steps": total_steps, "training_seconds": 1.0}
+        return {"flags": flags, "iteration": 10, "steps": total_steps, "training_seconds": 1.0,
+                "policy_digest": self.digest}  # fmt: skip
 
     def eval(self, flags):
         scenes = _flag(flags, "--scenes")
@@ -105,6 +107,16 @@ def test_deadline_stops_between_cells_and_the_next_call_goes_on(tmp_path):
     again = Fake()
     _run(tmp_path, again)
     assert [c[0] for c in again.calls] == ["train", "eval", "eval"]
+    # Trained again to another policy, with one of its two evaluations pending: the done
+    # one moves to superseded/ and both run again.
+    cells = sorted(tmp_path.glob(f"eval__without_{NAMES[0]}__s0__*.json"))
+    cells[0].unlink()
+    shutil.rmtree(tmp_path / "runs" / f"without_{NAMES[0]}_s0")
+    other = Fake(digest="other")
+    _run(tmp_path, other)
+    assert [c[0] for c in other.calls] == ["train", "eval", "eval"]
+    assert [p.name for p in (tmp_path / "superseded").iterdir()] == [cells[1].name]
+    assert json.loads(cells[1].read_text())["policy_digest"] == "other"
 
 
 def test_summary_ratios_and_goal_follow_from_the_cells(tmp_path):

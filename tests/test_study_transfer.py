@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import time
 
 import numpy as np
@@ -55,6 +56,7 @@ class Fake:
         self.spi = steps_per_iteration
         self.sec = seconds_per_iteration
         self.progress = {}  # run dir -> iterations trained
+        self.digests = {}  # run dir name -> the policy digest its training reports
 
     def train(self, flags, run, total_steps, max_seconds):
         self.calls.append(("train", str(run), total_steps, max_seconds))
@@ -64,13 +66,16 @@ class Fake:
             target = min(target, done + int(max_seconds // self.sec))
         self.progress[str(run)] = target
         (run / "checkpoints" / str(target)).mkdir(parents=True, exist_ok=True)
-        return {
+        report = {
             "flags": flags,
             "iteration": target,
             "steps": target * self.spi,
             "training_seconds": target * self.sec,
             "segment_wall_seconds": (target - done) * self.sec,
         }
+        if run.name in self.digests:
+            report["policy_digest"] = self.digests[run.name]
+        return report
 
     def eval(self, flags):
         self.calls.append(("eval", _flag(flags, "--checkpoint"), flags))
@@ -178,13 +183,16 @@ def test_each_budget_is_trained_then_evaluated_and_a_second_call_runs_nothing(tm
 def test_a_policy_whose_checkpoint_did_not_travel_is_trained_again_for_its_pending_evals(
     tmp_path,
 ):
-    import shutil
+    def deterministic():
+        fake = Fake()
+        fake.digests = {f"{sim}_s0_steps": sim for sim in ("kinematic", "dynamic_raibert")}
+        return fake
 
-    _study(tmp_path, Fake(), budgets=[500], seeds=[0])
+    _study(tmp_path, deterministic(), budgets=[500], seeds=[0])
     shutil.rmtree(tmp_path / "runs")  # only the cells came back from the last GPU call
-    assert _study(tmp_path, Fake(), budgets=[500], seeds=[0]) == 0  # nothing pending
+    assert _study(tmp_path, deterministic(), budgets=[500], seeds=[0]) == 0  # nothing pending
     cells.cell_path(tmp_path, "eval__dynamic_raibert__s0__500__kinematic__none").unlink()
-    fake = Fake()
+    fake = deterministic()  # trains the same policy again: the done evaluations stand
     assert _study(tmp_path, fake, budgets=[500], seeds=[0]) == 2  # the training and the eval
     assert [c[0] for c in fake.calls] == ["train", "eval"]
     assert fake.calls[0][1].endswith("dynamic_raibert_s0_steps")
@@ -269,6 +277,82 @@ def test_kinematic_to_dynamic_gap_of_a_noisy_policy_is_measured_from_its_own_noi
     assert gaps["kinematic_coupled"]["baseline"] == "kinematic_as_trained"
     assert gaps["kinematic_coupled"]["gap"]["mean"] == pytest.approx(0.1)
     assert gaps["kinematic"]["gap"]["mean"] == pytest.approx(0.1)
+    # A second seed evaluated noise-free and in MJX but not yet as trained: the as-trained
+    # baseline would pair one seed, the noise-free one pairs both, so the gap keeps both.
+    evals += [
+        row("kinematic_coupled", 1, "kinematic", 0.8),
+        row("kinematic_coupled", 1, "dynamic_raibert", 0.4),
+    ]
+    gaps = {
+        g["train"]: g for g in transfer.summarize([], evals, "spot")["kinematic_to_dynamic_gap"]
+    }
+    assert gaps["kinematic_coupled"]["baseline"] == "kinematic"
+    assert gaps["kinematic_coupled"]["gap"]["mean"] == pytest.approx((0.3 + 0.4) / 2)
+    evals.append(row("kinematic_coupled", 1, "kinematic_as_trained", 0.6))
+    gaps = {
+        g["train"]: g for g in transfer.summarize([], evals, "spot")["kinematic_to_dynamic_gap"]
+    }
+    assert gaps["kinematic_coupled"]["baseline"] == "kinematic_as_trained"  # tie: preferred
+    assert gaps["kinematic_coupled"]["gap"]["mean"] == pytest.approx((0.1 + 0.2) / 2)
+
+
+def test_a_policy_trained_again_keeps_its_evaluations_only_if_it_is_the_same(tmp_path):
+    """A call without the checkpoints trains each policy with a pending evaluation again;
+    its done evaluations stand when the digests agree, else move to superseded/ and run
+    again, and so they do when the first training recorded no digest."""
+    fake = Fake()
+    kw = dict(train_sims=["kinematic"], seeds=[0, 1], budgets=[500])
+    fake.digests = {"kinematic_s0_steps": "a" * 64}  # seed 1: a training without a digest
+    _study(tmp_path, fake, **kw)
+    first = tmp_path / "eval__kinematic__s0__500__kinematic__none.json"
+    assert json.loads(first.read_text())["policy_digest"] == "a" * 64
+    s1 = sorted(p.name for p in tmp_path.glob("eval__kinematic__s1__*.json"))
+    assert len(s1) == 4 and "policy_digest" not in json.loads((tmp_path / s1[0]).read_text())
+
+    def next_call(digests, dropped):
+        """A call after the checkpoints were lost and the cells ``dropped`` deleted."""
+        for run in (tmp_path / "runs").iterdir():
+            shutil.rmtree(run / "checkpoints", ignore_errors=True)
+        for name in dropped:
+            (tmp_path / name).unlink()
+        fake.calls.clear()
+        fake.digests = digests
+        lines = []
+        _study(tmp_path, fake, **{**kw, "log": lines.append})
+        return [c[2] for c in fake.calls if c[0] == "eval"], lines
+
+    nav0 = "eval__kinematic__s0__500__kinematic_navmesh__none.json"
+    nav1 = "eval__kinematic__s1__500__kinematic_navmesh__none.json"
+    digests = {"kinematic_s0_steps": "a" * 64, "kinematic_s1_steps": "b" * 64}
+    evals, lines = next_call(digests, [nav0, nav1])
+    # Seed 0 is the same policy: only its dropped cell runs. Seed 1's first training had
+    # no digest: its three done cells move aside and all four run again.
+    assert [_sim_of(f) for f in evals if "_s0_" in _flag(f, "--checkpoint")] == [
+        "kinematic_navmesh"
+    ]
+    assert len([f for f in evals if "_s1_" in _flag(f, "--checkpoint")]) == 4
+    assert any("same policy" in line for line in lines)
+    assert any("kinematic__s1__500: trained again to another policy" in line for line in lines)
+    superseded = tmp_path / "superseded"
+    assert len(list(superseded.glob("eval__kinematic__s1__*.json"))) == 3
+    assert json.loads(first.read_text())["policy_digest"] == "a" * 64
+    for name in s1:
+        assert json.loads((tmp_path / name).read_text())["policy_digest"] == "b" * 64
+    assert (
+        json.loads((tmp_path / "train__kinematic__s1__500.json").read_text())["policy_digest"]
+        == "b" * 64
+    )
+    # Seed 0 trains to another policy now: its cells go, the earlier copies are kept.
+    evals, lines = next_call({**digests, "kinematic_s0_steps": "c" * 64}, [nav0])
+    assert len(evals) == 4 and all("_s0_" in _flag(f, "--checkpoint") for f in evals)
+    assert any(f"digest {'a' * 12} -> {'c' * 12}" in line for line in lines)
+    assert len(list(superseded.glob("eval__kinematic__s0__*.json"))) == 3
+    assert json.loads(first.read_text())["policy_digest"] == "c" * 64
+    # A cell superseded twice keeps both earlier reports.
+    next_call({**digests, "kinematic_s0_steps": "d" * 64}, [nav0])
+    kept = sorted(p.name for p in superseded.glob("eval__kinematic__s0__500__kinematic__none*"))
+    assert kept == ["eval__kinematic__s0__500__kinematic__none.1.json",
+                    "eval__kinematic__s0__500__kinematic__none.json"]  # fmt: skip
 
 
 def test_command_line_refuses_bad_input_before_running(tmp_path):

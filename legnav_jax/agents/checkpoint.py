@@ -18,6 +18,7 @@ it: the way to move a trained policy off the machine that trained it.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -277,6 +278,48 @@ def _diff(a: Any, b: Any, prefix: str):
         yield prefix, a, b
 
 
+def _read_policy(
+    run_dir: str | Path, iteration: int | None
+) -> tuple[int, dict[str, Any], dict[str, Any]]:
+    """(iteration, {field: host arrays} of :data:`POLICY_FIELDS`, meta) of one of
+    ``run_dir``'s checkpoints (default the newest), read onto the CPU whatever the
+    structure of the network (taken from the checkpoint itself)."""
+    source = Checkpointer(run_dir)
+    try:
+        iteration = source._require(iteration)
+        saved = ocp.PyTreeCheckpointHandler().metadata(source.directory / str(iteration) / "state")
+        saved = getattr(saved, "tree", saved)  # the saved tree: shapes and dtypes
+        missing = [f for f in POLICY_FIELDS if f not in saved]
+        if missing:
+            raise ValueError(f"checkpoint {source.directory / str(iteration)} has no {missing}")
+        cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
+        abstract = jax.tree_util.tree_map(
+            lambda m: jax.ShapeDtypeStruct(tuple(m.shape), m.dtype, sharding=cpu),
+            {f: saved[f] for f in POLICY_FIELDS},
+        )
+        policy, meta = source.restore_subset(abstract, iteration)
+    finally:
+        source.close()
+    return iteration, policy, meta
+
+
+def policy_digest(run_dir: str | Path, iteration: int | None = None) -> str:
+    """The SHA-256 (hex) of one of ``run_dir``'s policies (default the newest checkpoint):
+    of every leaf of :data:`POLICY_FIELDS`, its path, dtype, shape and bytes, in tree order.
+
+    Two checkpoints share a digest exactly when their policies act alike, bit for bit; a
+    study that trains a lost checkpoint again compares digests to learn whether the
+    evaluations it already holds were of this policy.
+    """
+    _, policy, _ = _read_policy(run_dir, iteration)
+    digest = hashlib.sha256()
+    for path, leaf in jax.tree_util.tree_flatten_with_path(policy)[0]:
+        value = np.ascontiguousarray(np.asarray(leaf))
+        digest.update(f"{jax.tree_util.keystr(path)}|{value.dtype}|{value.shape}|".encode())
+        digest.update(value.tobytes())
+    return digest.hexdigest()
+
+
 def export_policy(run_dir: str | Path, dest: str | Path, iteration: int | None = None) -> Path:
     """Writes the policy of one of ``run_dir``'s checkpoints into a new run directory.
 
@@ -296,22 +339,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, iteration: int | None =
     Raises:
       ValueError: no checkpoint in ``run_dir``, or ``dest`` already holds one.
     """
-    source = Checkpointer(run_dir)
-    try:
-        iteration = source._require(iteration)
-        saved = ocp.PyTreeCheckpointHandler().metadata(source.directory / str(iteration) / "state")
-        saved = getattr(saved, "tree", saved)  # the saved tree: shapes and dtypes
-        missing = [f for f in POLICY_FIELDS if f not in saved]
-        if missing:
-            raise ValueError(f"checkpoint {source.directory / str(iteration)} has no {missing}")
-        cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
-        abstract = jax.tree_util.tree_map(
-            lambda m: jax.ShapeDtypeStruct(tuple(m.shape), m.dtype, sharding=cpu),
-            {f: saved[f] for f in POLICY_FIELDS},
-        )
-        policy, meta = source.restore_subset(abstract, iteration)
-    finally:
-        source.close()
+    iteration, policy, meta = _read_policy(run_dir, iteration)
     target = Checkpointer(dest, max_to_keep=1)
     try:
         if target.latest() is not None:

@@ -52,3 +52,20 @@ def run_cell(
     report = run()
     write_json(path, report)
     return report
+
+
+def supersede(folder: Path, name: str) -> Path:
+    """Moves cell ``name``'s report into ``folder/superseded/`` (kept, out of the study:
+    a later call runs the cell again); a name superseded before gets a numbered copy.
+
+    Returns:
+      where the report now is.
+    """
+    source = cell_path(folder, name)
+    dest_dir = Path(folder) / "superseded"
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    dest, k = dest_dir / source.name, 1
+    while dest.exists():
+        dest, k = dest_dir / f"{name}.{k}.json", k + 1
+    source.replace(dest)
+    return dest

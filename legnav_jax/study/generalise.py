@@ -168,12 +168,14 @@ def run_study(
         if (remaining := left()) is not None and remaining <= 0:
             raise transfer.DeadlineReached
 
-    def evaluate(name: str, flags: list[str]) -> dict[str, Any]:
+    def evaluate(name: str, flags: list[str], digest: str | None = None) -> dict[str, Any]:
+        """Cell ``name``'s report (run if not done); ``digest``: the evaluated policy's."""
         nonlocal ran
         if not cells.cell_path(out, name).exists():
             check()
             ran += 1
-        report = cells.run_cell(out, name, lambda: eval_fn(flags), log)
+        tag = {"policy_digest": digest} if digest else {}
+        report = cells.run_cell(out, name, lambda: {**eval_fn(flags), **tag}, log)
         m = report["metrics"]
         log(f"{name}: success {m['success']['mean']:.3f}, SPL {m['spl']['mean']:.3f}")
         return report
@@ -196,10 +198,11 @@ def run_study(
                     if not cells.cell_path(out, f"eval__{train_set}__s{seed}__{t}").exists()
                 ]
                 trained = json.loads(path.read_text()) if path.exists() else None
+                previous = None
                 if trained is not None and pending and not transfer.has_checkpoint(run, trained):
                     log(f"{name}: checkpoint {trained['iteration']} is gone; training again")
                     shutil.rmtree(run, ignore_errors=True)
-                    trained = None
+                    previous, trained = trained, None
                 if trained is None:
                     check()
                     if (remaining := left()) is not None and remaining < min_train_seconds:
@@ -214,10 +217,20 @@ def run_study(
                         raise transfer.DeadlineReached
                     cells.write_json(path, trained)
                     ran += 1
+                    if previous is not None:
+                        transfer.settle_retrained(
+                            out,
+                            name,
+                            previous,
+                            trained,
+                            [f"eval__{train_set}__s{seed}__{t}" for t in targets],
+                            log,
+                        )
                 for target, scenes in targets.items():
                     evaluate(
                         f"eval__{train_set}__s{seed}__{target}",
                         eval_flags(run, trained["iteration"], scenes, options),
+                        trained.get("policy_digest"),
                     )
     except transfer.DeadlineReached:
         log("deadline reached: the remaining cells run on the next call")

@@ -32,7 +32,9 @@ Each training segment and each evaluation is a resumable cell
 (:mod:`legnav_jax.study.cells`): ``OUT/train__<sim>__s<seed>__<budget>.json`` and
 ``OUT/eval__<sim>__s<seed>__<budget>__<eval sim>__<condition>.json``; the runs live in
 ``OUT/runs/``. A call cut short (``--deadline-minutes``, or a GPU call's limit) goes on
-where it stopped on the next call. The summary (``summary.json``, ``table.txt``,
+where it stopped on the next call; a policy whose checkpoint did not travel is trained
+again, and the evaluations done of the policy it replaces stand only when the two are the
+same bit for bit (:func:`settle_retrained`). The summary (``summary.json``, ``table.txt``,
 ``heatmap_<budget>_<condition>.png``, ``gaps.png``) is rebuilt from the cells on every
 call; ``experiments/transfer_study.ipynb`` regenerates the figures from it.
 """
@@ -53,6 +55,7 @@ from typing import Any
 
 from legnav_jax import eval as eval_lib
 from legnav_jax import train
+from legnav_jax.agents import checkpoint
 from legnav_jax.control import rma
 from legnav_jax.envs.factors import HARD_CONDITIONS, RANDOMIZATIONS
 from legnav_jax.study import cells, system
@@ -335,8 +338,51 @@ def train_segment(
         "training_seconds": seconds,
         "segment_wall_seconds": wall,
         "steps_per_second": iteration * config.ppo.steps_per_iteration / max(seconds, 1e-9),
+        "policy_digest": checkpoint.policy_digest(run, iteration),
         "config": config.to_dict(),
     }
+
+
+def settle_retrained(
+    out: Path,
+    name: str,
+    previous: dict[str, Any],
+    trained: dict[str, Any],
+    eval_cells: Sequence[str],
+    log: Callable[[str], None] = print,
+) -> list[str]:
+    """After cell ``name`` was trained again (its checkpoint did not travel), keeps the
+    evaluations done of the policy it replaces only if the new policy is that policy.
+
+    Training is deterministic on one card with one version of the code, not across
+    either: a policy trained again elsewhere acts otherwise, and evaluations of the two
+    must not be pooled as one seed. Equal ``policy_digest`` s
+    (:func:`legnav_jax.agents.checkpoint.policy_digest`) keep them; otherwise (or when
+    either training recorded none) each done one moves to ``out/superseded/`` and runs
+    again. The new training report replaces the previous one either way.
+
+    Returns:
+      the names of the eval cells moved.
+    """
+    old, new = previous.get("policy_digest"), trained.get("policy_digest")
+    done = [c for c in eval_cells if cells.cell_path(out, c).exists()]
+    if old is not None and old == new:
+        log(f"{name}: trained again to the same policy ({new[:12]}); its evaluations stand")
+        return []
+    if not done:
+        return []
+    why = (
+        f"digest {old[:12]} -> {new[:12]}"
+        if old is not None and new is not None
+        else "a training without a policy digest cannot show it is the same"
+    )
+    for cell in done:
+        cells.supersede(out, cell)
+    log(
+        f"{name}: trained again to another policy ({why}); its {len(done)} evaluations "
+        f"move to {Path(out) / 'superseded'} and run again"
+    )
+    return done
 
 
 class DeadlineReached(Exception):
@@ -400,11 +446,12 @@ def run_study(
                     ]
                     pending = [e for e in evals if not cells.cell_path(out, e[0]).exists()]
                     trained = json.loads(path.read_text()) if path.exists() else None
+                    previous = None
                     if trained is not None and pending and not has_checkpoint(run, trained):
                         # Its checkpoint did not travel from the call that trained it.
                         log(f"{name}: checkpoint {trained['iteration']} is gone; training again")
                         shutil.rmtree(run, ignore_errors=True)
-                        trained = None
+                        previous, trained = trained, None
                     if trained is None:
                         check()
                         log(f"{name}: training")
@@ -425,15 +472,27 @@ def run_study(
                             raise DeadlineReached
                         cells.write_json(path, trained)
                         ran += 1
+                        if previous is not None:
+                            settle_retrained(
+                                out, name, previous, trained, [e[0] for e in evals], log
+                            )
+                            pending = [e for e in evals if not cells.cell_path(out, e[0]).exists()]
                     log(
                         f"{name}: {trained['steps']:,} steps in {trained['training_seconds']:.0f} s"
+                    )
+                    digest = (
+                        {"policy_digest": trained["policy_digest"]}
+                        if "policy_digest" in trained
+                        else {}
                     )
                     for cell, eval_sim, condition in evals:
                         ev = eval_flags(run, trained["iteration"], eval_sim, condition, options)
                         if (cell, eval_sim, condition) in pending:
                             check()
                             ran += 1
-                        report = cells.run_cell(out, cell, lambda f=ev: eval_fn(f), log)
+                        report = cells.run_cell(
+                            out, cell, lambda f=ev, d=digest: {**eval_fn(f), **d}, log
+                        )
                         m = report["metrics"]
                         log(
                             f"{cell}: success {m['success']['mean']:.3f}, "
@@ -520,6 +579,19 @@ def _paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any] | None:
     return seed_interval([a[s] - b[s] for s in common], bounds=(-1.0, 1.0))
 
 
+def _baselines(train: str) -> tuple[str, str]:
+    """The K->D gap's baselines of a kinematic-trained policy, preferred first: its own
+    actuation noise (``kinematic_as_trained``), then the noise-free kinematic evaluation."""
+    return ("kinematic_as_trained", OWN_SIM[train])
+
+
+def _gap_baseline(baselines: dict[str, dict[int, float]], dynamic: dict[int, float]) -> str:
+    """Of ``baselines`` (name -> per-seed success, in order of preference), the one that
+    shares the most training seeds with ``dynamic``; the first such on a tie. A baseline
+    evaluated for fewer seeds (a study part-way through) never drops seeds from the gap."""
+    return max(baselines, key=lambda name: len(set(baselines[name]) & set(dynamic)))
+
+
 def summarize(
     trains: list[dict[str, Any]], evals: list[dict[str, Any]], robot: str
 ) -> dict[str, Any]:
@@ -563,14 +635,12 @@ def summarize(
     for budget in budgets:
         for condition in sorted({r["condition"] for r in evals}):
             for tr in sorted({r["train"] for r in evals if r["train"].startswith("kinematic")}):
-                baseline = "kinematic_as_trained"
-                if not per_seed(budget, "none", tr, baseline):
-                    baseline = OWN_SIM[tr]  # the noise-free kinematic evaluation
                 for ev in sorted({r["eval"] for r in evals if r["eval"].startswith("dynamic")}):
-                    gap = _paired(
-                        per_seed(budget, "none", tr, baseline),
-                        per_seed(budget, condition, tr, ev),
+                    dynamic = per_seed(budget, condition, tr, ev)
+                    baseline = _gap_baseline(
+                        {b: per_seed(budget, "none", tr, b) for b in _baselines(tr)}, dynamic
                     )
+                    gap = _paired(per_seed(budget, "none", tr, baseline), dynamic)
                     if gap:
                         kinematic_to_dynamic.append(
                             {

@@ -55,6 +55,17 @@ def test_resume_continues_exactly(runs):
 
 
 @pytest.mark.slow
+def test_policy_digest_names_the_policy_bit_for_bit(runs, tmp_path):
+    base, _, _ = runs
+    full = checkpoint.policy_digest(base / "full", 4)
+    assert len(full) == 64 and full == checkpoint.policy_digest(base / "full")  # newest: 4
+    assert checkpoint.policy_digest(base / "split", 4) == full  # resumed: the same policy
+    assert checkpoint.policy_digest(base / "full", 2) != full  # two iterations earlier
+    checkpoint.export_policy(base / "full", tmp_path / "exported")
+    assert checkpoint.policy_digest(tmp_path / "exported") == full
+
+
+@pytest.mark.slow
 def test_other_robot_or_incompatible_config_is_refused(runs, micro_config, micro_network):
     base, _, _ = runs
     with pytest.raises(ValueError, match="robot 'spot'.*robot 'a1'"):
