@@ -97,6 +97,8 @@ def test_cases_get_their_flags_and_a_slow_case_is_cut_to_the_deadline(tmp_path):
     assert first[first.index("--nav-dt") + 1] == "0.2" and "--profile" not in first
     assert profiled[profiled.index("--nav-dt") + 1] == "0.02"
     assert profiled[profiled.index("--linesearch") + 1] == "scan"
+    # Every case, the profiled one too, times robots that walked 5 moves first.
+    assert all(c[1][c[1].index("--walk-first") + 1] == "5" for c in calls)
     steps = stdout.splitlines()[stdout.splitlines().index("=== steps ===") + 1 :]
     # The profiled case sleeps past what is left of 40 s less 15 and is killed (124);
     # the last case then has no time left.

@@ -11,6 +11,10 @@
 #   timed once, and one more run of it is traced for its kernels a physics step and the
 #   share of the wall time the device was busy (every kernel is a trace event: keep it
 #   short). A profile under graphs would count graph launches, not kernels.
+# WALK_FIRST (5): untimed runs of one move the robots walk before any timing (bench
+# dynamic --walk-first), so the cases time walking robots among walls, as an evaluation's
+# steps are (0: from standing, as the H100 cases of 2026-12-24 did; a walking batch pays
+# more solver iterations).
 # MODEL (the lab's A1) and ROBOT (a1) pick the robot; BENCH_FLAGS are appended to every
 # bench command (later flags win). DEADLINE_S (540): no case runs past it (each case's
 # timeout is cut to the time left and a case with under 20 s left is skipped), so the
@@ -23,6 +27,7 @@ deadline=${DEADLINE_S:-540}
 MODEL=${MODEL:-.ext/external_robots/unitree_a1/scene.xml}; ROBOT=${ROBOT:-a1}
 CASES=${CASES:-early_exit:1320:none early_exit:1320:graphs early_exit:1320:none:profile scan:1320:graphs early_exit:220:none scan:1320:none}
 NAV_DT=${NAV_DT:-0.2}; REPEATS=${REPEATS:-2}; PROFILE_NAV_DT=${PROFILE_NAV_DT:-0.02}
+WALK_FIRST=${WALK_FIRST:-5}
 BENCH_FLAGS=${BENCH_FLAGS:-}
 GRAPHS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
 start=$(date +%s)
@@ -48,8 +53,9 @@ for case in "${cases[@]}"; do
     graphs) xla=$GRAPHS ;;
     *) echo "case $case: FLAGS must be none or graphs" >&2; exit 2 ;;
   esac
-  extra=(--nav-dt "$NAV_DT" --repeats "$REPEATS")
-  [ "$profile" = profile ] && extra=(--nav-dt "$PROFILE_NAV_DT" --repeats 1 --profile "$work/traces/$k")
+  extra=(--nav-dt "$NAV_DT" --repeats "$REPEATS" --walk-first "$WALK_FIRST")
+  [ "$profile" = profile ] && extra=(--nav-dt "$PROFILE_NAV_DT" --repeats 1
+    --walk-first "$WALK_FIRST" --profile "$work/traces/$k")
   echo "=== case $k: $linesearch, $batch robots, XLA_FLAGS='$xla' ${profile:+(profiled)} ==="
   step "case_$k" 400 env XLA_FLAGS="$xla" $py -m legnav_jax.bench dynamic --robots "$ROBOT" \
     --batch-sizes "$batch" --nav-steps 1 --measured-model "$MODEL" --no-self-collisions \

@@ -3,11 +3,14 @@
 An evaluation in a slow simulator (a user's MJCF at MuJoCo's 100 solver iterations, a
 326-step A1 episode) can outlast the time a machine is held. :func:`save` writes where it
 stands (the seed being run, its step, the :class:`~legnav_jax.agents.acting.EvalCarry`
-and the finished seeds' per-episode results) into one compressed ``.npz`` (about 19 kB per
-environment: 4 MJX environments of the lab's A1 took 74 kB), and :func:`load` reads it back
-into the structure of a fresh carry. Since step t's keys depend only on the evaluation's
-key and t (:func:`~legnav_jax.agents.acting.advance`), a resumed evaluation ends exactly
-as one run at once.
+and the finished seeds' per-episode results) into one compressed ``.npz``, and :func:`load`
+reads it back into the structure of a fresh carry. Of an ``mjx.Data`` in the carry only
+:data:`~legnav_jax.envs.mjx_robot.RESUME_FIELDS` are written (the state the next physics
+step reads; it computes the rest afresh) and the rest comes back as zeros: a few hundred
+bytes an environment instead of about 11 kB compressed for the lab's A1 among walls. Since
+step t's keys depend only on the evaluation's key and t
+(:func:`~legnav_jax.agents.acting.advance`), a resumed evaluation ends exactly as one run
+at once.
 
 A fingerprint (a JSON-able dict of whatever decides the results: checkpoints, simulator,
 episodes, seeds) is stored with the progress; :func:`load` refuses progress written by
@@ -23,9 +26,16 @@ from typing import Any
 
 import jax
 import numpy as np
+from mujoco import mjx
 
-FORMAT = 1
-"""Bumped when the file's layout changes."""
+from legnav_jax.envs.mjx_robot import RESUME_FIELDS
+
+FORMAT = 2
+"""Bumped when the file's layout changes. 2: an ``mjx.Data`` keeps only its
+:data:`~legnav_jax.envs.mjx_robot.RESUME_FIELDS` (1: every field; still read)."""
+
+READABLE_FORMATS = (1, 2)
+"""Formats :func:`load` reads: a paused evaluation goes on across the change."""
 
 
 @dataclass(frozen=True)
@@ -50,12 +60,52 @@ def _is_key(x: Any) -> bool:
     return jax.dtypes.issubdtype(getattr(x, "dtype", np.float32), jax.dtypes.prng_key)
 
 
+def _is_data(x: Any) -> bool:
+    return isinstance(x, mjx.Data)
+
+
+def _kept_fields(data: mjx.Data) -> list[str]:
+    return [f for f in RESUME_FIELDS if hasattr(data, f)]
+
+
+def _saved_leaves(carry: Any) -> list[tuple[str, Any]]:
+    """(name, leaf) of every leaf that is written: each leaf of ``carry``, and of an
+    ``mjx.Data`` in it the leaves of its :data:`RESUME_FIELDS` only."""
+    saved = []
+    for i, node in enumerate(jax.tree_util.tree_leaves(carry, is_leaf=_is_data)):
+        if not _is_data(node):
+            saved.append((f"carry_{i}", node))
+            continue
+        for field in _kept_fields(node):
+            for j, leaf in enumerate(jax.tree_util.tree_leaves(getattr(node, field))):
+                saved.append((f"carry_{i}.{field}.{j}", leaf))
+    return saved
+
+
+def _rebuild(like: Any, restored: dict[str, Any]) -> Any:
+    """``like``'s structure with the ``restored`` leaves (named as by
+    :func:`_saved_leaves`); an ``mjx.Data``'s other fields are zeros."""
+    nodes, treedef = jax.tree_util.tree_flatten(like, is_leaf=_is_data)
+    rebuilt = []
+    for i, node in enumerate(nodes):
+        if not _is_data(node):
+            rebuilt.append(restored[f"carry_{i}"])
+            continue
+        data = jax.tree_util.tree_map(lambda x: np.zeros(x.shape, x.dtype), node)
+        for field in _kept_fields(node):
+            leaves, field_def = jax.tree_util.tree_flatten(getattr(node, field))
+            values = [restored[f"carry_{i}.{field}.{j}"] for j in range(len(leaves))]
+            data = data.replace(**{field: jax.tree_util.tree_unflatten(field_def, values)})
+        rebuilt.append(data)
+    return jax.tree_util.tree_unflatten(treedef, rebuilt)
+
+
 def save(path: str | Path, fingerprint: dict[str, Any], progress: Progress) -> Path:
     """Writes ``progress`` to ``path`` (atomically: a crash leaves the previous file)."""
     path = Path(path)
     arrays: dict[str, np.ndarray] = {}
-    for i, leaf in enumerate(jax.tree_util.tree_leaves(progress.carry)):
-        arrays[f"carry_{i}"] = np.asarray(jax.random.key_data(leaf) if _is_key(leaf) else leaf)
+    for name, leaf in _saved_leaves(progress.carry):
+        arrays[name] = np.asarray(jax.random.key_data(leaf) if _is_key(leaf) else leaf)
     names = sorted({n for policy in progress.results for seed in policy for n in seed})
     for k, policy in enumerate(progress.results):
         for s, seed in enumerate(policy):
@@ -96,8 +146,11 @@ def load(path: str | Path, fingerprint: dict[str, Any], like: Any) -> Progress:
         header = json.loads(arrays.pop("header").tobytes().decode())
     except (OSError, ValueError, KeyError) as e:
         raise ValueError(f"{path} is not an evaluation's progress ({e}); delete it") from e
-    if header.get("format") != FORMAT:
-        raise ValueError(f"{path} has progress format {header.get('format')!r}, not {FORMAT}")
+    if header.get("format") not in READABLE_FORMATS:
+        raise ValueError(
+            f"{path} has progress format {header.get('format')!r}, not one of "
+            f"{READABLE_FORMATS}; delete it to start the evaluation afresh"
+        )
     stored = header["fingerprint"]
     if stored != fingerprint:
         differ = sorted(
@@ -108,21 +161,24 @@ def load(path: str | Path, fingerprint: dict[str, Any], like: Any) -> Progress:
             f"{', '.join(differ)}); run that evaluation's command again, or delete the file "
             "to start this one afresh"
         )
-    leaves, treedef = jax.tree_util.tree_flatten(like)
-    if sum(1 for name in arrays if name.startswith("carry_")) != len(leaves):
+    if header["format"] == 1:  # every leaf, in order
+        expected = [(f"carry_{i}", x) for i, x in enumerate(jax.tree_util.tree_leaves(like))]
+    else:
+        expected = _saved_leaves(like)
+    if {name for name in arrays if name.startswith("carry_")} != {n for n, _ in expected}:
         raise ValueError(f"{path}'s carry does not fit this evaluation; delete it")
-    restored = []
-    for i, leaf in enumerate(leaves):
-        value = arrays[f"carry_{i}"]
+    restored = {}
+    for name, leaf in expected:
+        value = arrays[name]
         if _is_key(leaf):
-            restored.append(jax.random.wrap_key_data(value))
+            restored[name] = jax.random.wrap_key_data(value)
             continue
         if value.shape != tuple(leaf.shape) or value.dtype != leaf.dtype:
             raise ValueError(
-                f"{path}'s carry does not fit this evaluation (leaf {i}: {value.shape} "
+                f"{path}'s carry does not fit this evaluation ({name}: {value.shape} "
                 f"{value.dtype}, expected {tuple(leaf.shape)} {leaf.dtype}); delete it"
             )
-        restored.append(value)
+        restored[name] = value
     results = [
         [
             {
@@ -137,6 +193,12 @@ def load(path: str | Path, fingerprint: dict[str, Any], like: Any) -> Progress:
     return Progress(
         seed=header["seed"],
         step=header["step"],
-        carry=jax.tree_util.tree_unflatten(treedef, restored),
+        carry=(
+            jax.tree_util.tree_unflatten(
+                jax.tree_util.tree_structure(like), [restored[n] for n, _ in expected]
+            )
+            if header["format"] == 1
+            else _rebuild(like, restored)
+        ),
         results=results,
     )

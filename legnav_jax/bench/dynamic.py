@@ -1,14 +1,20 @@
 """MJX dynamic-backend throughput: physics and navigation steps/s, compile time.
 
 ``python -m legnav_jax.bench dynamic [--robots spot] [--batch-sizes 1024,4096,8192]
-[--nav-steps 2] [--nav-dt 1.0] [--repeats 3] [--split val] [--controller raibert]
-[--measured-model PATH.xml --no-self-collisions] [--linesearch auto] [--profile DIR]``
+[--nav-steps 2] [--nav-dt 1.0] [--repeats 3] [--walk-first 0] [--split val]
+[--controller raibert] [--measured-model PATH.xml --no-self-collisions] [--linesearch auto]
+[--profile DIR]``
 
 Each measurement is one jitted ``lax.scan`` of ``--nav-steps`` vmapped ``move`` calls
 (each ``--nav-dt`` s, 1 s as in navigation: controller ticks and MJX physics substeps),
 timed as the median of ``--repeats`` runs after the compiling one, of robots that start
 at the split's episode starts among their scene's walls, with uniformly random commands within the
-robot's velocity limits. Physics steps/s counts every env's MJX steps; ms per physics
+robot's velocity limits. The robots start standing; ``--walk-first N`` walks them N
+runs of the same program first (untimed, new commands each), so that the timed runs are of
+robots already walking, as most of an evaluation's steps are: a walking robot near walls
+needs more solver iterations than a standing one, and a vmapped batch pays its slowest
+robot's (the row's ``start_speed`` is the robots' mean horizontal trunk speed where the
+timing starts, m/s). Physics steps/s counts every env's MJX steps; ms per physics
 step is the wall time of one step of the whole batch (what a batch of robots waits for:
 the number to compare across batch sizes when the GPU is not the limit but the number of
 kernels and loop trips of a step). The device description records ``XLA_FLAGS``.
@@ -65,9 +71,11 @@ def measure(
     seed: int = 0,
     repeats: int = 3,
     profile_dir: Path | None = None,
+    walk_first: int = 0,
 ) -> dict:
-    """Throughput and compile times of one (robot, batch size); with ``profile_dir``,
-    also the summary of one profiled run (:func:`profile_run`) under ``row["profile"]``."""
+    """Throughput and compile times of one (robot, batch size), timed after the robots
+    walked ``walk_first`` untimed runs; with ``profile_dir``, also the summary of one
+    profiled run (:func:`profile_run`) under ``row["profile"]``."""
     backend = dynamic.make(robot, controller, config)
     params = backend.default_params()
     boxes, starts = _starts(robot, split, batch_size)
@@ -88,10 +96,18 @@ def measure(
         return jax.lax.scan(body, state, jax.random.split(key, nav_steps))
 
     run = jax.jit(rollout)
-    run_args = (params, state, jax.random.key(seed + 1))
-    (_, (fell, collided, invalid)), compile_s, run_s = time_compiled_output(
+    key = jax.random.key(seed + 1)
+    compile_s = None  # the first run's, compilation included
+    for k in range(walk_first):
+        t0 = time.perf_counter()
+        state = block(run(params, state, jax.random.fold_in(key, k + 1)))[0]
+        compile_s = time.perf_counter() - t0 if compile_s is None else compile_s
+    start_speed = float(jnp.mean(jnp.linalg.norm(state.data.qvel[:, :2], axis=-1)))
+    run_args = (params, state, key)
+    (_, (fell, collided, invalid)), first_s, run_s = time_compiled_output(
         run, *run_args, repeats=repeats
     )
+    compile_s = first_s if compile_s is None else compile_s
     nav = batch_size * nav_steps
     physics_steps = nav_steps * backend.physics_steps_per_move
     profile = {}
@@ -105,6 +121,8 @@ def measure(
         "nav_steps": nav_steps,
         "nav_dt": config.nav_dt,
         "repeats": repeats,
+        "walked_s": walk_first * nav_steps * config.nav_dt,
+        "start_speed": start_speed,
         "physics_steps_per_nav_step": backend.physics_steps_per_move,
         "wall_slots": len(backend.robot.wall_ids),
         "model": config.model_file or "project",
@@ -163,6 +181,13 @@ def main(argv: list[str]) -> None:
         help="seconds of one move (navigation's 1 s; shorter to time a slow model sooner)",
     )
     parser.add_argument("--repeats", type=int, default=3, help="timed runs after compiling")
+    parser.add_argument(
+        "--walk-first",
+        type=int,
+        default=0,
+        metavar="N",
+        help="untimed runs the robots walk before the timed ones (0: timed from standing)",
+    )
     parser.add_argument("--split", default="val")
     parser.add_argument(
         "--iterations", type=int, default=defaults.solver_iterations, help="MJX solver iterations"
@@ -201,6 +226,8 @@ def main(argv: list[str]) -> None:
         raise SystemExit("--nav-steps must be positive")
     if args.repeats < 1:
         raise SystemExit("--repeats must be positive")
+    if args.walk_first < 0:
+        raise SystemExit(f"--walk-first must be >= 0, got {args.walk_first}")
     if not args.nav_dt > 0:
         raise SystemExit(f"--nav-dt must be positive, got {args.nav_dt}")
     if args.profile and Path(args.profile).exists() and not Path(args.profile).is_dir():
@@ -233,6 +260,7 @@ def main(argv: list[str]) -> None:
                     config,
                     repeats=args.repeats,
                     profile_dir=Path(args.profile) if args.profile else None,
+                    walk_first=args.walk_first,
                 )
                 if "profile" in row:
                     p = row["profile"]

@@ -46,6 +46,39 @@ from legnav_jax.envs.factors import Factors, Randomization
 from legnav_jax.robot_model import external
 from legnav_jax.scenes.types import BOX_COLUMNS, KIND_CYLINDER
 
+RESUME_FIELDS = (
+    # MuJoCo's integration state (mjSTATE_INTEGRATION): what mjx.step reads.
+    "time",
+    "qpos",
+    "qvel",
+    "act",
+    "history",
+    "qacc_warmstart",
+    "plugin_state",
+    "ctrl",
+    "qfrc_applied",
+    "xfrc_applied",
+    "eq_active",
+    "mocap_pos",
+    "mocap_quat",
+    "userdata",
+    # Outputs of the last step read before the next one: contact sensors
+    # (contact_counts), and the MPC controller's centroidal model (legnav_jax.control.mpc).
+    "sensordata",
+    "xipos",
+    "ximat",
+    "subtree_com",
+    "qfrc_bias",
+)
+"""The fields of an ``mjx.Data`` that decide what happens next: everything else (the
+constraint rows, contacts, mass matrix, most kinematics) ``mjx.step`` computes afresh
+from these before it reads it, so a Data restored with only these, the rest zero, steps
+bit for bit as the original (``tests/envs/test_dynamic.py`` checks it for every
+controller). An evaluation's saved progress keeps only these
+(:mod:`legnav_jax.agents.progress`): 1,320 environments of a lab's A1 hold 14.5 MB of Data
+in full. A controller or task that reads another output of the last step between steps
+adds it here."""
+
 
 @dataclasses.dataclass(frozen=True)
 class PhysicsConfig:

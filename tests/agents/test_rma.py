@@ -100,29 +100,8 @@ def test_history_keeps_the_last_50_pairs_newest_first_and_the_convolutions_see_i
 
 
 @pytest.fixture(scope="module")
-def weights_file(tmp_path_factory):
-    """A weights file of untrained networks, as ``python -m legnav_jax.rma train`` writes."""
-    key = jax.random.key(2)
-    x, a, c = jnp.zeros((1, 30)), jnp.zeros((1, 12)), jnp.zeros((1, 2))
-    weights = {
-        "robot": "a1",
-        "extrinsics": True,
-        "policy_hidden": np.array([128, 128, 128], np.int32),
-        "policy": rma.BasePolicy().init(key, x, a, c, jnp.zeros((1, 8))),
-        "adaptation": rma.AdaptationModule().init(key, jnp.zeros((1, 50, 42))),
-        "normalizer": {
-            "mean": {"state": np.zeros(30), "prev_action": np.zeros(12), "command": np.zeros(2)},
-            "var": {"state": np.ones(30), "prev_action": np.ones(12), "command": np.ones(2)},
-            "clip": 5.0,
-        },
-        "kp": np.full(12, 20.0, np.float32),
-        "kd": np.full(12, 0.5, np.float32),
-        "action_scale": np.float32(0.5),
-        "standing": np.tile([0.0, 0.9, -1.8], 4).astype(np.float32),
-        "command_low": np.array([0.0, -0.6], np.float32),
-        "command_high": np.array([1.0, 0.6], np.float32),
-    }
-    return rma.export(tmp_path_factory.mktemp("rma") / "a1.msgpack", weights)
+def weights_file(rma_weights_file):
+    return rma_weights_file
 
 
 def test_the_controller_runs_under_jit_and_vmap_and_holds_its_z_between_updates(weights_file):

@@ -34,10 +34,24 @@ def test_a_profiled_row_counts_kernels_a_physics_step_and_records_the_flags(
     assert "kernels a physics step" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_walk_first_times_robots_that_are_already_walking(tmp_path):
+    out = tmp_path / "bench.json"
+    base = ["--robots", "a1", "--batch-sizes", "2", "--nav-steps", "1", "--nav-dt", "0.2"]
+    bench_dynamic.main([*base, "--repeats", "1", "--walk-first", "2", "--out", str(out)])
+    (walked,) = json.loads(out.read_text())["results"]
+    bench_dynamic.main([*base, "--repeats", "1", "--out", str(out)])
+    (standing,) = json.loads(out.read_text())["results"]
+    assert walked["walked_s"] == pytest.approx(0.4) and standing["walked_s"] == 0.0
+    assert standing["start_speed"] < 0.02 < walked["start_speed"]  # m/s
+    assert walked["compile_s"] > walked["run_s"]  # the first walk compiled, not a timed run
+
+
 @pytest.mark.parametrize(
     ("flags", "message"),
     [
         (["--repeats", "0"], "--repeats must be positive"),
+        (["--walk-first", "-1"], "--walk-first must be >= 0"),
         (["--nav-dt", "0"], "--nav-dt must be positive"),
     ],
 )

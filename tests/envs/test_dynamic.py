@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from legnav_jax import robot_model
+from legnav_jax.control import registry, rma
 from legnav_jax.envs import dynamic, mjx_robot, slots
 from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs.types import Motion
@@ -444,3 +445,39 @@ def test_fine_physics_halves_the_step_and_triples_the_solver_at_the_controllers_
         dynamic.make_backend(spot, PointNavConfig(sim="dynamic", physics="bullet"))
     with pytest.raises(ValueError, match="timestep_scale must be > 0"):
         physics.PhysicsVariant(timestep_scale=0.0)
+
+
+def _only_resume_fields(data):
+    """``data`` with every field but :data:`mjx_robot.RESUME_FIELDS` zeroed (what an
+    evaluation's saved progress restores)."""
+    kept = {f: getattr(data, f) for f in mjx_robot.RESUME_FIELDS if hasattr(data, f)}
+    return jax.tree_util.tree_map(jnp.zeros_like, data).replace(**kept)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", registry.names())
+def test_a_state_restored_from_its_resume_fields_moves_bit_for_bit_as_the_original(
+    name, rma_weights_file
+):
+    """Every registered controller: a move from a state whose Data keeps only the resume
+    fields (the rest zero) ends exactly where the move from the full state does, so no
+    controller reads an output of the last physics step that a saved progress drops."""
+    controller = rma.make("a1", rma_weights_file) if name == "rma" else name
+    backend = dynamic.make("a1", controller, dynamic.DynamicConfig(nav_dt=0.2))
+    params = backend.default_params()
+    move = jax.jit(backend.move)
+    key = jax.random.key(3)
+    state = backend.init(params, key, _boxes((0.9, -1.0, 1.1, 1.0)), jnp.zeros(3))
+    state, _ = move(params, state, jnp.array([0.4, 0.0, 0.3]), key)  # walking, near a wall
+    restored = state.replace(data=_only_resume_fields(state.data))
+    assert not np.any(np.asarray(restored.data.xpos))  # the zeroed fields are really gone
+    v = jnp.array([0.5, 0.1, -0.2])
+    full, full_motion = move(params, state, v, key)
+    again, again_motion = move(params, restored, v, key)
+    jax.tree_util.tree_map(np.testing.assert_array_equal, full_motion, again_motion)
+    for field in mjx_robot.RESUME_FIELDS:
+        if hasattr(full.data, field):
+            jax.tree_util.tree_map(
+                np.testing.assert_array_equal, getattr(full.data, field), getattr(again.data, field)
+            )
+    jax.tree_util.tree_map(np.testing.assert_array_equal, full.controller, again.controller)
