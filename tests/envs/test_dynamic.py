@@ -467,7 +467,7 @@ def test_a_state_restored_from_its_resume_fields_moves_bit_for_bit_as_the_origin
     params = backend.default_params()
     move = jax.jit(backend.move)
     key = jax.random.key(3)
-    state = backend.init(params, key, _boxes((0.9, -1.0, 1.1, 1.0)), jnp.zeros(3))
+    state = jax.jit(backend.init)(params, key, _boxes((0.9, -1.0, 1.1, 1.0)), jnp.zeros(3))
     state, _ = move(params, state, jnp.array([0.4, 0.0, 0.3]), key)  # walking, near a wall
     restored = state.replace(data=_only_resume_fields(state.data))
     assert not np.any(np.asarray(restored.data.xpos))  # the zeroed fields are really gone
