@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
 from nbclient import NotebookClient
 
@@ -54,6 +56,15 @@ def test_transfer_notebook_regenerates_the_studys_figures_and_tables(tmp_path, m
     outputs = _run(TRANSFER, timeout=300)
     for name in ("heatmap_30M_none.png", "heatmap_30M_slippery.png", "training_curves.png"):
         assert (tmp_path / name).stat().st_size > 0
-    # The table's numbers are the cells': Spot's kinematic policy in MJX with Raibert.
-    assert "robot spot" in outputs and "85.5 [79.1, 91.9]" in outputs
+    # The table's numbers are the cells': Spot's kinematic policy in MJX with Raibert, the
+    # mean over the training seeds whose cell is in the folder.
+    cells = sorted(H100_CELLS.glob("eval__kinematic__s*__30M__dynamic_raibert__none.json"))
+    assert cells
+    success = np.mean([json.loads(c.read_text())["metrics"]["success"]["mean"] for c in cells])
+    row = next(
+        line
+        for line in outputs.splitlines()
+        if line.split()[:4] == ["30M", "none", "kinematic", "dynamic_raibert"]
+    )
+    assert "robot spot" in outputs and f"{100 * success:.1f}" in row
     assert "device time of the cells" in outputs

@@ -24,6 +24,7 @@ def test_a_profiled_row_counts_kernels_a_physics_step_and_records_the_flags(
     (row,) = result["results"]
     # 0.008 s of the project's A1: 2 controller ticks of 0.004 s, one physics step each.
     assert row["nav_dt"] == 0.008 and row["physics_steps_per_nav_step"] == 2
+    assert row["walked_s"] == 0.0 and row["start_speed"] < 0.02  # timed from standing
     # run_s is rounded to 0.1 ms, so the step time agrees within half of that.
     assert row["ms_per_physics_step"] == pytest.approx(1e3 * row["run_s"] / 2, abs=0.05)
     profile = row["profile"]
@@ -36,14 +37,13 @@ def test_a_profiled_row_counts_kernels_a_physics_step_and_records_the_flags(
 
 @pytest.mark.slow
 def test_walk_first_times_robots_that_are_already_walking(tmp_path):
+    """(The profiled test above times robots from standing: start_speed 0 there.)"""
     out = tmp_path / "bench.json"
     base = ["--robots", "a1", "--batch-sizes", "2", "--nav-steps", "1", "--nav-dt", "0.2"]
     bench_dynamic.main([*base, "--repeats", "1", "--walk-first", "2", "--out", str(out)])
     (walked,) = json.loads(out.read_text())["results"]
-    bench_dynamic.main([*base, "--repeats", "1", "--out", str(out)])
-    (standing,) = json.loads(out.read_text())["results"]
-    assert walked["walked_s"] == pytest.approx(0.4) and standing["walked_s"] == 0.0
-    assert standing["start_speed"] < 0.02 < walked["start_speed"]  # m/s
+    assert walked["walked_s"] == pytest.approx(0.4)
+    assert walked["start_speed"] > 0.02  # m/s
     assert walked["compile_s"] > walked["run_s"]  # the first walk compiled, not a timed run
 
 
