@@ -6,11 +6,10 @@ The benchmarks are replaced by a stand-in "python" that sleeps far longer than a
 """
 
 import pathlib
-import subprocess
 import tarfile
 import time
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
+from repo_scripts import run_bash
 
 
 def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
@@ -25,14 +24,7 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
         "PPO_VARIANTS": "ppo,ppo_4epochs",
     }
     t0 = time.monotonic()
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    proc = run_bash("experiments/gpu_runs.sh", str(out), "ppo", env=env, timeout=90)
     wall = time.monotonic() - t0
     assert proc.returncode == 0, proc.stderr
     steps = (out / "steps.txt").read_text().splitlines()
@@ -49,14 +41,7 @@ def test_steps_are_cut_to_the_deadline_and_the_rest_skipped(tmp_path):
 def test_an_unknown_ppo_variant_is_refused_before_anything_runs(tmp_path):
     out = tmp_path / "out"
     env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "PPO_VARIANTS": "ppo,ppo_seq_unroll8"}
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "ppo"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
+    proc = run_bash("experiments/gpu_runs.sh", str(out), "ppo", env=env, timeout=30)
     assert proc.returncode == 2
     assert "'ppo_seq_unroll8', not a ppo variant" in proc.stderr
     assert "ppo_sequence_unroll8" in proc.stderr  # the names it knows
@@ -70,14 +55,7 @@ def test_run_directories_come_back_as_one_archive(tmp_path):
     (out / "spot_kinematic" / "metrics.jsonl").write_text("{}\n")
     (out / "spot_kinematic" / "tb" / "events").write_text("x")
     env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "DEADLINE_S": "60"}
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "eval"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = run_bash("experiments/gpu_runs.sh", str(out), "eval", env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert not (out / "spot_kinematic").exists()
     assert sorted(p.name for p in out.iterdir()) == ["runs.tar.gz", "steps.txt"]
@@ -115,14 +93,7 @@ def test_training_gets_the_time_that_brax_timeout_leaves(tmp_path):
         "BRAX_TIMEOUT_S": "200",
         "BRAX_STEPS": "1234",
     }
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(out), "train,eval,brax"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = run_bash("experiments/gpu_runs.sh", str(out), "train,eval,brax", env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
     train, sampled, mean, brax = calls.read_text().splitlines()
     # 600 s - 2 x 35 s for the evals - 200 s for brax = 330 s less the seconds the script
@@ -148,13 +119,8 @@ def test_one_eval_mode_leaves_its_time_to_training(tmp_path):
         "TRAIN_RUNS": "a1:none",
         "EVAL_MODES": "mean",
     }
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(tmp_path / "out"), "train,eval"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=60,
+    proc = run_bash(
+        "experiments/gpu_runs.sh", str(tmp_path / "out"), "train,eval", env=env, timeout=60
     )
     assert proc.returncode == 0, proc.stderr
     train, mean = calls.read_text().splitlines()
@@ -168,13 +134,6 @@ def test_one_eval_mode_leaves_its_time_to_training(tmp_path):
 
 def test_an_unknown_eval_mode_is_refused(tmp_path):
     env = {"PATH": "/usr/bin:/bin", "PYTHON": "false", "EVAL_MODES": "sample,greedy"}
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu_runs.sh"), str(tmp_path / "out"), "eval"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
+    proc = run_bash("experiments/gpu_runs.sh", str(tmp_path / "out"), "eval", env=env, timeout=30)
     assert proc.returncode == 2
     assert "'greedy'; the modes are sample and mean" in proc.stderr

@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
+from repo_scripts import run_bash
 
 
 @pytest.fixture(scope="module")
@@ -72,14 +70,7 @@ def _run(tmp_path: Path, cases: str, deadline: int, sleeping: str) -> tuple[str,
         "CASES": cases,
     }
     t0 = time.monotonic()
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu/mjx_speed.sh")],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    proc = run_bash("experiments/gpu/mjx_speed.sh", env=env, timeout=90)
     assert proc.returncode == 0, proc.stderr
     assert time.monotonic() - t0 < deadline
     recorded = (
@@ -116,23 +107,17 @@ def test_cases_get_their_flags_and_a_slow_case_is_cut_to_the_deadline(tmp_path):
 
 
 def test_an_unknown_flag_set_and_too_many_cases_are_refused(tmp_path):
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu/mjx_speed.sh")],
-        cwd=REPO,
+    proc = run_bash(
+        "experiments/gpu/mjx_speed.sh",
         env={"PATH": "/usr/bin:/bin", "OUT": str(tmp_path), "NO_WHEELS": "1", "PYTHON": "false"}
         | {"CASES": "early_exit:8:fast"},
-        capture_output=True,
-        text=True,
         timeout=30,
     )
     assert proc.returncode == 2 and "FLAGS must be none or graphs" in proc.stderr
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu/mjx_speed.sh")],
-        cwd=REPO,
+    proc = run_bash(
+        "experiments/gpu/mjx_speed.sh",
         env={"PATH": "/usr/bin:/bin", "OUT": str(tmp_path), "NO_WHEELS": "1"}
         | {"CASES": " ".join(["scan:8:none"] * 7)},
-        capture_output=True,
-        text=True,
         timeout=30,
     )
     assert proc.returncode == 2 and "at most 6" in proc.stderr

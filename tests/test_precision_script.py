@@ -8,14 +8,11 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
+from repo_scripts import run_bash
 
 
 @pytest.fixture(scope="module")
@@ -43,14 +40,7 @@ def test_steps_are_cut_to_the_deadline_and_the_table_is_printed(tmp_path):
         "NO_WHEELS": "1",
     }
     t0 = time.monotonic()
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments/gpu/precision.sh")],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    proc = run_bash("experiments/gpu/precision.sh", env=env, timeout=90)
     wall = time.monotonic() - t0
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
