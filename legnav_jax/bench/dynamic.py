@@ -101,7 +101,8 @@ def measure(
     for k in range(walk_first):
         t0 = time.perf_counter()
         state = block(run(params, state, jax.random.fold_in(key, k + 1)))[0]
-        compile_s = time.perf_counter() - t0 if compile_s is None else compile_s
+        if k == 0:
+            compile_s = time.perf_counter() - t0
     start_speed = float(jnp.mean(jnp.linalg.norm(state.data.qvel[:, :2], axis=-1)))
     run_args = (params, state, key)
     (_, (fell, collided, invalid)), first_s, run_s = time_compiled_output(

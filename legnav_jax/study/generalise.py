@@ -168,13 +168,14 @@ def run_study(
         if (remaining := left()) is not None and remaining <= 0:
             raise transfer.DeadlineReached
 
-    def evaluate(name: str, flags: list[str], digest: str | None = None) -> dict[str, Any]:
-        """Cell ``name``'s report (run if not done); ``digest``: the evaluated policy's."""
+    def evaluate(name: str, flags: list[str], tag: dict[str, str] | None = None) -> dict:
+        """Cell ``name``'s report (run if not done); ``tag``: what it records of the
+        evaluated policy (:func:`legnav_jax.study.transfer.digest_tag`)."""
         nonlocal ran
         if not cells.cell_path(out, name).exists():
             check()
             ran += 1
-        tag = {"policy_digest": digest} if digest else {}
+        tag = tag or {}
         report = cells.run_cell(out, name, lambda: {**eval_fn(flags), **tag}, log)
         m = report["metrics"]
         log(f"{name}: success {m['success']['mean']:.3f}, SPL {m['spl']['mean']:.3f}")
@@ -230,7 +231,7 @@ def run_study(
                     evaluate(
                         f"eval__{train_set}__s{seed}__{target}",
                         eval_flags(run, trained["iteration"], scenes, options),
-                        trained.get("policy_digest"),
+                        transfer.digest_tag(trained),
                     )
     except transfer.DeadlineReached:
         log("deadline reached: the remaining cells run on the next call")

@@ -385,6 +385,13 @@ def settle_retrained(
     return done
 
 
+def digest_tag(trained: dict[str, Any]) -> dict[str, str]:
+    """What an evaluation cell of ``trained``'s policy records of it: its
+    ``policy_digest``, where the training recorded one (else nothing)."""
+    digest = trained.get("policy_digest")
+    return {"policy_digest": digest} if digest else {}
+
+
 class DeadlineReached(Exception):
     """The study's time is spent; the cells not run wait for the next call."""
 
@@ -480,18 +487,14 @@ def run_study(
                     log(
                         f"{name}: {trained['steps']:,} steps in {trained['training_seconds']:.0f} s"
                     )
-                    digest = (
-                        {"policy_digest": trained["policy_digest"]}
-                        if "policy_digest" in trained
-                        else {}
-                    )
+                    tag = digest_tag(trained)
                     for cell, eval_sim, condition in evals:
                         ev = eval_flags(run, trained["iteration"], eval_sim, condition, options)
                         if (cell, eval_sim, condition) in pending:
                             check()
                             ran += 1
                         report = cells.run_cell(
-                            out, cell, lambda f=ev, d=digest: {**eval_fn(f), **d}, log
+                            out, cell, lambda f=ev, t=tag: {**eval_fn(f), **t}, log
                         )
                         m = report["metrics"]
                         log(
