@@ -31,6 +31,13 @@ it writes where it stands to ``<out>.progress.npz`` and exits with status 3; the
 command then goes on from there, and the report it ends with is the one a single run
 gives (:mod:`legnav_jax.agents.progress`).
 
+``--compact N`` runs the evaluation in pieces as well and, between them, moves the
+unfinished episodes into a batch half as large whenever they fit, never below N
+environments (:mod:`legnav_jax.agents.compaction`): the batch no longer steps every
+finished episode until the slowest one ends. Each episode runs as it would in the full
+batch (up to the rounding of batched arithmetic), so a paused evaluation may go on with
+or without it.
+
 ``--advisor PATH`` puts the safety advisor (``legnav_jax.safety.runtime``) around the
 policy or planner, in the dynamic backend: its heads read the last 0.5 s of
 proprioception at 5 Hz, a predicted fall lowers the forward-speed limit, a detected
@@ -56,7 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from legnav_jax import episode_plot, train
-from legnav_jax.agents import acting, checkpoint, policy, ppo
+from legnav_jax.agents import acting, checkpoint, compaction, policy, ppo
 from legnav_jax.agents import progress as progress_lib
 from legnav_jax.envs.factors import RANDOMIZATIONS
 from legnav_jax.planners import registry as planner_registry
@@ -343,7 +350,17 @@ def _parser() -> argparse.ArgumentParser:
         "--chunk-steps",
         type=int,
         default=25,
-        help="--max-minutes: steps between checks of the clock",
+        help="--max-minutes, --compact: steps between checks of the clock and of the batch",
+    )
+    p.add_argument(
+        "--compact",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run in pieces of --chunk-steps and, between pieces, move the unfinished episodes "
+        "into a batch half as large, again and again while they fit, never below N "
+        "environments (0: off): for a simulator whose step costs less in a smaller batch "
+        "(MJX on a GPU)",
     )
     p.add_argument(
         "--out",
@@ -515,10 +532,10 @@ def run_all(args: argparse.Namespace) -> list[dict[str, Any]]:
     if len(setups) == 1:
         agent, batch = first.agent, episodes
     else:
-        agent = policy.grouped_agent([s.agent for s in setups], count)
+        agent = policy.grouped_agent([s.agent for s in setups])
         batch = jnp.tile(episodes, len(setups))
     runs = [args.checkpoint] + list(getattr(args, "together", None) or [])
-    if getattr(args, "max_minutes", None) is None:
+    if getattr(args, "max_minutes", None) is None and not getattr(args, "compact", 0):
         evaluate = make_evaluator(env, agent, args.deterministic)
         per_seed: list[list[dict[str, np.ndarray]]] = [[] for _ in setups]
         for seed in range(args.seeds):
@@ -636,22 +653,31 @@ def _run_pausable(
     count: int,
     fingerprint: dict[str, Any],
 ) -> list[list[dict[str, np.ndarray]]]:
-    """The seeds' results, run in pieces of ``--chunk-steps`` from the progress at
-    ``<out>.progress.npz`` if there is one; raises :class:`Paused` (progress saved) once
-    ``--max-minutes`` have passed."""
-    if not args.out:
+    """The seeds' results, run in pieces of ``--chunk-steps``.
+
+    With ``--max-minutes`` it starts from the progress at ``<out>.progress.npz`` if there
+    is one and raises :class:`Paused` (progress saved) once that time has passed. With
+    ``--compact N`` the unfinished episodes move into a smaller batch between pieces
+    (:mod:`legnav_jax.agents.compaction`), at a call's start and then while twice its
+    first piece's time (which holds a compilation) is left; the progress is always of the
+    full batch.
+    """
+    pausing = getattr(args, "max_minutes", None) is not None
+    if pausing and not args.out:
         raise ValueError("--max-minutes needs --out: the progress is kept beside the report")
     if args.chunk_steps < 1:
         raise ValueError(f"--chunk-steps must be >= 1, got {args.chunk_steps}")
-    if not args.max_minutes > 0:
+    if pausing and not args.max_minutes > 0:
         raise ValueError(f"--max-minutes must be > 0, got {args.max_minutes}")
-    deadline = time.monotonic() + 60.0 * args.max_minutes
-    path = progress_path(args.out)
+    if args.compact < 0:
+        raise ValueError(f"--compact must be >= 0 environments (0: off), got {args.compact}")
+    deadline = time.monotonic() + 60.0 * args.max_minutes if pausing else math.inf
+    path = progress_path(args.out) if pausing else None
     start, advance, finish = make_stepper(env, agent, args.deterministic)
     groups = batch.shape[0] // count
     per_seed: list[list[dict[str, np.ndarray]]] = [[] for _ in range(groups)]
     resumed = None
-    if path.exists():
+    if path is not None and path.exists():
         like = jax.eval_shape(start, env_params, agent.params, batch, jax.random.PRNGKey(0))
         resumed = progress_lib.load(path, fingerprint, like)
         per_seed = resumed.results
@@ -661,24 +687,37 @@ def _run_pausable(
     # inputs are committed too, or jit sees new argument shardings at the second piece and
     # compiles it again (minutes for an external robot's MJX model on a GPU).
     commit = functools.partial(jax.device_put, device=jax.devices()[0])
+    batch_size = int(batch.shape[0])
+    shrink = _Shrinker(agent, batch_size, groups, args.compact) if args.compact else None
     for seed in range(len(per_seed[0]), args.seeds):
         key = jax.random.PRNGKey(seed)
         if resumed is not None and resumed.seed == seed:
             carry, t = commit(resumed.carry), commit(jnp.int32(resumed.step))
         else:
             carry, t = commit(start(env_params, agent.params, batch, key)), commit(jnp.int32(0))
+        running = carry if shrink is None else shrink.begin(carry)
         while True:
+            # A smaller batch compiles anew (minutes for an external robot in MJX on a
+            # GPU): a pausing call shrinks only while twice its first piece is left.
+            first = clock.first_piece_s
+            if shrink is not None and (first is None or deadline - time.monotonic() > 2 * first):
+                running = shrink.between_pieces(running)
             before = int(t)
-            t, carry, done = advance(env_params, agent.params, carry, key, t, t + args.chunk_steps)
+            t, running, done = advance(
+                env_params, agent.params, running, key, t, t + args.chunk_steps
+            )
             finished = bool(done)  # waits for the piece
             clock.piece(int(t) - before)
             if finished:
                 break
             if clock.due():
+                where = "" if shrink is None else f", {shrink.describe()}"
                 print(
-                    f"eval seed {seed + 1}/{args.seeds}: {clock.describe(int(t))}", file=sys.stderr
+                    f"eval seed {seed + 1}/{args.seeds}: {clock.describe(int(t))}{where}",
+                    file=sys.stderr,
                 )
             if time.monotonic() > deadline:
+                carry = running if shrink is None else shrink.end(running)
                 progress = progress_lib.Progress(
                     seed=seed, step=int(t), carry=jax.device_get(carry), results=per_seed
                 )
@@ -687,8 +726,51 @@ def _run_pausable(
                     f"paused at seed {seed + 1}/{args.seeds}, {clock.describe(int(t))}, "
                     f"after {args.max_minutes:.3g} min; the same command goes on from {path}"
                 )
+        carry = running if shrink is None else shrink.end(running)
         _append_blocks(per_seed, finish(carry), count)
     return per_seed
+
+
+class _Shrinker:
+    """``--compact``: the full batch of one seed's evaluation, and the smaller batch its
+    unfinished episodes run in (:mod:`legnav_jax.agents.compaction`)."""
+
+    def __init__(self, agent: policy.Agent, batch_size: int, groups: int, floor: int):
+        self.groups, self.floor, self.full_size = groups, floor, batch_size
+        axes = policy.batch_axes(agent.initial_carry, batch_size)
+        self._take = jax.jit(functools.partial(compaction.take, policy_axes=axes))
+        self._put = jax.jit(functools.partial(compaction.put, policy_axes=axes))
+
+    def begin(self, carry: acting.EvalCarry) -> acting.EvalCarry:
+        """Starts a seed at its full batch ``carry``; returns the batch to run."""
+        self.full, self.index = carry, None
+        self.block = self.full_size // self.groups
+        return carry
+
+    def between_pieces(self, running: acting.EvalCarry) -> acting.EvalCarry:
+        """The batch to run the next piece in: ``running`` or, once the unfinished
+        episodes fit in a smaller one, that."""
+        full = self.end(running)
+        finished = np.asarray(jax.device_get(full.finished))
+        size = compaction.group_size(finished, self.groups, self.block, self.floor)
+        if size == self.block:
+            return running
+        self.block = size
+        rows = compaction.rows(finished, self.groups, size)
+        self.index = jax.device_put(jnp.asarray(rows), jax.devices()[0])
+        return self._take(full, self.index)
+
+    def end(self, running: acting.EvalCarry) -> acting.EvalCarry:
+        """The full batch, with ``running``'s episodes written back into it."""
+        if self.index is None:
+            self.full = running
+        else:
+            self.full = self._put(self.full, self.index, running)
+        return self.full
+
+    def describe(self) -> str:
+        """The batch the unfinished episodes run in."""
+        return f"in a batch of {self.groups * self.block} of {self.full_size}"
 
 
 def _report(
@@ -713,6 +795,7 @@ def _report(
         "num_episodes": int(episodes.shape[0]),
         "seeds": args.seeds,
         "deterministic": args.deterministic,
+        "compact": int(getattr(args, "compact", 0)),
         "advisor": (
             {"weights": str(Path(args.advisor).resolve()), "variant": args.advisor_variant}
             if args.advisor

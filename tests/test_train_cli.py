@@ -8,6 +8,7 @@ import io
 import json
 import logging
 import os
+import re
 import subprocess
 import sys
 
@@ -280,6 +281,39 @@ def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(
     assert json.loads(out.read_text())["metrics"] == json.loads(whole.read_text())["metrics"]
     with pytest.raises(SystemExit, match="needs --out"):
         eval_cli.main([*flags, "--max-minutes", "1"])
+
+
+def test_a_compacted_evaluation_pauses_goes_on_and_ends_as_the_full_batch(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setattr(eval_cli, "PROGRESS_EVERY_S", 0.0)
+    flags = ["--planner", "oracle", "--robot", "a1", "--num-scenes", "1", "--seeds", "1"]
+    flags += ["--num-episodes", "10"]  # the oracle's episodes end between steps 20 and 40
+    whole = tmp_path / "whole.json"
+    with contextlib.redirect_stdout(io.StringIO()):
+        eval_cli.main([*flags, "--out", str(whole)])
+    compacted = tmp_path / "compacted.json"
+    shrinking = [*flags, "--out", str(compacted), "--compact", "2", "--chunk-steps", "8"]
+    capsys.readouterr()
+    calls = 0
+    while True:  # every piece passes the budget: it pauses after each
+        calls += 1
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                eval_cli.main([*shrinking, "--max-minutes", "1e-9"])
+            break
+        except SystemExit as e:
+            assert e.code == eval_cli.PAUSED_EXIT_STATUS and calls < 30
+    sizes = [int(m) for m in re.findall(r"in a batch of (\d+) of 10", capsys.readouterr().err)]
+    assert calls >= 3 and 10 in sizes and min(sizes) <= 5  # it shrank on the way
+    report = json.loads(compacted.read_text())
+    assert report["metrics"] == json.loads(whole.read_text())["metrics"]
+    assert report["compact"] == 2 and json.loads(whole.read_text())["compact"] == 0
+    with contextlib.redirect_stdout(io.StringIO()):
+        eval_cli.main([*shrinking, "--chunk-steps", "2"])  # in one sitting, shrinking often
+    assert json.loads(compacted.read_text())["metrics"] == report["metrics"]
+    with pytest.raises(SystemExit, match="--compact must be >= 0"):
+        eval_cli.main([*flags, "--compact", "-1"])
 
 
 def test_config_round_trips_through_json():

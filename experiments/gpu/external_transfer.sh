@@ -43,6 +43,10 @@ EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: its evaluations pause after th
 # environments may take a minute or more on a GPU, and a piece that outruns the call's
 # time limit loses everything since the last pause.
 CHUNK_STEPS=${CHUNK_STEPS:-5}
+# Between pieces the unfinished episodes move into a batch half as large whenever they fit,
+# down to COMPACT environments (eval --compact; 0: off): 220 robots step 2.6x faster than
+# 1,320 (mjx_speed_a1_external_h100), and most episodes end long before the slowest.
+COMPACT=${COMPACT:-64}
 RESULTS=${RESULTS:-experiments/results/external_transfer}
 EXTERNAL=${EXTERNAL:-../shared/external_robots}
 py=${PYTHON:-python3}
@@ -87,7 +91,7 @@ eval_pair() {
   local start=$(date +%s)
   $py -m legnav_jax.eval --checkpoint "${runs[0]}" "${together[@]}" --sim dynamic \
     --controller raibert --noise none --split val --num-episodes "$EVAL_EPISODES" --seeds 1 \
-    --out "${outs[0]}" --max-minutes "$left" --chunk-steps "$CHUNK_STEPS" "$@" >> "$log" 2>&1
+    --out "${outs[0]}" --max-minutes "$left" --chunk-steps "$CHUNK_STEPS" --compact "$COMPACT" "$@" >> "$log" 2>&1
   rc=$?
   echo "${what}_s=$(( $(date +%s) - start )) policies=${#runs[@]} rc=$rc" >> "$log"
   local state=finished

@@ -195,26 +195,58 @@ def make_inference_fn(
     return make_policy
 
 
-def grouped_agent(agents: Sequence[Agent], group_size: int) -> Agent:
+def batch_axes(initial_carry: Callable[[int], PolicyCarry], batch: int) -> Any:
+    """Which axis of each leaf of a policy's carry is the batch: a tree of ints (or None
+    for a leaf shared by the batch) in the carry's structure.
+
+    Networks keep the batch on axis 1 of their memory (``[L, B, ...]``), planners and the
+    advisor on axis 0 of theirs: the axis is found as the one that grows with the batch
+    between ``initial_carry(batch)`` and ``initial_carry(2 * batch)``.
+
+    Raises:
+      ValueError: a leaf has more than one axis that grows with the batch.
+    """
+    small = jax.eval_shape(lambda: initial_carry(batch))
+    large = jax.eval_shape(lambda: initial_carry(2 * batch))
+
+    def axis(a: jax.ShapeDtypeStruct, b: jax.ShapeDtypeStruct) -> int | None:
+        grows = [i for i, (m, n) in enumerate(zip(a.shape, b.shape, strict=True)) if m != n]
+        if len(grows) > 1:
+            raise ValueError(
+                f"a policy carry's leaf {a.shape} has several axes that grow with the batch"
+            )
+        return grows[0] if grows else None
+
+    return jax.tree_util.tree_map(axis, small, large)
+
+
+def _is_none(x: Any) -> bool:
+    return x is None
+
+
+def grouped_agent(agents: Sequence[Agent]) -> Agent:
     """One agent for a batch of K x G environments in which ``agents[k]`` acts in
     environments ``[k G, (k + 1) G)``.
 
+    The policy function acts as well in any batch of K blocks of n environments, ``agents[k]``
+    in block k (an evaluation whose unfinished episodes moved into a smaller batch,
+    :mod:`legnav_jax.agents.compaction`).
+
     The agents are checkpoints of one policy function (one network, one observation clip):
     the first one's ``make_policy`` runs under ``vmap`` over their parameters, stacked on
-    a new leading axis. Where the simulator's step time barely grows with the batch, K
+    a new leading axis, each leaf of its carry split along its own batch axis
+    (:func:`batch_axes`). Where the simulator's step time barely grows with the batch, K
     policies cost little more than one.
 
     Args:
       agents: K agents whose ``params`` have one tree structure and shapes.
-      group_size: G, the environments of each agent.
 
     Raises:
-      ValueError: no agents, or parameters of other structures or shapes.
+      ValueError: no agents, parameters of other structures or shapes, or a carry with a
+        leaf shared by the batch.
     """
     if not agents:
         raise ValueError("grouped_agent needs at least one agent")
-    if group_size < 1:
-        raise ValueError(f"group_size must be >= 1, got {group_size}")
     shapes = [jax.tree_util.tree_map(lambda x: (x.shape, x.dtype), a.params) for a in agents]
     if any(s != shapes[0] for s in shapes[1:]):
         raise ValueError(
@@ -224,38 +256,44 @@ def grouped_agent(agents: Sequence[Agent], group_size: int) -> Agent:
     num = len(agents)
     first = agents[0]
     params = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[a.params for a in agents])
+    core_axes = batch_axes(first.initial_carry, num).core
+    if any(a is None for a in jax.tree_util.tree_leaves(core_axes, is_leaf=_is_none)):
+        raise ValueError("agents evaluated together need a batch axis in every leaf of their core")
 
-    def split(x: jax.Array, axis: int) -> jax.Array:  # [.., K G, ..] -> [K, .., G, ..]
-        shape = x.shape[:axis] + (num, group_size) + x.shape[axis + 1 :]
+    def split(x: jax.Array, axis: int) -> jax.Array:  # [.., K n, ..] -> [K, .., n, ..]
+        shape = x.shape[:axis] + (num, x.shape[axis] // num) + x.shape[axis + 1 :]
         return jnp.moveaxis(x.reshape(shape), axis, 0)
 
-    def merge(x: jax.Array, axis: int) -> jax.Array:  # [K, .., G, ..] -> [.., K G, ..]
+    def merge(x: jax.Array, axis: int) -> jax.Array:  # [K, .., n, ..] -> [.., K n, ..]
         x = jnp.moveaxis(x, 0, axis)
-        return x.reshape(x.shape[:axis] + (num * group_size,) + x.shape[axis + 2 :])
+        return x.reshape(x.shape[:axis] + (num * x.shape[axis + 1],) + x.shape[axis + 2 :])
 
     def make_policy(env_params: Any, stacked: Any) -> Act:
         def act(obs: Any, carry: PolicyCarry, keys: Any, deterministic: bool = False):
             def one(p: Any, o: Any, c: PolicyCarry, k: Any):
                 return first.make_policy(env_params, p)(o, c, k, deterministic)
 
-            tree_split = lambda t, axis: jax.tree_util.tree_map(lambda x: split(x, axis), t)  # noqa: E731
-            tree_merge = lambda t, axis: jax.tree_util.tree_map(lambda x: merge(x, axis), t)  # noqa: E731
-            grouped_carry = PolicyCarry(core=tree_split(carry.core, 1), start=split(carry.start, 0))
+            rows = lambda f, t: jax.tree_util.tree_map(lambda x: f(x, 0), t)  # noqa: E731
+            in_core = lambda f, t: jax.tree_util.tree_map(f, t, core_axes)  # noqa: E731
+            grouped_carry = PolicyCarry(
+                core=in_core(split, carry.core), start=split(carry.start, 0)
+            )
             grouped_keys = None if keys is None else split(keys, 0)
             new_carry, step = jax.vmap(one, in_axes=(0, 0, 0, None if keys is None else 0))(
-                stacked, tree_split(obs, 0), grouped_carry, grouped_keys
+                stacked, rows(split, obs), grouped_carry, grouped_keys
             )
             merged = PolicyCarry(
-                core=tree_merge(new_carry.core, 1), start=merge(new_carry.start, 0)
+                core=in_core(merge, new_carry.core), start=merge(new_carry.start, 0)
             )
-            return merged, tree_merge(step, 0)
+            return merged, rows(merge, step)
 
         return act
 
     def initial(batch_size: int) -> PolicyCarry:
-        if batch_size != num * group_size:
+        if batch_size % num:
             raise ValueError(
-                f"this grouped agent acts in {num} x {group_size} environments, not {batch_size}"
+                f"this grouped agent acts in {num} blocks of environments, so its batch must be "
+                f"a multiple of {num}, not {batch_size}"
             )
         return first.initial_carry(batch_size)
 

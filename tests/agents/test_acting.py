@@ -155,10 +155,10 @@ def _counting_agent(offset: float) -> policy.Agent:
 
 
 @pytest.mark.parametrize("deterministic", [True, False])
-def test_a_grouped_agent_acts_as_each_agent_alone_in_its_block(deterministic):
+@pytest.mark.parametrize("group", [4, 2])  # the full batch, and a compacted one
+def test_a_grouped_agent_acts_as_each_agent_alone_in_its_block(deterministic, group):
     agents = [_counting_agent(0.5), _counting_agent(-2.0), _counting_agent(3.0)]
-    group = 4
-    grouped = policy.grouped_agent(agents, group)
+    grouped = policy.grouped_agent(agents)
     obs = {"goal": jnp.arange(3 * group * 2, dtype=jnp.float32).reshape(3 * group, 2)}
     keys = jax.random.split(jax.random.key(0), 3 * group)
     carry = grouped.initial_carry(3 * group)
@@ -181,7 +181,7 @@ def test_a_grouped_agent_acts_as_each_agent_alone_in_its_block(deterministic):
             if t == 1:
                 alone = alone.replace(start=alone.start.at[1].set(True))
         np.testing.assert_allclose(carry.core[:, block], alone.core)
-    with pytest.raises(ValueError, match="3 x 4 environments"):
+    with pytest.raises(ValueError, match="a multiple of 3, not 8"):
         grouped.initial_carry(8)
     odd = policy.Agent(
         params={"offset": jnp.zeros(2)},
@@ -189,4 +189,4 @@ def test_a_grouped_agent_acts_as_each_agent_alone_in_its_block(deterministic):
         initial_carry=agents[0].initial_carry,
     )
     with pytest.raises(ValueError, match="one structure and shape"):
-        policy.grouped_agent([agents[0], odd], group)
+        policy.grouped_agent([agents[0], odd])
