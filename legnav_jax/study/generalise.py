@@ -198,12 +198,7 @@ def run_study(
                     for t in targets
                     if not cells.cell_path(out, f"eval__{train_set}__s{seed}__{t}").exists()
                 ]
-                trained = json.loads(path.read_text()) if path.exists() else None
-                previous = None
-                if trained is not None and pending and not transfer.has_checkpoint(run, trained):
-                    log(f"{name}: checkpoint {trained['iteration']} is gone; training again")
-                    shutil.rmtree(run, ignore_errors=True)
-                    previous, trained = trained, None
+                trained, previous = transfer.recorded_training(path, run, name, pending, log)
                 if trained is None:
                     check()
                     if (remaining := left()) is not None and remaining < min_train_seconds:

@@ -299,6 +299,27 @@ def has_checkpoint(run: Path, trained: dict[str, Any] | None = None) -> bool:
     return folder.is_dir() and any(p.name.isdigit() for p in folder.iterdir())
 
 
+def recorded_training(
+    path: Path, run: Path, name: str, pending: Sequence[Any], log: Callable[[str], None] = print
+) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """The training report of cell ``name`` at ``path``, if it can still be used.
+
+    A report whose checkpoint is gone from ``run`` (it did not travel from the call that
+    trained it) serves while no evaluation is ``pending``; otherwise ``run`` is cleared to
+    train again, and the report comes back as the previous one, for
+    :func:`settle_retrained` once the new training is done.
+
+    Returns:
+      (the report, or None when the cell must train; the previous report, or None).
+    """
+    trained = json.loads(Path(path).read_text()) if Path(path).exists() else None
+    if trained is not None and pending and not has_checkpoint(run, trained):
+        log(f"{name}: checkpoint {trained['iteration']} is gone; training again")
+        shutil.rmtree(run, ignore_errors=True)
+        return None, trained
+    return trained, None
+
+
 def logged_training_seconds(run: Path) -> tuple[int, float]:
     """(last iteration, seconds of training iterations) in ``run/metrics.jsonl``; an
     iteration logged twice (a run resumed from an earlier checkpoint) counts once."""
@@ -452,13 +473,7 @@ def run_study(
                         if EVAL_SIMS[eval_sim](options) is not None
                     ]
                     pending = [e for e in evals if not cells.cell_path(out, e[0]).exists()]
-                    trained = json.loads(path.read_text()) if path.exists() else None
-                    previous = None
-                    if trained is not None and pending and not has_checkpoint(run, trained):
-                        # Its checkpoint did not travel from the call that trained it.
-                        log(f"{name}: checkpoint {trained['iteration']} is gone; training again")
-                        shutil.rmtree(run, ignore_errors=True)
-                        previous, trained = trained, None
+                    trained, previous = recorded_training(path, run, name, pending, log)
                     if trained is None:
                         check()
                         log(f"{name}: training")
