@@ -1,8 +1,8 @@
 """Moving an evaluation's unfinished episodes into a smaller batch.
 
 An evaluation steps its whole batch until the slowest episode ends (:func:`~legnav_jax.
-agents.acting.advance`), but most episodes end long before: on the lab's A1 in MJX the
-mean episode lasts about 42 of the 326 steps a batch may run. Where the simulator's step
+agents.acting.advance`), but most episodes end long before: the A1 PointNav policies'
+episodes in our A1's MJX model last about 42 of the 326 steps a batch may run. Where the simulator's step
 costs less for a smaller batch (MJX on a GPU: 2.6 times less for 220 robots than for
 1,320), the unfinished episodes can go on in a batch of their own. Between two pieces of
 an evaluation, :func:`group_size` picks the batch that still holds every unfinished
