@@ -2,12 +2,13 @@
 
 An evaluation steps its whole batch until the slowest episode ends (:func:`~legnav_jax.
 agents.acting.advance`), but most episodes end long before: the A1 PointNav policies'
-episodes in our A1's MJX model last about 42 of the 326 steps a batch may run. Where the simulator's step
-costs less for a smaller batch (MJX on a GPU: 2.6 times less for 220 robots than for
-1,320), the unfinished episodes can go on in a batch of their own. Between two pieces of
-an evaluation, :func:`group_size` picks the batch that still holds every unfinished
-episode, :func:`rows` names the episodes that go into it, :func:`take` moves them there
-and :func:`put` writes them back into the full batch (before it is saved or reported).
+episodes in our A1's MJX model last about 42 of the 326 steps a batch may run. Where the
+simulator's step costs less for a smaller batch (MJX on a GPU: 2.6 times less for 220
+robots than for 1,320), the unfinished episodes can go on in a batch of their own.
+Between two pieces of an evaluation, :func:`group_size` picks the batch that still holds
+every unfinished episode, :func:`rows` names the episodes that go into it, :func:`take`
+moves them there and :func:`put` writes them back into the full batch (before it is
+saved or reported).
 
 A batch of K policies evaluated together (:func:`~legnav_jax.agents.policy.grouped_agent`)
 holds K blocks of G episodes; it shrinks block by block, so that policy k still acts in
