@@ -669,8 +669,9 @@ def _run_pausable(
         raise ValueError(f"--chunk-steps must be >= 1, got {args.chunk_steps}")
     if pausing and not args.max_minutes > 0:
         raise ValueError(f"--max-minutes must be > 0, got {args.max_minutes}")
-    if args.compact < 0:
-        raise ValueError(f"--compact must be >= 0 environments (0: off), got {args.compact}")
+    compact = getattr(args, "compact", 0)
+    if compact < 0:
+        raise ValueError(f"--compact must be >= 0 environments (0: off), got {compact}")
     deadline = time.monotonic() + 60.0 * args.max_minutes if pausing else math.inf
     path = progress_path(args.out) if pausing else None
     start, advance, finish = make_stepper(env, agent, args.deterministic)
@@ -688,7 +689,7 @@ def _run_pausable(
     # compiles it again (minutes for an external robot's MJX model on a GPU).
     commit = functools.partial(jax.device_put, device=jax.devices()[0])
     batch_size = int(batch.shape[0])
-    shrink = _Shrinker(agent, batch_size, groups, args.compact) if args.compact else None
+    shrink = _Shrinker(agent, batch_size, groups, compact) if compact else None
     for seed in range(len(per_seed[0]), args.seeds):
         key = jax.random.PRNGKey(seed)
         if resumed is not None and resumed.seed == seed:
@@ -743,30 +744,29 @@ class _Shrinker:
 
     def begin(self, carry: acting.EvalCarry) -> acting.EvalCarry:
         """Starts a seed at its full batch ``carry``; returns the batch to run."""
-        self.full, self.index = carry, None
+        self.full, self.index, self.rows = carry, None, None
         self.block = self.full_size // self.groups
         return carry
 
     def between_pieces(self, running: acting.EvalCarry) -> acting.EvalCarry:
         """The batch to run the next piece in: ``running`` or, once the unfinished
         episodes fit in a smaller one, that."""
-        full = self.end(running)
-        finished = np.asarray(jax.device_get(full.finished))
+        ran = np.asarray(jax.device_get(running.finished))
+        finished = ran
+        if self.rows is not None:  # the rows left out had all ended when they were
+            finished = np.ones(self.full_size, bool)
+            finished[self.rows] = ran
         size = compaction.group_size(finished, self.groups, self.block, self.floor)
         if size == self.block:
             return running
-        self.block = size
-        rows = compaction.rows(finished, self.groups, size)
-        self.index = jax.device_put(jnp.asarray(rows), jax.devices()[0])
-        return self._take(full, self.index)
+        self.full, self.block = self.end(running), size
+        self.rows = compaction.rows(finished, self.groups, size)
+        self.index = jax.device_put(jnp.asarray(self.rows), jax.devices()[0])
+        return self._take(self.full, self.index)
 
     def end(self, running: acting.EvalCarry) -> acting.EvalCarry:
         """The full batch, with ``running``'s episodes written back into it."""
-        if self.index is None:
-            self.full = running
-        else:
-            self.full = self._put(self.full, self.index, running)
-        return self.full
+        return running if self.index is None else self._put(self.full, self.index, running)
 
     def describe(self) -> str:
         """The batch the unfinished episodes run in."""
