@@ -18,6 +18,16 @@ Each ``act`` (every ``control_dt``, 0.02 s by default):
      legs' own weight); swing legs keep the Raibert controller's foot placement, IK and
      joint PD.
 
+Touchdown: a leg whose stance phase has begun is not yet a stance leg until its foot
+has touched the floor (its contact sensor) in that phase; until then it keeps the Raibert
+controller's joint PD, which takes the foot down to the floor, and the QP's first step
+plans no force for it. With the schedule alone, a late foot got its share of the weight
+as torques with ``kp = 0`` and nothing to push against: on a leg of little joint inertia
+(Menagerie's Spot has no armature: its knee's is 0.015 kg m^2, the project's model's
+0.083) the foot was flung at the floor, and the next stance forces launched the trunk
+(0.5 m/s for 8 s on this CPU: trunk height 0.40-0.99 m and yaw rates up to 18 rad/s
+before, 0.44-0.47 m and 0.3 rad/s with touchdown; ``Mpc.foot_sensors``).
+
 Degrading gracefully: the applied forces are always clipped to the friction pyramid and
 the normal-force bounds of the stance feet; if the solver's iterates were non-finite the
 weight is shared equally among the stance feet instead; non-finite torques (from a
@@ -74,6 +84,8 @@ class MpcState:
       reference: [3] reference CoM (x, y) and yaw for the next tick (m, m, rad).
       anchored: [] ``reference`` is set (false until the first tick, which takes the
         measured pose).
+      touched: [4] bool, the foot has touched the floor since its leg's current stance
+        phase began (false through swing): the leg is a stance leg.
     """
 
     swing: raibert.RaibertState
@@ -84,6 +96,7 @@ class MpcState:
     torque_ok: jax.Array
     reference: jax.Array
     anchored: jax.Array
+    touched: jax.Array
 
 
 def srb_config(name: str) -> srb.SrbConfig:
@@ -179,6 +192,9 @@ class Mpc:
       solver: the ADMM settings (default :data:`WARM_SOLVER`).
       trunk_id: body id of the trunk (its subtree CoM is the robot's CoM).
       control_dt: seconds between two ``act`` calls (one QP solve each), s.
+      foot_sensors: [4] ``sensordata`` addresses of the feet's floor contacts (FR, FL, RR,
+        RL; :func:`legnav_jax.robot_model.foot_sensor_addresses`): a leg becomes a stance
+        leg at its foot's touchdown (module docstring). None: at the scheduled time.
     """
 
     robot: str
@@ -187,6 +203,7 @@ class Mpc:
     solver: qp_lib.ADMMConfig
     trunk_id: int
     control_dt: float = 0.02
+    foot_sensors: tuple[int, ...] | None = None
 
     @property
     def swing_controller(self) -> raibert.Raibert:
@@ -248,6 +265,7 @@ class Mpc:
             torque_ok=~false,
             reference=jnp.zeros(3, jnp.float32),
             anchored=false,
+            touched=jnp.zeros(srb.NUM_FEET, bool),
         )
 
     def srb_state(self, data) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -289,7 +307,9 @@ class Mpc:
         """Joint command for body velocity ``v_cmd`` ([3] vx, vy m/s; wz rad/s)."""
         cfg = self.problem
         contacts = contact_schedule(params.swing, cstate.swing.time, v_cmd, cfg.dt, cfg.horizon)
-        stance = contacts[0].astype(jnp.float32)
+        touched = self.touched(cstate, data, contacts[0])
+        contacts = contacts.at[0].set(touched)
+        stance = touched.astype(jnp.float32)
         x0, feet, rot = self.srb_state(data)
         start = self.leashed_reference(params, cstate, x0)
         x_ref = srb.reference_trajectory(cfg, x0, v_cmd, params.body_height, start)
@@ -334,8 +354,18 @@ class Mpc:
             torque_ok=torque_ok,
             reference=advance_reference(start, v_cmd, self.control_dt),
             anchored=jnp.ones((), bool),
+            touched=touched,
         )
         return state, command
+
+    def touched(self, cstate: MpcState, data, scheduled: jax.Array) -> jax.Array:
+        """[4] bool stance legs of this tick: ``scheduled`` ([4] bool, the trot clock's)
+        whose foot touches the floor now or did since the stance phase began (so a foot
+        that bounces stays in stance); all of ``scheduled`` without ``foot_sensors``."""
+        if self.foot_sensors is None:
+            return scheduled
+        touching = data.sensordata[jnp.asarray(self.foot_sensors)] > 0
+        return scheduled & (cstate.touched | touching)
 
 
 WARM_SOLVER = qp_lib.ADMMConfig(iterations=60, rho_updates=2)
@@ -362,4 +392,7 @@ def make(robot: str, solver: qp_lib.ADMMConfig | None = None, control_dt: float 
         solver=solver or WARM_SOLVER,
         trunk_id=int(trunk_id),
         control_dt=control_dt,
+        foot_sensors=tuple(
+            int(a) for a in robot_model.foot_sensor_addresses(robot_model.load_sensed_model(robot))
+        ),
     )

@@ -369,8 +369,9 @@ def make(
     """The MJX backend of ``robot`` driven by ``controller`` (an object or a registry name).
 
     Raises:
-      ValueError: unknown robot or controller, or a controller rate that is not a whole
-        number of physics steps (or does not divide the navigation step).
+      ValueError: unknown robot or controller, a controller rate that is not a whole
+        number of physics steps (or does not divide the navigation step), or a
+        controller that reads the foot contacts where the simulated model has none.
     """
     from legnav_jax.control import registry
 
@@ -386,6 +387,14 @@ def make(
             config, timestep=sim.physics_dt * config.timestep_scale, timestep_scale=1.0
         )
         sim = mjx_robot.make_robot(robot, config.physics)
+    feet = getattr(controller, "foot_sensors", None)
+    if feet is not None and tuple(feet) != tuple(int(a) for a in sim.foot_sensors):
+        raise ValueError(
+            f"the {type(controller).__name__} controller reads the foot contacts at "
+            f"sensordata {tuple(feet)}, but the simulated model of {robot!r} has them at "
+            f"{tuple(int(a) for a in sim.foot_sensors)}; make the controller for the robot "
+            "it drives (robot_model.foot_sensor_addresses of the simulated model)"
+        )
     dt = sim.physics_dt
     substeps = round(controller.control_dt / dt)
     ticks = round(config.nav_dt / controller.control_dt)

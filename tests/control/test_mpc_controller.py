@@ -20,12 +20,14 @@ ROBOT = "a1"
 def setup():
     controller = mpc.make(ROBOT)
     params = controller.default_params()
-    mj_model = robot_model.load_mj_model(ROBOT)
+    mj_model = robot_model.load_sensed_model(ROBOT)
     pose = robot_model.standing_pose(ROBOT)
     # The standing state from C MuJoCo's forward pass (as mjx.Data: what the controller
-    # reads), which needs no XLA compilation of mjx.forward.
+    # reads), which needs no XLA compilation of mjx.forward; the trunk 2 mm under the
+    # standing height (which leaves the feet 1.4 mm above the floor), so that the feet
+    # touch it and their contact sensors read the touch.
     c_data = mujoco.MjData(mj_model)
-    c_data.qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height)
+    c_data.qpos[robot_model.ROOT_POS] = (0.0, 0.0, pose.height - 2e-3)
     c_data.qpos[robot_model.ROOT_QUAT] = (1.0, 0.0, 0.0, 0.0)
     c_data.qpos[robot_model.JOINT_QPOS] = pose.joint_vector()
     mujoco.mj_forward(mj_model, c_data)
@@ -86,6 +88,40 @@ def test_schedule_matches_raibert_swing_legs(setup):
         np.testing.assert_array_equal(np.asarray(command.tau_ff)[~stance], 0.0)
         # Swing feet get no force.
         np.testing.assert_array_equal(np.asarray(state.forces)[~np.asarray(contacts[0])], 0.0)
+
+
+def test_a_stance_leg_waits_for_its_foot_to_touch_down(setup):
+    """A leg whose stance phase has begun is a stance leg only once its foot has touched
+    the floor in that phase: before, it keeps the Raibert joint PD and gets no force; a
+    foot that bounces after touchdown stays in stance; a new stance phase waits for a new
+    touchdown."""
+    controller, params, data, act = setup
+    feet = np.asarray(controller.foot_sensors)
+    assert np.all(np.asarray(data.sensordata)[feet] > 0)  # standing: every foot down
+    airborne = data.replace(sensordata=data.sensordata.at[feet[0]].set(0.0))  # FR up
+    state, command = act(params, controller.init(params), airborne, jnp.zeros(3))
+    np.testing.assert_array_equal(np.asarray(state.touched), [False, True, True, True])
+    np.testing.assert_array_equal(np.asarray(state.forces)[0], 0.0)
+    kp, tau = np.asarray(command.kp).reshape(4, 3), np.asarray(command.tau_ff).reshape(4, 3)
+    assert np.all(kp[0] > 0.0) and np.all(kp[1:] == 0.0)
+    np.testing.assert_array_equal(tau[0], 0.0)
+    # The three feet down carry the weight alone.
+    mg = float(params.body.mass) * raibert.GRAVITY
+    assert 0.7 * mg < float(state.forces[1:, 2].sum()) < 1.5 * mg
+
+    state, command = act(params, state, data, jnp.zeros(3))  # FR touches down
+    assert bool(jnp.all(state.touched)) and np.all(np.asarray(command.kp) == 0.0)
+    state, _ = act(params, state, airborne, jnp.zeros(3))  # and bounces
+    assert bool(jnp.all(state.touched))
+
+    # Swing ends the phase; the next stance of FR waits for its own touchdown.
+    swing = jnp.array([False, True, True, True])
+    state = state.replace(touched=controller.touched(state, airborne, swing))
+    again = controller.touched(state, airborne, jnp.ones(4, bool))
+    np.testing.assert_array_equal(np.asarray(again), [False, True, True, True])
+    # Without foot sensors the schedule alone decides.
+    blind = dataclasses.replace(controller, foot_sensors=None)
+    np.testing.assert_array_equal(np.asarray(blind.touched(state, airborne, swing)), swing)
 
 
 def test_trot_schedule_alternates_pairs():

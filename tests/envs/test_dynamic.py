@@ -1,6 +1,7 @@
 """The MJX backend: MotionBackend shapes under jit + vmap, walls, turned boxes and
 cylinders, NaN handling, hooks."""
 
+import dataclasses
 from typing import Any, NamedTuple
 
 import jax
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from legnav_jax import robot_model
-from legnav_jax.control import registry, rma
+from legnav_jax.control import mpc, registry, rma
 from legnav_jax.envs import dynamic, mjx_robot, slots
 from legnav_jax.envs import factors as factors_lib
 from legnav_jax.envs.types import Motion
@@ -346,6 +347,10 @@ def test_bad_inputs_raise():
         dynamic.make("nope")
     with pytest.raises(ValueError, match="whole number of controller ticks"):
         dynamic.make(ROBOT, "raibert", dynamic.DynamicConfig(nav_dt=1.001))
+    # A controller that reads foot contacts where the simulated model has other sensors.
+    misread = dataclasses.replace(mpc.make(ROBOT), foot_sensors=(0, 1, 2, 3))
+    with pytest.raises(ValueError, match=r"reads the foot contacts at sensordata \(0, 1, 2, 3\)"):
+        dynamic.make(ROBOT, misread)
 
 
 @pytest.mark.slow
