@@ -26,10 +26,13 @@ where the simulator's step time barely grows with the batch, K policies cost lit
 than one.
 
 ``--max-minutes M`` (with ``--out``) lets an evaluation too long for one sitting pause:
-it runs in pieces of ``--chunk-steps`` steps, and after the piece that passes M minutes
-it writes where it stands to ``<out>.progress.npz`` and exits with status 3; the same
-command then goes on from there, and the report it ends with is the one a single run
-gives (:mod:`legnav_jax.agents.progress`).
+it runs in pieces of ``--chunk-steps`` steps and, M minutes after the command started
+(building the env and the policies, and the first piece's compilation, count), writes
+where it stands to ``<out>.progress.npz`` and exits with status 3; it pauses before a
+piece that would end past M minutes (one expected to take as long as the last), so that
+a caller with a hard time limit (a GPU job's) gets the progress. The same command then
+goes on from there, and the report it ends with is the one a single run gives
+(:mod:`legnav_jax.agents.progress`).
 
 ``--compact N`` runs the evaluation in pieces as well and, between them, moves the
 unfinished episodes into a batch half as large whenever they fit, never below N
@@ -343,8 +346,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-minutes",
         type=float,
-        help="pause after this much wall-clock time, writing the progress beside --out "
-        "(<out>.progress.npz; exit status 3); the same command goes on from there",
+        help="pause before this much wall-clock time from the command's start has passed "
+        "(before a piece of --chunk-steps that would end past it), writing the progress "
+        "beside --out (<out>.progress.npz; exit status 3); the same command goes on from "
+        "there",
     )
     p.add_argument(
         "--chunk-steps",
@@ -598,6 +603,7 @@ class StepClock:
     max_steps: int
     began: float = dataclasses.field(default_factory=time.monotonic)
     first_piece_s: float | None = None
+    last_piece_s: float | None = None
     steps_after_first: int = 0
     seconds_after_first: float = 0.0
     last_line: float = dataclasses.field(default_factory=time.monotonic)
@@ -605,11 +611,20 @@ class StepClock:
     def piece(self, steps: int, now: float | None = None) -> None:
         """Counts a finished piece of ``steps`` navigation steps."""
         now = time.monotonic() if now is None else now
+        before = self.began + (self.first_piece_s or 0.0) + self.seconds_after_first
+        self.last_piece_s = now - before
         if self.first_piece_s is None:
             self.first_piece_s = now - self.began
         else:
             self.seconds_after_first = now - self.began - self.first_piece_s
             self.steps_after_first += steps
+
+    def next_piece_ends_after(self, deadline: float, now: float | None = None) -> bool:
+        """True if a next piece, taking as long as the last, would end after ``deadline``
+        (a ``time.monotonic()`` time, s); True before any piece has run only once the
+        deadline has passed."""
+        now = time.monotonic() if now is None else now
+        return now + (self.last_piece_s or 0.0) > deadline
 
     def steps_per_second(self) -> float | None:
         """Steps/s after the first piece; None until a second piece has run."""
@@ -656,7 +671,9 @@ def _run_pausable(
     """The seeds' results, run in pieces of ``--chunk-steps``.
 
     With ``--max-minutes`` it starts from the progress at ``<out>.progress.npz`` if there
-    is one and raises :class:`Paused` (progress saved) once that time has passed. With
+    is one and raises :class:`Paused` (progress saved) before a piece that would end past
+    that time after ``args.started`` (a ``time.monotonic()`` time, set by :func:`main`;
+    else now). With
     ``--compact N`` the unfinished episodes move into a smaller batch between pieces
     (:mod:`legnav_jax.agents.compaction`), at a call's start and then while twice its
     first piece's time (which holds a compilation) is left; the progress is always of the
@@ -672,7 +689,8 @@ def _run_pausable(
     compact = getattr(args, "compact", 0)
     if compact < 0:
         raise ValueError(f"--compact must be >= 0 environments (0: off), got {compact}")
-    deadline = time.monotonic() + 60.0 * args.max_minutes if pausing else math.inf
+    started = getattr(args, "started", None) or time.monotonic()
+    deadline = started + 60.0 * args.max_minutes if pausing else math.inf
     path = progress_path(args.out) if pausing else None
     start, advance, finish = make_stepper(env, agent, args.deterministic)
     groups = batch.shape[0] // count
@@ -717,7 +735,7 @@ def _run_pausable(
                     f"eval seed {seed + 1}/{args.seeds}: {clock.describe(int(t))}{where}",
                     file=sys.stderr,
                 )
-            if time.monotonic() > deadline:
+            if clock.next_piece_ends_after(deadline):
                 carry = running if shrink is None else shrink.end(running)
                 progress = progress_lib.Progress(
                     seed=seed, step=int(t), carry=jax.device_get(carry), results=per_seed
@@ -725,7 +743,8 @@ def _run_pausable(
                 progress_lib.save(path, fingerprint, progress)
                 raise Paused(
                     f"paused at seed {seed + 1}/{args.seeds}, {clock.describe(int(t))}, "
-                    f"after {args.max_minutes:.3g} min; the same command goes on from {path}"
+                    f"after {(time.monotonic() - started) / 60:.3g} of its "
+                    f"{args.max_minutes:.3g} min; the same command goes on from {path}"
                 )
         carry = running if shrink is None else shrink.end(running)
         _append_blocks(per_seed, finish(carry), count)
@@ -837,7 +856,9 @@ def default_out(args: argparse.Namespace, report: dict[str, Any]) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    started = time.monotonic()
     args = _parser().parse_args(argv)
+    args.started = started  # --max-minutes counts from here
     try:
         if args.together_out and not args.together:
             raise ValueError("--together-out names the reports of --together runs; add them")

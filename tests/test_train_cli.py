@@ -234,6 +234,21 @@ def test_step_clock_rates_the_pieces_after_the_compiling_one():
     )
 
 
+def test_step_clock_says_when_a_next_piece_would_end_past_the_deadline():
+    clock = eval_cli.StepClock(max_steps=100, began=0.0, last_line=0.0)
+    assert not clock.next_piece_ends_after(10.0, now=9.0)  # no piece yet: only the time
+    assert clock.next_piece_ends_after(10.0, now=10.5)
+    clock.piece(10, now=50.0)  # the compiling piece: 50 s
+    assert clock.last_piece_s == 50.0
+    assert clock.next_piece_ends_after(99.0, now=50.0) and not clock.next_piece_ends_after(
+        101.0, now=50.0
+    )
+    clock.piece(10, now=54.0)  # then 4 s a piece
+    assert clock.last_piece_s == pytest.approx(4.0)
+    assert not clock.next_piece_ends_after(60.0, now=55.0)
+    assert clock.next_piece_ends_after(60.0, now=56.5)
+
+
 def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(
     trained_run, tmp_path, monkeypatch, capsys, caplog
 ):
@@ -250,7 +265,7 @@ def test_a_paused_evaluation_goes_on_where_it_stopped_and_ends_as_one_run(
         "1",
     ]
     with caplog.at_level(logging.WARNING), jax.log_compiles():
-        eval_cli.main([*slow, "--out", str(tmp_path / "slow.json"), "--max-minutes", "1"])
+        eval_cli.main([*slow, "--out", str(tmp_path / "slow.json"), "--max-minutes", "30"])
     compiled = [r for r in caplog.records if "Compiling jit(advance)" in r.getMessage()]
     assert len(compiled) == 1  # the pieces after the first reuse its program
     lines = [s for s in capsys.readouterr().err.splitlines() if s.startswith("eval seed 1/1")]

@@ -38,10 +38,13 @@ set -uo pipefail
 OUT=${OUT:?set OUT}; CELLS=${CELLS:-logs}
 ROBOTS=${ROBOTS:-a1 spot}; CONTROLLERS=${CONTROLLERS:-raibert mpc}
 EPISODES=${EPISODES:-256}; MINUTES=${MINUTES:-2.5}; EVAL_EPISODES=${EVAL_EPISODES:-220}
-EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: its evaluations pause after this (compiles included)
-# ... checked after every CHUNK_STEPS navigation steps: a piece of the lab's A1 at 880
-# environments may take a minute or more on a GPU, and a piece that outruns the call's
-# time limit loses everything since the last pause.
+EVAL_MINUTES=${EVAL_MINUTES:-7}  # external cell: its evaluations pause within this (compiles included)
+# ... checked after every CHUNK_STEPS navigation steps: eval --max-minutes counts from the
+# eval's start and pauses before a piece that would end past it (one as long as the last:
+# 100 s for 5 steps of the lab's A1 at 1,320 robots on an H200), since a call's time limit
+# that ends the eval before it pauses loses everything since the last pause (2026-12-24:
+# steps 20-35, 558 s of an H200, when the eval still paused only after the piece that
+# passed its time, and counted from after its start-up).
 CHUNK_STEPS=${CHUNK_STEPS:-5}
 # Between pieces the unfinished episodes move into a batch half as large whenever they fit,
 # down to COMPACT environments (eval --compact; 0: off): 220 robots step 2.6x faster than
