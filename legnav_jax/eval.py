@@ -29,8 +29,9 @@ than one.
 it runs in pieces of ``--chunk-steps`` steps and, M minutes after the command started
 (building the env and the policies, and the first piece's compilation, count), writes
 where it stands to ``<out>.progress.npz`` and exits with status 3; it pauses before a
-piece that would end past M minutes (one expected to take as long as the last), so that
-a caller with a hard time limit (a GPU job's) gets the progress. The same command then
+piece that would end past M minutes (one expected to take as long as the last; the first
+piece, which compiles, always runs), so that a caller with a hard time limit (a GPU
+job's) gets the progress. The same command then
 goes on from there, and the report it ends with is the one a single run gives
 (:mod:`legnav_jax.agents.progress`).
 

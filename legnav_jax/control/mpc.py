@@ -26,7 +26,7 @@ as torques with ``kp = 0`` and nothing to push against: on a leg of little joint
 (Menagerie's Spot has no armature: its knee's is 0.015 kg m^2, the project's model's
 0.083) the foot was flung at the floor, and the next stance forces launched the trunk
 (0.5 m/s for 8 s on this CPU: trunk height 0.40-0.99 m and yaw rates up to 18 rad/s
-before, 0.44-0.47 m and 0.3 rad/s with touchdown; ``Mpc.foot_sensors``).
+before, 0.44-0.47 m and 0.42 rad/s with touchdown; ``Mpc.foot_sensors``).
 
 Degrading gracefully: the applied forces are always clipped to the friction pyramid and
 the normal-force bounds of the stance feet; if the solver's iterates were non-finite the
@@ -307,7 +307,7 @@ class Mpc:
         """Joint command for body velocity ``v_cmd`` ([3] vx, vy m/s; wz rad/s)."""
         cfg = self.problem
         contacts = contact_schedule(params.swing, cstate.swing.time, v_cmd, cfg.dt, cfg.horizon)
-        touched = self.touched(cstate, data, contacts[0])
+        touched = self.stance_legs(cstate, data, contacts[0])
         contacts = contacts.at[0].set(touched)
         stance = touched.astype(jnp.float32)
         x0, feet, rot = self.srb_state(data)
@@ -358,7 +358,7 @@ class Mpc:
         )
         return state, command
 
-    def touched(self, cstate: MpcState, data, scheduled: jax.Array) -> jax.Array:
+    def stance_legs(self, cstate: MpcState, data, scheduled: jax.Array) -> jax.Array:
         """[4] bool stance legs of this tick: ``scheduled`` ([4] bool, the trot clock's)
         whose foot touches the floor now or did since the stance phase began (so a foot
         that bounces stays in stance); all of ``scheduled`` without ``foot_sensors``."""

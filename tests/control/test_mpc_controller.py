@@ -116,12 +116,12 @@ def test_a_stance_leg_waits_for_its_foot_to_touch_down(setup):
 
     # Swing ends the phase; the next stance of FR waits for its own touchdown.
     swing = jnp.array([False, True, True, True])
-    state = state.replace(touched=controller.touched(state, airborne, swing))
-    again = controller.touched(state, airborne, jnp.ones(4, bool))
+    state = state.replace(touched=controller.stance_legs(state, airborne, swing))
+    again = controller.stance_legs(state, airborne, jnp.ones(4, bool))
     np.testing.assert_array_equal(np.asarray(again), [False, True, True, True])
     # Without foot sensors the schedule alone decides.
     blind = dataclasses.replace(controller, foot_sensors=None)
-    np.testing.assert_array_equal(np.asarray(blind.touched(state, airborne, swing)), swing)
+    np.testing.assert_array_equal(np.asarray(blind.stance_legs(state, airborne, swing)), swing)
 
 
 def test_trot_schedule_alternates_pairs():
