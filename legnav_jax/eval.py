@@ -31,9 +31,8 @@ it runs in pieces of ``--chunk-steps`` steps and, M minutes after the command st
 where it stands to ``<out>.progress.npz`` and exits with status 3; it pauses before a
 piece that would end past M minutes (one expected to take as long as the last; the first
 piece, which compiles, always runs), so that a caller with a hard time limit (a GPU
-job's) gets the progress. The same command then
-goes on from there, and the report it ends with is the one a single run gives
-(:mod:`legnav_jax.agents.progress`).
+job's) gets the progress. The same command then goes on from there, and the report it
+ends with is the one a single run gives (:mod:`legnav_jax.agents.progress`).
 
 ``--compact N`` runs the evaluation in pieces as well and, between them, moves the
 unfinished episodes into a batch half as large whenever they fit, never below N

@@ -392,7 +392,5 @@ def make(robot: str, solver: qp_lib.ADMMConfig | None = None, control_dt: float 
         solver=solver or WARM_SOLVER,
         trunk_id=int(trunk_id),
         control_dt=control_dt,
-        foot_sensors=tuple(
-            int(a) for a in robot_model.foot_sensor_addresses(robot_model.load_sensed_model(robot))
-        ),
+        foot_sensors=robot_model.sensed_foot_addresses(robot),
     )

@@ -341,12 +341,10 @@ def make(robot: str, weights: str | Path | None = None) -> Rma:
     robots.load(robot)  # a clear error for an unknown robot
     path = Path(weights or weights_path(robot))
     w = read_weights(path)
-    sensed = robot_model.load_sensed_model(robot)
-    feet = tuple(int(a) for a in robot_model.foot_sensor_addresses(sensed))
     return Rma(
         robot=robot,
         weights=str(path),
-        foot_sensors=feet,
+        foot_sensors=robot_model.sensed_foot_addresses(robot),
         extrinsics=bool(w.get("extrinsics", True)),
         policy_hidden=tuple(int(h) for h in np.asarray(w["policy_hidden"]).reshape(-1)),
     )

@@ -387,12 +387,12 @@ def make(
             config, timestep=sim.physics_dt * config.timestep_scale, timestep_scale=1.0
         )
         sim = mjx_robot.make_robot(robot, config.physics)
-    feet = getattr(controller, "foot_sensors", None)
-    if feet is not None and tuple(feet) != tuple(int(a) for a in sim.foot_sensors):
+    feet, simulated = getattr(controller, "foot_sensors", None), tuple(map(int, sim.foot_sensors))
+    if feet is not None and tuple(feet) != simulated:
         raise ValueError(
             f"the {type(controller).__name__} controller reads the foot contacts at "
             f"sensordata {tuple(feet)}, but the simulated model of {robot!r} has them at "
-            f"{tuple(int(a) for a in sim.foot_sensors)}; make the controller for the robot "
+            f"{simulated}; make the controller for the robot "
             "it drives (robot_model.foot_sensor_addresses of the simulated model)"
         )
     dt = sim.physics_dt

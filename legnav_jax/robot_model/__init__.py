@@ -262,6 +262,13 @@ def foot_sensor_addresses(mj_model: mujoco.MjModel) -> np.ndarray:
     return _sensor_addresses(mj_model, [FOOT_SENSOR_PREFIX + f for f in FOOT_GEOMS])
 
 
+def sensed_foot_addresses(name: str) -> tuple[int, ...]:
+    """[4] ``sensordata`` addresses of robot ``name``'s foot contacts (FR, FL, RR, RL) in
+    its simulated model's sensor layout (:func:`load_sensed_model`): where a controller
+    that reads the feet finds them."""
+    return tuple(int(a) for a in foot_sensor_addresses(load_sensed_model(name)))
+
+
 def load_sensed_model(name: str) -> mujoco.MjModel:
     """Robot ``name``'s model with its :data:`PILLAR_SLOTS` pillar slots and its contact
     sensors (:func:`add_contact_sensors`): the sensor layout of the simulated robot, for
